@@ -1,0 +1,1 @@
+"""ROS-free estimation core: numpy and scipy only (conventions in :mod:`.conventions`)."""
