@@ -36,7 +36,7 @@ def test_foh_matches_integration_with_linear_input(rng):
 
 
 def test_foh_matches_scipy_state_shift():
-    # scipy's FOH uses the shifted state ξ = x - G1 u, giving Bd = G0 + (F - I) G1 + G1 ... = G0 + F G1.
+    # scipy's FOH uses the shifted state ξ = x - G1 u, which gives Bd = G0 + F G1.
     F, G0, G1 = c2d_foh(A, B, T)
     Fs, Bs, *_ = cont2discrete((A, B, np.eye(3), np.zeros((3, 2))), T, method='foh')
     assert np.allclose(Fs, F, atol=1e-13)

@@ -46,8 +46,8 @@ Slide formula → code
   rates ``ω_b`` to ``(φ̇, θ̇, ψ̇)``; the extracted text lists the rows as ``φ̇, ψ̇, θ̇`` but the
   matrix rows are those of ``φ̇, θ̇, ψ̇``.
 * Double-integrated quaternion: the extracted ``G(t)`` is garbled; integrating
-  ``ω(t+τ) = ω(t) + τ w`` through ``q̇ = ½ S̄(q) ω`` gives ``G = [T²/4 S̄(q); T I₃]``, which is what
-  :func:`~orientation_estimator.core.models.double_integrated_quaternion_discrete` returns.
+  ``ω(t+τ) = ω(t) + τ w`` through ``q̇ = ½ S̄(q) ω`` gives ``G = [T²/4 S̄(q); T I₃]``, which is
+  what :func:`~orientation_estimator.core.models.double_integrated_quaternion_discrete` returns.
 """
 
 # Index layout of the 22-state rigid-body model (slide "Rigid body kinematics").

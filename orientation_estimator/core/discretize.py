@@ -40,7 +40,8 @@ def c2d_zoh(A: ArrayLike, B: ArrayLike, T: float) -> tuple[Array, Array]:
 def c2d_foh(A: ArrayLike, B: ArrayLike, T: float) -> tuple[Array, Array, Array]:
     r"""Return ``(F, G0, G1)`` of the first-order-hold discretisation (input linear in time).
 
-    :math:`x_{k+1} = F x_k + G_0 u_k + G_1 u_{k+1}`, with :math:`\Gamma_1 = \int_0^T e^{A\tau}d\tau B`,
+    :math:`x_{k+1} = F x_k + G_0 u_k + G_1 u_{k+1}`, with
+    :math:`\Gamma_1 = \int_0^T e^{A\tau}d\tau B`,
     :math:`\Gamma_2 = \int_0^T e^{A\tau}(T-\tau)/T\, d\tau B`, ``G0 = Γ1 - Γ2``, ``G1 = Γ2``
     (Franklin, Powell and Workman, *Digital Control*, §6.3).
     """

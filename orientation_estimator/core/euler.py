@@ -41,7 +41,7 @@ def euler_to_matrix(euler: ArrayLike) -> Array:
 
 
 def euler_from_matrix(Q: ArrayLike) -> Array:
-    r"""Return ``(φ, θ, ψ)`` from the earth-to-body matrix ``Q`` (inverse of :func:`euler_to_matrix`).
+    r"""Return ``(φ, θ, ψ)`` of the earth-to-body ``Q`` (inverse of :func:`euler_to_matrix`).
 
     :math:`\theta = -\arcsin Q_{13}`, :math:`\phi = \operatorname{atan2}(Q_{23}, Q_{33})`,
     :math:`\psi = \operatorname{atan2}(Q_{12}, Q_{11})`. At the singularity (``|Q_13| = 1``) roll
@@ -96,14 +96,18 @@ def euler_rate_matrix(euler: ArrayLike, tol: float = SINGULARITY_TOLERANCE) -> A
 
 def euler_rates(euler: ArrayLike, omega_b: ArrayLike,
                 tol: float = SINGULARITY_TOLERANCE) -> Array:
-    """Return ``(φ̇, θ̇, ψ̇)`` in rad/s for body rate ``omega_b`` (rad/s); see :func:`euler_rate_matrix`."""
+    """Return ``(φ̇, θ̇, ψ̇)`` (rad/s) for the body rate ``omega_b`` (rad/s).
+
+    See :func:`euler_rate_matrix`.
+    """
     return euler_rate_matrix(euler, tol) @ np.asarray(omega_b, dtype=float)
 
 
 def body_rates_from_euler_rates(euler: ArrayLike, euler_dot: ArrayLike) -> Array:
     r"""Return ``ω_b`` from Euler rates (defined at the singularity too).
 
-    Slide "Euler rotation in 3D": :math:`\omega = (\dot\phi, 0, 0)^T + Q^x_\phi (0, \dot\theta, 0)^T
+    Slide "Euler rotation in 3D":
+    :math:`\omega = (\dot\phi, 0, 0)^T + Q^x_\phi (0, \dot\theta, 0)^T
     + Q^x_\phi Q^y_\theta (0, 0, \dot\psi)^T`.
     """
     phi, theta, _ = np.asarray(euler, dtype=float)

@@ -13,7 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import conventions as cv
-from .quaternion import omega_matrix, quat_normalize, quat_to_matrix, quat_zoh_step, skew, xi_matrix
+from .quaternion import (omega_matrix, quat_normalize, quat_to_matrix, quat_zoh_step, skew,
+                         xi_matrix)
 
 Array = NDArray[np.float64]
 
@@ -21,7 +22,10 @@ Array = NDArray[np.float64]
 # --- double-integrated quaternion -------------------------------------------------------------
 
 def double_integrated_quaternion_dynamics(x: ArrayLike, w: ArrayLike | None = None) -> Array:
-    r"""Return :math:`\dot x` for ``x = [q, ω]`` (7,): :math:`\dot q = \tfrac12 S(\omega) q,\ \dot\omega = w`."""
+    r"""Return :math:`\dot x` of ``x = [q, ω]`` (7).
+
+    :math:`\dot q = \tfrac12 S(\omega) q,\ \dot\omega = w` (slide "Double integrated quaternion").
+    """
     x = np.asarray(x, dtype=float)
     q, omega = x[:4], x[4:]
     wdot = np.zeros(3) if w is None else np.asarray(w, dtype=float)
@@ -29,13 +33,14 @@ def double_integrated_quaternion_dynamics(x: ArrayLike, w: ArrayLike | None = No
 
 
 def double_integrated_quaternion_discrete(x: ArrayLike, T: float) -> tuple[Array, Array]:
-    r"""Return ``(F, G)`` of the slides' discretised double-integrated quaternion, at ``x = [q, ω]``.
+    r"""Return ``(F, G)`` of the slides' discretised double-integrated quaternion at ``x``.
 
-    :math:`F = \begin{bmatrix} I_4 + \tfrac T2 S(\omega) & \tfrac T2 \bar S(q)\\ 0 & I_3\end{bmatrix}`,
+    :math:`F = \begin{bmatrix} I_4 + \tfrac T2 S(\omega) & \tfrac T2 \bar S(q)\\
+    0 & I_3\end{bmatrix}`,
     :math:`G = \begin{bmatrix}\tfrac{T^2}4 \bar S(q)\\ T I_3\end{bmatrix}` (see :mod:`.conventions`
     for ``G``). ``F`` is the Jacobian of the one-step map (chain rule), used for covariances; the
-    state itself is advanced with :func:`double_integrated_quaternion_step`, because ``F @ x`` would
-    count the rotation twice.
+    state itself is advanced with :func:`double_integrated_quaternion_step`, because
+    ``F @ x`` would count the rotation twice.
     """
     x = np.asarray(x, dtype=float)
     q, omega = x[:4], x[4:]

@@ -156,7 +156,7 @@ def quat_rotate(q: ArrayLike, v: ArrayLike) -> Array:
 
 
 def skew(v: ArrayLike) -> Array:
-    """Return the cross-product matrix ``[v]×`` with ``skew(a) @ b == a × b``, shape (3, 3)."""
+    """Return the cross-product matrix of ``v``, shape (3, 3); ``a × b`` is its product with b."""
     x, y, z = np.asarray(v, dtype=float)
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
@@ -209,9 +209,9 @@ def quat_zoh_step(q: ArrayLike, omega: ArrayLike, dt: float) -> Array:
 
 
 def quat_euler_step(q: ArrayLike, omega: ArrayLike, dt: float) -> Array:
-    r"""Advance ``q`` by the first-order (Euler forward) step :math:`(I_4 + \tfrac T2 S(\omega)) q`.
+    r"""Advance ``q`` by the first-order step :math:`(I_4 + \tfrac T2 S(\omega)) q`.
 
-    Slide "Sampled form of quaternion dynamics". The norm grows by
+    Euler forward, slide "Sampled form of quaternion dynamics". The norm grows by
     :math:`\sqrt{1 + (T\|\omega\|/2)^2}`; project or use a virtual measurement afterwards.
     """
     return (np.eye(4) + 0.5 * dt * omega_matrix(omega)) @ np.asarray(q, dtype=float)

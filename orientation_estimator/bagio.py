@@ -1,0 +1,157 @@
+"""Read IMU recordings from rosbag2 bags (MCAP or sqlite3) into arrays, with rosbags.
+
+No ROS installation is needed. Quaternions come out scalar-first ``[w, x, y, z]``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+IMU_TYPE = 'sensor_msgs/msg/Imu'
+MAG_TYPE = 'sensor_msgs/msg/MagneticField'
+GT_TYPES = ('geometry_msgs/msg/QuaternionStamped', 'geometry_msgs/msg/PoseStamped',
+            'nav_msgs/msg/Odometry')
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be used, with a message that says why."""
+
+
+@dataclass
+class ImuRecording:
+    """IMU, magnetometer and optional ground truth of one bag, as arrays (SI units)."""
+
+    t_imu: Array                        # (N,) s, header stamps
+    gyr: Array                          # (N, 3) rad/s
+    acc: Array                          # (N, 3) m/s²
+    t_mag: Array = field(default_factory=lambda: np.zeros(0))
+    mag: Array = field(default_factory=lambda: np.zeros((0, 3)))   # (M, 3) T
+    t_gt: Array = field(default_factory=lambda: np.zeros(0))
+    q_gt: Array = field(default_factory=lambda: np.zeros((0, 4)))  # (K, 4) w, x, y, z
+    frame_id: str = ''
+    movement_intervals: list[tuple[float, float]] | None = None    # s, closed
+    stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mag_stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def movement_mask(self, t: Array) -> Array:
+        """Return which of the times ``t`` lie in a movement interval (all, without sidecar)."""
+        if not self.movement_intervals:
+            return np.ones(len(t), dtype=bool)
+        m = np.zeros(len(t), dtype=bool)
+        for a, b in self.movement_intervals:
+            m |= (t >= a - 1e-9) & (t <= b + 1e-9)
+        return m
+
+    def gt_at_imu(self) -> Array:
+        """Return the ground truth at each IMU stamp (NaN where there is none), (N, 4)."""
+        out = np.full((len(self.t_imu), 4), np.nan)
+        if len(self.t_gt) == 0:
+            return out
+        idx = np.searchsorted(self.t_imu, self.t_gt)
+        idx = np.clip(idx, 0, len(self.t_imu) - 1)
+        same = np.abs(self.t_imu[idx] - self.t_gt) < 1e-6
+        out[idx[same]] = self.q_gt[same]
+        return out
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def bag_path(path: str | Path) -> Path:
+    """Return the bag directory (or file) for ``path``, with a clear error if it is missing."""
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f'no such bag: {p}')
+    return p
+
+
+def find_sidecar(path: str | Path) -> Path | None:
+    """Return the BROAD-style sidecar ``<trial>.json`` beside the bag directory, if present."""
+    p = Path(path)
+    d = p.parent if p.is_file() else p
+    for cand in (d.parent / f'{d.name}.json', d / f'{d.name}.json'):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
+                   mag_topic: str = '/imu/mag',
+                   gt_topic: str = '/ground_truth/orientation') -> ImuRecording:
+    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    p = bag_path(path)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    try:
+        reader = AnyReader([p], default_typestore=ts)
+        reader.open()
+    except Exception as exc:  # rosbags raises several types for unreadable bags
+        raise BagError(f'cannot open bag {p}: {exc}') from exc
+    try:
+        conns = {c.topic: c for c in reader.connections}
+        if imu_topic not in conns:
+            raise BagError(f'bag {p} has no topic {imu_topic!r}; topics: {sorted(conns)}')
+        if conns[imu_topic].msgtype != IMU_TYPE:
+            raise BagError(f'topic {imu_topic!r} in {p} has type {conns[imu_topic].msgtype}, '
+                           f'expected {IMU_TYPE}')
+        if mag_topic in conns and conns[mag_topic].msgtype != MAG_TYPE:
+            raise BagError(f'topic {mag_topic!r} in {p} has type {conns[mag_topic].msgtype}, '
+                           f'expected {MAG_TYPE}')
+        wanted = [conns[imu_topic]]
+        if mag_topic in conns:
+            wanted.append(conns[mag_topic])
+        has_gt = gt_topic in conns and conns[gt_topic].msgtype in GT_TYPES
+        if has_gt:
+            wanted.append(conns[gt_topic])
+        imu, mag, gt = [], [], []
+        frame_id = ''
+        for conn, _, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == imu_topic:
+                w, a = msg.angular_velocity, msg.linear_acceleration
+                imu.append((_stamp_ns(msg), w.x, w.y, w.z, a.x, a.y, a.z))
+                frame_id = msg.header.frame_id
+            elif conn.topic == mag_topic:
+                m = msg.magnetic_field
+                mag.append((_stamp_ns(msg), m.x, m.y, m.z))
+            else:
+                if conn.msgtype == GT_TYPES[0]:
+                    o = msg.quaternion
+                elif conn.msgtype == GT_TYPES[1]:
+                    o = msg.pose.orientation
+                else:
+                    o = msg.pose.pose.orientation
+                gt.append((_stamp(msg), o.w, o.x, o.y, o.z))
+    finally:
+        reader.close()
+    if not imu:
+        raise BagError(f'topic {imu_topic!r} in {p} has no messages')
+    a_imu = np.array(imu, dtype=float)
+    stamps_ns = np.array([r[0] for r in imu], dtype=np.int64)
+    mag_ns = np.array([r[0] for r in mag], dtype=np.int64)
+    a_mag = np.array(mag, dtype=float).reshape(-1, 4)
+    a_gt = np.array(gt, dtype=float).reshape(-1, 5)
+    rec = ImuRecording(t_imu=stamps_ns * 1e-9, gyr=a_imu[:, 1:4], acc=a_imu[:, 4:7],
+                       t_mag=mag_ns * 1e-9, mag=a_mag[:, 1:4], t_gt=a_gt[:, 0], q_gt=a_gt[:, 1:5],
+                       frame_id=frame_id, stamps_ns=stamps_ns, mag_stamps_ns=mag_ns)
+    side = find_sidecar(p)
+    if side is not None:
+        meta = json.loads(side.read_text())
+        iv = meta.get('movement_intervals_ns')
+        if iv:
+            rec.movement_intervals = [(a * 1e-9, b * 1e-9) for a, b in iv]
+    return rec

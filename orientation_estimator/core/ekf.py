@@ -1,0 +1,728 @@
+r"""Multiplicative quaternion EKF with gyroscope-bias states (the package's default estimator).
+
+State: the nominal ``q_wb`` and gyroscope bias ``b_g`` (rad/s); error state
+``x = [δθ_w (3), δb_g (3)]`` with ``q_true = Exp(δθ_w) ⊗ q_est`` (world-frame, left
+perturbation; :mod:`.conventions`). The gyroscope is the input of the closed-form ZOH step
+(slide "Sampled form of quaternion dynamics"), so the error dynamics over one step are
+
+:math:`\delta\theta_{k+1} = \delta\theta_k - T R_{wb,k+1}(\delta b_k + n_g),\
+\delta b_{k+1} = \delta b_k + n_b`.
+
+Measurements, all in the world frame so that their Jacobians are constant selections:
+
+* accelerometer → the tilt error ``(δθ_x, δθ_y)``: the rotation taking the measured specific
+  force, rotated into the world, onto the vertical (slide sensor model with ``a = 0``);
+* magnetometer → the heading error ``δθ_z``: the angle between the horizontal part of the
+  rotated field and magnetic north (heading only, so a disturbed field cannot tilt the estimate);
+* at rest, the gyroscope → the bias ``δb`` (slide "Stand-still detection").
+
+Noise parameters are densities, so the behaviour does not depend on the sample rate. The
+covariance (6×6) is kept as 21 Python floats on the hot path, which is what makes one sample cost
+a few microseconds; :meth:`OrientationEKF.covariance` returns it as an array.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+# Error-state layout (named once; used by the YAML comments and the docs too).
+THETA = slice(0, 3)
+GYRO_BIAS = slice(3, 6)
+ERROR_STATES = 6
+
+_DEG = math.pi / 180.0
+
+
+class Status(enum.IntEnum):
+    """Filter status, as reported by the node's diagnostics."""
+
+    UNINITIALISED = 0
+    ALIGNING = 1
+    RUNNING = 2
+
+
+class Reject(enum.IntEnum):
+    """Reasons why (part of) a sample was not used; indices into ``counters``."""
+
+    NON_FINITE = 0
+    ZERO_VECTOR = 1
+    TIME_NOT_INCREASING = 2
+    GAP = 3
+    ACC_NORM = 4
+    ACC_GATE = 5
+    MAG_NORM = 6
+    MAG_DIP = 7
+    MAG_GATE = 8
+    MAG_BEFORE_ALIGNED = 9
+
+
+@dataclass
+class EkfParams:
+    """Tunable and structural parameters; every field has its unit (see the YAML for ranges)."""
+
+    use_mag: bool = True
+    gyro_noise_density: float = 0.004          # rad/s/√Hz, gyroscope white noise
+    gyro_bias_random_walk: float = 2e-5        # rad/s²/√Hz, bias drift
+    gyro_bias_init_std: float = 0.01           # rad/s, prior std of each bias component
+    acc_noise_density: float = 0.3             # m/s²/√Hz, incl. unmodelled linear acceleration
+    acc_norm_tolerance: float = 2.0            # m/s², reject acc when ||a| - g| exceeds it
+    acc_gate_chi2: float = 0.0                 # χ²(2) innovation gate for acc, 0 = off
+    gravity: float = 9.80665                   # m/s², local gravity magnitude
+    mag_noise_density: float = 3e-7           # T/√Hz, incl. small unmodelled disturbances
+    mag_norm_tolerance: float = 0.08           # relative, reject mag when ||m|/ref - 1| exceeds it
+    mag_dip_tolerance: float = 5.0 * _DEG      # rad, reject mag when |dip - ref| exceeds it
+    mag_gate_chi2: float = 0.0                 # χ²(1) innovation gate for mag, 0 = off
+    mag_reference_norm: float = 0.0            # T, 0 = learn during alignment
+    mag_reference_dip: float = math.nan        # rad, NaN = learn during alignment
+    mag_reference_time: float = 1.0            # s of accepted mag samples to learn the reference
+    rest_gyro_threshold: float = 2.0 * _DEG    # rad/s
+    rest_acc_threshold: float = 0.5            # m/s²
+    rest_min_duration: float = 1.5             # s
+    rest_filter_tau: float = 0.5               # s, low-pass for the rest detector
+    rest_bias_noise_density: float = 0.004     # rad/s/√Hz, gyro noise used for bias read-off
+    init_tilt_std: float = 30.0 * _DEG         # rad, prior std of roll and pitch
+    init_heading_std: float = 180.0 * _DEG     # rad, prior std of heading
+    aligned_tilt_std: float = 3.0 * _DEG       # rad, ALIGNING → RUNNING below this tilt std
+    aligned_heading_std: float = 10.0 * _DEG   # rad, ... and this heading std (9D only)
+    max_dt: float = 0.5                        # s, a longer gap re-aligns
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> 'EkfParams':
+        """Build from a mapping, refusing unknown keys and wrong types with a clear message."""
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        out = cls()
+        for key, value in values.items():
+            if key not in known:
+                raise KeyError(f'unknown estimator parameter {key!r}')
+            default = getattr(out, key)
+            if isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise TypeError(f'parameter {key!r} must be a bool, got {value!r}')
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError(f'parameter {key!r} must be a number, got {value!r}')
+            setattr(out, key, type(default)(value))
+        out.validate()
+        return out
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first parameter out of its range."""
+        positive = ('gyro_noise_density', 'gyro_bias_random_walk', 'gyro_bias_init_std',
+                    'acc_noise_density', 'acc_norm_tolerance', 'gravity', 'mag_noise_density',
+                    'mag_norm_tolerance', 'mag_dip_tolerance', 'mag_reference_time',
+                    'rest_gyro_threshold', 'rest_acc_threshold', 'rest_filter_tau',
+                    'rest_bias_noise_density', 'init_tilt_std', 'init_heading_std',
+                    'aligned_tilt_std', 'aligned_heading_std', 'max_dt')
+        for name in positive:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f'parameter {name!r} must be finite and > 0, got {v!r}')
+        for name in ('acc_gate_chi2', 'mag_gate_chi2', 'mag_reference_norm', 'rest_min_duration'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f'parameter {name!r} must be finite and >= 0, got {v!r}')
+        if not (0.0 < self.gravity < 100.0):
+            raise ValueError(f"parameter 'gravity' must be in (0, 100) m/s², got {self.gravity}")
+        if self.mag_reference_norm > 1e-3:
+            raise ValueError("parameter 'mag_reference_norm' is in tesla (Earth: about 5e-5); "
+                             f'got {self.mag_reference_norm}')
+        d = self.mag_reference_dip
+        if not math.isnan(d) and not (-math.pi / 2 <= d <= math.pi / 2):
+            raise ValueError(f"parameter 'mag_reference_dip' must be in [-π/2, π/2] rad, got {d}")
+
+
+@dataclass
+class EkfState:
+    """Everything that evolves; ``get_state``/``set_state`` round-trip it (e.g. for tests)."""
+
+    q: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
+    b: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    P: tuple[float, ...] = ()
+    status: Status = Status.UNINITIALISED
+    t: float = math.nan
+    dt: float = 0.01
+    t_mag: float = math.nan
+    dt_mag_last: float = 0.01
+    omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    gyr_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    acc_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rest_time: float = 0.0
+    at_rest: bool = False
+    acc_rejected: bool = False
+    mag_rejected: bool = False
+    mag_ref_norm: float = 0.0
+    mag_ref_dip: float = math.nan
+    mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    mag_ref_ok: bool = False
+    counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
+    acc_nis_sum: float = 0.0
+    acc_updates: int = 0
+    mag_nis_sum: float = 0.0
+    mag_updates: int = 0
+
+
+# Index of (i, j) in the 21-float packed symmetric 6×6 covariance.
+_PACK = [[0] * 6 for _ in range(6)]
+_k = 0
+for _i in range(6):
+    for _j in range(_i, 6):
+        _PACK[_i][_j] = _PACK[_j][_i] = _k
+        _k += 1
+del _k, _i, _j
+
+
+def pack_covariance(P: ArrayLike) -> tuple[float, ...]:
+    """Pack a symmetric 6×6 array into the 21-float upper-triangle tuple used internally."""
+    P = np.asarray(P, dtype=float)
+    return tuple(float(P[i, j]) for i in range(6) for j in range(i, 6))
+
+
+def unpack_covariance(p: tuple[float, ...]) -> Array:
+    """Unpack the 21-float tuple into a symmetric 6×6 array."""
+    return np.array([[p[_PACK[i][j]] for j in range(6)] for i in range(6)])
+
+
+def _sym_update(p: tuple[float, ...], k: list[float], h: list[float]) -> tuple[float, ...]:
+    """Return ``P - k h^T`` for a rank-one update whose result is symmetric (``h = P e_j``)."""
+    out = []
+    for i in range(6):
+        ki = k[i]
+        for j in range(i, 6):
+            out.append(p[_PACK[i][j]] - ki * h[j])
+    return tuple(out)
+
+
+class OrientationEKF:
+    """Quaternion EKF: feed samples with :meth:`update_imu` and :meth:`update_mag`.
+
+    Example (no ROS needed)::
+
+        ekf = OrientationEKF(EkfParams(use_mag=False))
+        for t, gyr, acc in samples:
+            ekf.update_imu(t, gyr, acc)
+        q_wb, cov = ekf.quaternion(), ekf.orientation_covariance()
+    """
+
+    def __init__(self, params: EkfParams | None = None) -> None:
+        self.params = params if params is not None else EkfParams()
+        self.params.validate()
+        self.state = EkfState()
+        self.reset()
+
+    # -- state handling ------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything but the parameters: the next IMU sample re-aligns."""
+        p = self.params
+        self.state = EkfState()
+        self.state.mag_ref_norm = p.mag_reference_norm
+        self.state.mag_ref_dip = p.mag_reference_dip
+        self.state.mag_ref_ok = p.mag_reference_norm > 0 and not math.isnan(p.mag_reference_dip)
+        self.state.P = self._initial_covariance()
+
+    def get_state(self) -> EkfState:
+        """Return a deep copy of the state."""
+        return dataclasses.replace(self.state, q=list(self.state.q), b=list(self.state.b),
+                                   omega=list(self.state.omega), gyr_lp=list(self.state.gyr_lp),
+                                   acc_lp=list(self.state.acc_lp),
+                                   mag_ref_sum=list(self.state.mag_ref_sum),
+                                   counters=list(self.state.counters))
+
+    def set_state(self, state: EkfState) -> None:
+        """Replace the state (a copy is taken)."""
+        self.state = state
+        self.state = self.get_state()
+
+    def set_params(self, params: EkfParams) -> None:
+        """Apply new parameters atomically (validated first; the state is kept)."""
+        params.validate()
+        if params.use_mag != self.params.use_mag:
+            raise ValueError('use_mag cannot change while running; create a new filter')
+        self.params = params
+        s = self.state
+        if params.mag_reference_norm > 0 and not math.isnan(params.mag_reference_dip):
+            s.mag_ref_norm, s.mag_ref_dip, s.mag_ref_ok = (
+                params.mag_reference_norm, params.mag_reference_dip, True)
+
+    def _initial_covariance(self, bias_var: tuple[float, float, float] | None = None,
+                            ) -> tuple[float, ...]:
+        p = self.params
+        P = np.zeros((6, 6))
+        P[0, 0] = P[1, 1] = p.init_tilt_std ** 2
+        P[2, 2] = p.init_heading_std ** 2
+        bv = bias_var if bias_var is not None else (p.gyro_bias_init_std ** 2,) * 3
+        P[3, 3], P[4, 4], P[5, 5] = bv
+        return pack_covariance(P)
+
+    # -- outputs -------------------------------------------------------------------------------
+
+    def quaternion(self) -> Array:
+        """Return ``q_wb`` as ``[w, x, y, z]``."""
+        return np.array(self.state.q)
+
+    def gyro_bias(self) -> Array:
+        """Return the gyroscope-bias estimate (rad/s, body frame)."""
+        return np.array(self.state.b)
+
+    def angular_rate(self) -> Array:
+        """Return the latest bias-corrected body rate (rad/s)."""
+        return np.array(self.state.omega)
+
+    def covariance(self) -> Array:
+        """Return the 6×6 error-state covariance ``[δθ_w, δb_g]`` (rad², rad²/s², rad²/s)."""
+        return unpack_covariance(self.state.P)
+
+    def orientation_covariance(self) -> Array:
+        """Return the 3×3 covariance (rad²) of the attitude error about the world x, y, z axes."""
+        return self.covariance()[THETA, THETA]
+
+    def bias_covariance(self) -> Array:
+        """Return the 3×3 covariance ((rad/s)²) of the gyroscope bias."""
+        return self.covariance()[GYRO_BIAS, GYRO_BIAS]
+
+    @property
+    def aligned(self) -> bool:
+        """Whether the estimate is good enough to publish."""
+        return self.state.status == Status.RUNNING
+
+    # -- the filter ----------------------------------------------------------------------------
+
+    def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike) -> bool:
+        """Process one IMU sample: time ``t`` (s), ``gyr`` (rad/s, body), ``acc`` (m/s², body).
+
+        Returns whether the sample was used. A non-finite value or a time that does not increase
+        rejects the sample (counted in ``state.counters``) and leaves the state unchanged.
+        """
+        s = self.state
+        gx, gy, gz = float(gyr[0]), float(gyr[1]), float(gyr[2])
+        ax, ay, az = float(acc[0]), float(acc[1]), float(acc[2])
+        if not math.isfinite(gx + gy + gz + ax + ay + az + t):
+            s.counters[Reject.NON_FINITE] += 1
+            return False
+        an2 = ax * ax + ay * ay + az * az
+        if s.status == Status.UNINITIALISED:
+            if an2 < 1e-6:
+                s.counters[Reject.ZERO_VECTOR] += 1
+                return False
+            self._initialise(t, (gx, gy, gz), (ax, ay, az))
+            return True
+        dt = t - s.t
+        if not dt > 0.0:
+            s.counters[Reject.TIME_NOT_INCREASING] += 1
+            return False
+        p = self.params
+        if dt > p.max_dt:
+            s.counters[Reject.GAP] += 1
+            self._realign(t, (gx, gy, gz), (ax, ay, az))
+            return True
+        s.t = t
+        self._rest_detection(dt, gx, gy, gz, ax, ay, az)
+        b0, b1, b2 = s.b
+        wx, wy, wz = gx - b0, gy - b1, gz - b2
+        s.omega = [wx, wy, wz]
+
+        # Closed-form ZOH quaternion step q ← q ⊗ Exp(ω dt).
+        q0, q1, q2, q3 = s.q
+        nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+        half = 0.5 * dt * nw
+        if half > 1e-8:
+            c = math.cos(half)
+            k = math.sin(half) / nw
+        else:
+            c = 1.0 - 0.5 * half * half
+            k = 0.5 * dt
+        rx, ry, rz = k * wx, k * wy, k * wz
+        q0, q1, q2, q3 = (q0 * c - q1 * rx - q2 * ry - q3 * rz,
+                          q0 * rx + q1 * c + q2 * rz - q3 * ry,
+                          q0 * ry - q1 * rz + q2 * c + q3 * rx,
+                          q0 * rz + q1 * ry - q2 * rx + q3 * c)
+
+        # R_wb of the propagated quaternion.
+        r00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+        r11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+        r22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+        r01, r10 = 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q2 + q0 * q3)
+        r02, r20 = 2 * (q1 * q3 + q0 * q2), 2 * (q1 * q3 - q0 * q2)
+        r12, r21 = 2 * (q2 * q3 - q0 * q1), 2 * (q2 * q3 + q0 * q1)
+
+        # Covariance: A' = A + G C^T + C G^T + qg I, C' = C + G B, B' = B + qb I, G = -dt R.
+        # (The O(dt²) term G B G^T is dropped: ~1e-11 rad² a step; its sum is carried by C.)
+        (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
+         b00, b01, b02, b11, b12, b22) = s.P
+        g00, g01, g02 = -dt * r00, -dt * r01, -dt * r02
+        g10, g11, g12 = -dt * r10, -dt * r11, -dt * r12
+        g20, g21, g22 = -dt * r20, -dt * r21, -dt * r22
+        # M = G C^T (M[i][j] = Σ_k G[i][k] C[j][k])
+        m00 = g00 * c00 + g01 * c01 + g02 * c02
+        m01 = g00 * c10 + g01 * c11 + g02 * c12
+        m02 = g00 * c20 + g01 * c21 + g02 * c22
+        m10 = g10 * c00 + g11 * c01 + g12 * c02
+        m11 = g10 * c10 + g11 * c11 + g12 * c12
+        m12 = g10 * c20 + g11 * c21 + g12 * c22
+        m20 = g20 * c00 + g21 * c01 + g22 * c02
+        m21 = g20 * c10 + g21 * c11 + g22 * c12
+        m22 = g20 * c20 + g21 * c21 + g22 * c22
+        qg = p.gyro_noise_density * p.gyro_noise_density * dt
+        qb = p.gyro_bias_random_walk * p.gyro_bias_random_walk * dt
+        a00 += 2 * m00 + qg
+        a01 += m01 + m10
+        a02 += m02 + m20
+        a11 += 2 * m11 + qg
+        a12 += m12 + m21
+        a22 += 2 * m22 + qg
+        # C' = C + G B
+        c00, c01, c02 = (c00 + g00 * b00 + g01 * b01 + g02 * b02,
+                         c01 + g00 * b01 + g01 * b11 + g02 * b12,
+                         c02 + g00 * b02 + g01 * b12 + g02 * b22)
+        c10, c11, c12 = (c10 + g10 * b00 + g11 * b01 + g12 * b02,
+                         c11 + g10 * b01 + g11 * b11 + g12 * b12,
+                         c12 + g10 * b02 + g11 * b12 + g12 * b22)
+        c20, c21, c22 = (c20 + g20 * b00 + g21 * b01 + g22 * b02,
+                         c21 + g20 * b01 + g21 * b11 + g22 * b12,
+                         c22 + g20 * b02 + g21 * b12 + g22 * b22)
+        b00 += qb
+        b11 += qb
+        b22 += qb
+
+        # Accelerometer → tilt. Rotate the specific force into the world and normalise.
+        s.acc_rejected = False
+        an = math.sqrt(an2)
+        if an < 1e-3:
+            s.counters[Reject.ZERO_VECTOR] += 1
+            s.acc_rejected = True
+        elif abs(an - p.gravity) > p.acc_norm_tolerance:
+            s.counters[Reject.ACC_NORM] += 1
+            s.acc_rejected = True
+        else:
+            # Horizontal specific force in the world, over g: ≈ the tilt error for small errors
+            # and linear in the acceleration, so that linear accelerations average out.
+            ux = (r00 * ax + r01 * ay + r02 * az) / p.gravity
+            uy = (r10 * ax + r11 * ay + r12 * az) / p.gravity
+            if s.status != Status.RUNNING:
+                # Large errors while aligning: the exact rotation taking u onto +z.
+                uz = (r20 * ax + r21 * ay + r22 * az) / p.gravity
+                sh = math.sqrt(ux * ux + uy * uy)
+                scale = math.atan2(sh, uz) / sh if sh > 1e-9 else 1.0
+                ux, uy = ux * scale, uy * scale
+            z0, z1 = uy, -ux                           # rotation vector taking u onto +z
+            ra = p.acc_noise_density * p.acc_noise_density / (dt * p.gravity * p.gravity)
+            s00, s01, s11 = a00 + ra, a01, a11 + ra
+            det = s00 * s11 - s01 * s01
+            i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+            nis = z0 * (i00 * z0 + i01 * z1) + z1 * (i01 * z0 + i11 * z1)
+            if p.acc_gate_chi2 > 0 and nis > p.acc_gate_chi2 and s.status == Status.RUNNING:
+                s.counters[Reject.ACC_GATE] += 1
+                s.acc_rejected = True
+            else:
+                s.acc_nis_sum += nis
+                s.acc_updates += 1
+                # Columns 0 and 1 of P (= P H^T) and the gain K = P H^T S^-1.
+                h0 = (a00, a01, a02, c00, c01, c02)
+                h1 = (a01, a11, a12, c10, c11, c12)
+                k0 = [x0 * i00 + x1 * i01 for x0, x1 in zip(h0, h1)]
+                k1 = [x0 * i01 + x1 * i11 for x0, x1 in zip(h0, h1)]
+                d = [u * z0 + v * z1 for u, v in zip(k0, k1)]
+                # P ← P - K H P, with H P = rows 0 and 1 of P (= h0, h1 by symmetry).
+                (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
+                 b00, b01, b02, b11, b12, b22) = _rank2_update(
+                    (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
+                     b00, b01, b02, b11, b12, b22), k0, k1, h0, h1)
+                q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d[0], d[1], d[2])
+                s.b = [b0 + d[3], b1 + d[4], b2 + d[5]]
+
+        s.P = (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
+               b00, b01, b02, b11, b12, b22)
+        n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        s.q = [q0 * n, q1 * n, q2 * n, q3 * n]
+        if s.at_rest:
+            self._bias_readoff(dt, gx, gy, gz)
+        self._update_status()
+        return True
+
+    def update_mag(self, t: float, mag: ArrayLike) -> bool:
+        """Fuse one magnetometer sample ``mag`` (T, body) at the current state (heading only).
+
+        Returns whether it was used; the reasons for not using it are counted.
+        """
+        s, p = self.state, self.params
+        if not p.use_mag:
+            return False
+        mx, my, mz = float(mag[0]), float(mag[1]), float(mag[2])
+        if not math.isfinite(mx + my + mz):
+            s.counters[Reject.NON_FINITE] += 1
+            return False
+        mn = math.sqrt(mx * mx + my * my + mz * mz)
+        if mn < 1e-9:
+            s.counters[Reject.ZERO_VECTOR] += 1
+            return False
+        if s.status == Status.UNINITIALISED:
+            s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
+            return False
+        q0, q1, q2, q3 = s.q
+        # World-frame field: rows of R_wb applied to m.
+        wx = ((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * mx + 2 * (q1 * q2 - q0 * q3) * my
+              + 2 * (q1 * q3 + q0 * q2) * mz)
+        wy = (2 * (q1 * q2 + q0 * q3) * mx + (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * my
+              + 2 * (q2 * q3 - q0 * q1) * mz)
+        wz = (2 * (q1 * q3 - q0 * q2) * mx + 2 * (q2 * q3 + q0 * q1) * my
+              + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * mz)
+        hn = math.sqrt(wx * wx + wy * wy)
+        dip = math.atan2(-wz, hn)
+        s.mag_rejected = True
+        if not s.mag_ref_ok:
+            if not self._tilt_known():
+                s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
+                return False
+            self._learn_mag_reference(mn, dip)
+        elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
+            s.counters[Reject.MAG_NORM] += 1
+            return False
+        elif abs(dip - s.mag_ref_dip) > p.mag_dip_tolerance:
+            s.counters[Reject.MAG_DIP] += 1
+            return False
+        if hn < 1e-9:
+            return False
+        # Heading error: the world z rotation taking the horizontal field onto north (+y).
+        z = math.atan2(wx, wy)
+        dt_m = self._mag_interval(t)
+        r = p.mag_noise_density * p.mag_noise_density / (dt_m * hn * hn)
+        P = s.P
+        h = [P[_PACK[2][j]] for j in range(6)]
+        sv = h[2] + r
+        nis = z * z / sv
+        if p.mag_gate_chi2 > 0 and nis > p.mag_gate_chi2 and s.status == Status.RUNNING:
+            s.counters[Reject.MAG_GATE] += 1
+            return False
+        k = [x / sv for x in h]
+        s.P = _sym_update(P, k, h)
+        d = [x * z for x in k]
+        s.q = list(_inject(q0, q1, q2, q3, d[0], d[1], d[2]))
+        b = s.b
+        s.b = [b[0] + d[3], b[1] + d[4], b[2] + d[5]]
+        s.mag_rejected = False
+        s.mag_nis_sum += nis
+        s.mag_updates += 1
+        self._update_status()
+        return True
+
+    # -- helpers -------------------------------------------------------------------------------
+
+    def _mag_interval(self, t: float) -> float:
+        """Return the time since the previous magnetometer sample (the IMU's dt if unknown)."""
+        s = self.state
+        dt = t - s.t_mag
+        s.t_mag = t
+        if not (dt > 0.0) or dt > self.params.max_dt:
+            dt = s.dt
+        s.dt_mag_last = dt
+        return dt
+
+    def _tilt_known(self) -> bool:
+        P = self.state.P
+        lim = self.params.aligned_tilt_std ** 2
+        return P[_PACK[0][0]] < lim and P[_PACK[1][1]] < lim
+
+    def _learn_mag_reference(self, norm: float, dip: float) -> None:
+        s, p = self.state, self.params
+        acc = s.mag_ref_sum
+        acc[0] += norm
+        acc[1] += dip
+        acc[2] += 1.0
+        n_needed = max(1.0, p.mag_reference_time / s.dt_mag_last)
+        if p.mag_reference_norm > 0:
+            s.mag_ref_norm = p.mag_reference_norm
+        else:
+            s.mag_ref_norm = acc[0] / acc[2]
+        if math.isnan(p.mag_reference_dip):
+            s.mag_ref_dip = acc[1] / acc[2]
+        else:
+            s.mag_ref_dip = p.mag_reference_dip
+        if acc[2] >= n_needed:
+            s.mag_ref_ok = True
+
+    def _initialise(self, t: float, gyr: tuple[float, float, float],
+                    acc: tuple[float, float, float]) -> None:
+        """Set the attitude from one accelerometer sample (heading 0); P stays wide."""
+        s = self.state
+        ax, ay, az = acc
+        n = math.sqrt(ax * ax + ay * ay + az * az)
+        ux, uy, uz = ax / n, ay / n, az / n
+        # Shortest rotation taking the body-frame "up" u onto world +z: q = [1 + uz, uy, -ux, 0].
+        if uz > -0.999999:
+            q = [1.0 + uz, uy, -ux, 0.0]
+        else:
+            q = [0.0, 1.0, 0.0, 0.0]
+        qn = math.sqrt(sum(x * x for x in q))
+        s.q = [x / qn for x in q]
+        s.t = t
+        s.acc_lp = [ax, ay, az]
+        s.gyr_lp = list(gyr)
+        s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
+        s.status = Status.ALIGNING
+
+    def _realign(self, t: float, gyr: tuple[float, float, float],
+                 acc: tuple[float, float, float]) -> None:
+        """After a gap: keep q and the bias, widen the attitude covariance, align again."""
+        s = self.state
+        P = unpack_covariance(s.P)
+        bias_var = (P[3, 3], P[4, 4], P[5, 5])
+        s.P = self._initial_covariance(bias_var)
+        s.t = t
+        s.rest_time = 0.0
+        s.at_rest = False
+        s.status = Status.ALIGNING
+        s.acc_lp = list(acc)
+        s.gyr_lp = list(gyr)
+
+    def _rest_detection(self, dt: float, gx: float, gy: float, gz: float,
+                        ax: float, ay: float, az: float) -> None:
+        s, p = self.state, self.params
+        s.dt = dt
+        alpha = dt / (p.rest_filter_tau + dt)
+        gl, al = s.gyr_lp, s.acc_lp
+        gl[0] += alpha * (gx - gl[0])
+        gl[1] += alpha * (gy - gl[1])
+        gl[2] += alpha * (gz - gl[2])
+        al[0] += alpha * (ax - al[0])
+        al[1] += alpha * (ay - al[1])
+        al[2] += alpha * (az - al[2])
+        thg = p.rest_gyro_threshold * p.rest_gyro_threshold
+        tha = p.rest_acc_threshold * p.rest_acc_threshold
+        dg = (gx - gl[0]) ** 2 + (gy - gl[1]) ** 2 + (gz - gl[2]) ** 2
+        da = (ax - al[0]) ** 2 + (ay - al[1]) ** 2 + (az - al[2]) ** 2
+        ng = gl[0] * gl[0] + gl[1] * gl[1] + gl[2] * gl[2]
+        if dg < thg and ng < thg and da < tha:
+            s.rest_time += dt
+        else:
+            s.rest_time = 0.0
+        s.at_rest = s.rest_time >= p.rest_min_duration
+
+    def _bias_readoff(self, dt: float, gx: float, gy: float, gz: float) -> None:
+        """At rest the gyroscope measures its bias: three scalar updates on ``δb``."""
+        s, p = self.state, self.params
+        r = p.rest_bias_noise_density * p.rest_bias_noise_density / dt
+        P = s.P
+        q0, q1, q2, q3 = s.q
+        for j, g in ((3, gx), (4, gy), (5, gz)):
+            h = [P[_PACK[j][i]] for i in range(6)]
+            sv = h[j] + r
+            z = g - s.b[j - 3]
+            k = [x / sv for x in h]
+            P = _sym_update(P, k, h)
+            d = [x * z for x in k]
+            q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d[0], d[1], d[2])
+            s.b = [s.b[0] + d[3], s.b[1] + d[4], s.b[2] + d[5]]
+        s.P = P
+        s.q = [q0, q1, q2, q3]
+        s.omega = [gx - s.b[0], gy - s.b[1], gz - s.b[2]]
+
+    def _update_status(self) -> None:
+        s, p = self.state, self.params
+        if s.status != Status.ALIGNING:
+            return
+        P = s.P
+        ok = self._tilt_known()
+        if p.use_mag:
+            ok = ok and P[_PACK[2][2]] < p.aligned_heading_std ** 2 and s.mag_ref_ok
+        if ok:
+            s.status = Status.RUNNING
+
+
+# The packed covariance is the row-wise upper triangle of P over [δθ, δb], i.e. the order
+# (A00 A01 A02 C00 C01 C02 A11 A12 C10 C11 C12 A22 C20 C21 C22 B00 B01 B02 B11 B12 B22)
+# with A = P[θ,θ], C = P[θ,b], B = P[b,b]; the hot path unpacks it in that order.
+def _rank2_update(p: tuple[float, ...], k0: list[float], k1: list[float],
+                  h0: tuple[float, ...], h1: tuple[float, ...]) -> tuple[float, ...]:
+    """Return ``P - k0 h0^T - k1 h1^T`` (packed), ``h0``, ``h1`` the rows 0 and 1 of ``P``."""
+    out = []
+    for i in range(6):
+        u, v = k0[i], k1[i]
+        for j in range(i, 6):
+            out.append(p[_PACK[i][j]] - u * h0[j] - v * h1[j])
+    return tuple(out)
+
+
+def _inject(q0: float, q1: float, q2: float, q3: float,
+            dx: float, dy: float, dz: float) -> tuple[float, float, float, float]:
+    """Return ``Exp(δθ) ⊗ q`` (world-frame correction), first-order exponential, normalised."""
+    hx, hy, hz = 0.5 * dx, 0.5 * dy, 0.5 * dz
+    r0 = q0 - hx * q1 - hy * q2 - hz * q3
+    r1 = q1 + hx * q0 + hy * q3 - hz * q2
+    r2 = q2 - hx * q3 + hy * q0 + hz * q1
+    r3 = q3 + hx * q2 - hy * q1 + hz * q0
+    n = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+    return r0 * n, r1 * n, r2 * n, r3 * n
+
+
+@dataclass
+class BatchResult:
+    """Per-IMU-sample outputs of :func:`run_batch` (N samples)."""
+
+    q: Array            # (N, 4) q_wb, [w, x, y, z]
+    cov: Array          # (N, 3, 3) attitude-error covariance, rad², world axes
+    bias: Array         # (N, 3) gyroscope bias, rad/s
+    omega: Array        # (N, 3) bias-corrected rate, rad/s
+    status: Array       # (N,) Status values
+    at_rest: Array      # (N,) bool
+    acc_rejected: Array  # (N,) bool
+    mag_rejected: Array  # (N,) bool, for the latest magnetometer sample
+    used: Array         # (N,) bool, whether the IMU sample was accepted
+    counters: list[int]
+
+
+def run_batch(params: EkfParams, t_imu: ArrayLike, gyr: ArrayLike, acc: ArrayLike,
+              t_mag: ArrayLike | None = None, mag: ArrayLike | None = None,
+              ekf: OrientationEKF | None = None) -> BatchResult:
+    """Run the filter over arrays: times in s (increasing), ``gyr`` rad/s, ``acc`` m/s², ``mag`` T.
+
+    Samples are processed in time order, an IMU sample before a magnetometer sample with the
+    same stamp (the order in which the node sees them in a bag), which is the same sequence of
+    :meth:`OrientationEKF.update_imu` / :meth:`~OrientationEKF.update_mag` calls the node makes.
+    """
+    f = ekf if ekf is not None else OrientationEKF(params)
+    t_imu = np.asarray(t_imu, dtype=float)
+    gyr_l = np.asarray(gyr, dtype=float).tolist()
+    acc_l = np.asarray(acc, dtype=float).tolist()
+    n = len(t_imu)
+    if t_mag is None or mag is None or not params.use_mag:
+        t_m, mag_l = np.zeros(0), []
+    else:
+        t_m = np.asarray(t_mag, dtype=float)
+        mag_l = np.asarray(mag, dtype=float).tolist()
+    # Index of the first magnetometer sample after each IMU sample (ties: IMU first).
+    mag_end = np.searchsorted(t_m, t_imu, side='right').tolist()
+    q = np.empty((n, 4))
+    cov = np.empty((n, 3, 3))
+    bias = np.empty((n, 3))
+    omega = np.empty((n, 3))
+    status = np.empty(n, dtype=np.int8)
+    flags = np.empty((n, 4), dtype=bool)
+    tl = t_imu.tolist()
+    tm = t_m.tolist()
+    j = 0
+    s = f.state
+    for i in range(n):
+        used = f.update_imu(tl[i], gyr_l[i], acc_l[i])
+        end = mag_end[i]
+        while j < end:
+            f.update_mag(tm[j], mag_l[j])
+            j += 1
+        s = f.state
+        q[i] = s.q
+        P = s.P
+        cov[i] = ((P[0], P[1], P[2]), (P[1], P[6], P[7]), (P[2], P[7], P[11]))
+        bias[i] = s.b
+        omega[i] = s.omega
+        status[i] = s.status
+        flags[i] = (s.at_rest, s.acc_rejected, s.mag_rejected, used)
+    return BatchResult(q=q, cov=cov, bias=bias, omega=omega, status=status, at_rest=flags[:, 0],
+                       acc_rejected=flags[:, 1], mag_rejected=flags[:, 2], used=flags[:, 3],
+                       counters=list(s.counters))
