@@ -13,9 +13,12 @@ PYTEST_ARGS ?=
 venv: $(STAMP)
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
+	@rm -f $(STAMP)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
 	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	@# setup.cfg installs executables where `ros2 run` looks (lib/<pkg>); link them into bin/.
+	@for f in $(VENV)/lib/orientation_estimator/*; do ln -sf ../lib/orientation_estimator/$$(basename $$f) $(VENV)/bin/; done
 	@touch $(STAMP)
 
 $(BENCH_STAMP): $(STAMP) bench/requirements.txt

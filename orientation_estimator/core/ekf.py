@@ -76,6 +76,7 @@ class EkfParams:
     acc_noise_density: float = 0.3             # m/s²/√Hz, incl. unmodelled linear acceleration
     acc_norm_tolerance: float = 2.0            # m/s², reject acc when ||a| - g| exceeds it
     acc_gate_chi2: float = 0.0                 # χ²(2) innovation gate for acc, 0 = off
+    acc_lowpass_tau: float = 0.0               # s, 2nd-order low-pass of the world-frame tilt
     gravity: float = 9.80665                   # m/s², local gravity magnitude
     mag_noise_density: float = 3e-7           # T/√Hz, incl. small unmodelled disturbances
     mag_norm_tolerance: float = 0.08           # relative, reject mag when ||m|/ref - 1| exceeds it
@@ -155,6 +156,7 @@ class EkfState:
     gyr_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     acc_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rest_time: float = 0.0
+    tilt_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     at_rest: bool = False
     acc_rejected: bool = False
     mag_rejected: bool = False
@@ -295,15 +297,21 @@ class OrientationEKF:
 
     # -- the filter ----------------------------------------------------------------------------
 
-    def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike) -> bool:
+    def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> bool:
         """Process one IMU sample: time ``t`` (s), ``gyr`` (rad/s, body), ``acc`` (m/s², body).
 
-        Returns whether the sample was used. A non-finite value or a time that does not increase
-        rejects the sample (counted in ``state.counters``) and leaves the state unchanged.
+        ``acc=None`` (not provided) propagates with the gyroscope only. Returns whether the
+        sample was used. A non-finite value or a time that does not increase rejects the sample
+        (counted in ``state.counters``) and leaves the state unchanged.
         """
         s = self.state
         gx, gy, gz = float(gyr[0]), float(gyr[1]), float(gyr[2])
-        ax, ay, az = float(acc[0]), float(acc[1]), float(acc[2])
+        if acc is None:
+            if s.status == Status.UNINITIALISED:
+                return False
+            ax = ay = az = 0.0
+        else:
+            ax, ay, az = float(acc[0]), float(acc[1]), float(acc[2])
         if not math.isfinite(gx + gy + gz + ax + ay + az + t):
             s.counters[Reject.NON_FINITE] += 1
             return False
@@ -395,7 +403,9 @@ class OrientationEKF:
         # Accelerometer → tilt. Rotate the specific force into the world and normalise.
         s.acc_rejected = False
         an = math.sqrt(an2)
-        if an < 1e-3:
+        if acc is None:
+            s.acc_rejected = True
+        elif an < 1e-3:
             s.counters[Reject.ZERO_VECTOR] += 1
             s.acc_rejected = True
         elif abs(an - p.gravity) > p.acc_norm_tolerance:
@@ -413,6 +423,14 @@ class OrientationEKF:
                 scale = math.atan2(sh, uz) / sh if sh > 1e-9 else 1.0
                 ux, uy = ux * scale, uy * scale
             z0, z1 = uy, -ux                           # rotation vector taking u onto +z
+            if p.acc_lowpass_tau > 0.0 and s.status == Status.RUNNING:
+                lp = s.tilt_lp
+                al = dt / (p.acc_lowpass_tau + dt)
+                lp[0] += al * (z0 - lp[0])
+                lp[1] += al * (z1 - lp[1])
+                lp[2] += al * (lp[0] - lp[2])
+                lp[3] += al * (lp[1] - lp[3])
+                z0, z1 = lp[2], lp[3]
             ra = p.acc_noise_density * p.acc_noise_density / (dt * p.gravity * p.gravity)
             s00, s01, s11 = a00 + ra, a01, a11 + ra
             det = s00 * s11 - s01 * s01
@@ -437,6 +455,13 @@ class OrientationEKF:
                      b00, b01, b02, b11, b12, b22), k0, k1, h0, h1)
                 q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d[0], d[1], d[2])
                 s.b = [b0 + d[3], b1 + d[4], b2 + d[5]]
+                if p.acc_lowpass_tau > 0.0:
+                    # The filtered tilt error is corrected too (it is in the same world frame).
+                    lp = s.tilt_lp
+                    lp[0] -= d[0]
+                    lp[1] -= d[1]
+                    lp[2] -= d[0]
+                    lp[3] -= d[1]
 
         s.P = (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
                b00, b01, b02, b11, b12, b22)

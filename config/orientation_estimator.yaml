@@ -1,0 +1,137 @@
+# Parameters of orientation_estimator: the node, `replay` and the Python API read this file.
+# ROS params-file form; `/**` applies to the node whatever its name or namespace.
+#
+# Frames and conventions (REP-103, REP-105, REP-145):
+# * The estimate is the orientation of the IMU frame (the frame_id of the incoming Imu messages)
+#   in a world frame that is ENU (x east, y north, z up) by default, or NED with
+#   world_frame: ned. Heading is relative to magnetic north with the magnetometer (9D); without
+#   it (use_mag: false, 6D) heading starts at 0 and drifts, and its variance grows accordingly.
+# * Quaternions in messages are (x, y, z, w); the accelerometer reads +9.81 m/s² up at rest.
+# * The published orientation covariance is that of the attitude error about the world x, y, z
+#   axes (rad²); orientation_covariance[0] = -1 until the filter has aligned.
+# * Odometry: header.frame_id = fixed_frame, child_frame_id = child_frame (or the IMU frame);
+#   position and linear velocity are not estimated by the `orientation` model and carry a
+#   variance of 1e6.
+# * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
+#
+# Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
+# at start-up; the others can be changed live with `ros2 param set` (validated together).
+# This file is generated from orientation_estimator/params.py (SCHEMA):
+#   python -m orientation_estimator.params > config/orientation_estimator.yaml
+
+/**:
+  ros__parameters:
+    # estimator model [read-only]
+    #   default orientation, one of orientation
+    model: orientation
+    # convention of the published orientation (REP-103 enu, or ned) [read-only]
+    #   default enu, one of enu | ned
+    world_frame: enu
+    # frame_id of the odometry header and the TF parent [read-only]
+    #   default odom
+    fixed_frame: odom
+    # child_frame_id of the odometry; empty = the IMU message frame_id [read-only]
+    #   default ''
+    child_frame: ''
+    # warn when IMU messages carry another frame_id; empty = any [read-only]
+    #   default ''
+    expected_frame_id: ''
+    # input sensor_msgs/Imu topic [read-only]
+    #   default imu/data_raw
+    imu_topic: imu/data_raw
+    # input sensor_msgs/MagneticField topic (tesla) [read-only]
+    #   default imu/mag
+    mag_topic: imu/mag
+    # output sensor_msgs/Imu topic [read-only]
+    #   default imu/data
+    output_imu_topic: imu/data
+    # output nav_msgs/Odometry topic [read-only]
+    #   default odometry/imu
+    odometry_topic: odometry/imu
+    # replay only: ground-truth orientation topic for the metrics [read-only]
+    #   default /ground_truth/orientation
+    ground_truth_topic: /ground_truth/orientation
+    # broadcast fixed_frame → child_frame on /tf (needs tf2_ros) [read-only]
+    #   default false
+    publish_tf: false
+    # period of /diagnostics, s [read-only]
+    #   default 1.0, range [0.05, 60]
+    diagnostics_period: 1.0
+    # fuse the magnetometer (9D); false = 6D, heading drifts [read-only]
+    #   default true
+    use_mag: true
+    # gyroscope white noise, rad/s/√Hz
+    #   default 0.004, range [1e-06, 1]
+    gyro_noise_density: 0.004
+    # gyroscope bias drift, rad/s²/√Hz
+    #   default 2.0e-05, range [1e-09, 0.1]
+    gyro_bias_random_walk: 2.0e-05
+    # prior std of each gyro-bias axis, rad/s
+    #   default 0.01, range [1e-06, 1]
+    gyro_bias_init_std: 0.01
+    # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
+    #   default 0.3, range [0.0001, 100]
+    acc_noise_density: 0.3
+    # skip the tilt update when ||acc| - gravity| exceeds this, m/s²
+    #   default 2.0, range [0.01, 1000]
+    acc_norm_tolerance: 2.0
+    # χ²(2) innovation gate of the tilt update, 0 = off
+    #   default 0.0, range [0, 1e+06]
+    acc_gate_chi2: 0.0
+    # time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off
+    #   default 0.0, range [0, 30]
+    acc_lowpass_tau: 0.0
+    # local gravity magnitude, m/s²
+    #   default 9.80665, range [1, 20]
+    gravity: 9.80665
+    # magnetometer noise incl. small disturbances, T/√Hz
+    #   default 3.0e-07, range [1e-10, 0.001]
+    mag_noise_density: 3.0e-07
+    # skip the heading update when ||mag|/reference - 1| exceeds this (fraction)
+    #   default 0.08, range [0.001, 10]
+    mag_norm_tolerance: 0.08
+    # skip the heading update when the dip differs from the reference by more, rad
+    #   default 0.08726646259971647, range [0.001, 3.14159]
+    mag_dip_tolerance: 0.08726646259971647
+    # χ²(1) innovation gate of the heading update, 0 = off
+    #   default 0.0, range [0, 1e+06]
+    mag_gate_chi2: 0.0
+    # Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning
+    #   default 0.0, range [0, 0.001]
+    mag_reference_norm: 0.0
+    # magnetic dip (inclination), rad, positive down; -100 = learn while aligning
+    #   default -100.0, range [-100, 1.5708]
+    mag_reference_dip: -100.0
+    # time of magnetometer samples averaged to learn the reference, s
+    #   default 1.0, range [0.01, 600]
+    mag_reference_time: 1.0
+    # rest detection: max gyro rate, rad/s
+    #   default 0.03490658503988659, range [0.0001, 1]
+    rest_gyro_threshold: 0.03490658503988659
+    # rest detection: max acc deviation from its low-pass, m/s²
+    #   default 0.5, range [0.001, 10]
+    rest_acc_threshold: 0.5
+    # rest detection: time below thresholds, s
+    #   default 1.5, range [0, 60]
+    rest_min_duration: 1.5
+    # rest detection: low-pass time constant, s
+    #   default 0.5, range [0.001, 10]
+    rest_filter_tau: 0.5
+    # gyro noise assumed when reading off the bias at rest, rad/s/√Hz
+    #   default 0.004, range [1e-06, 1]
+    rest_bias_noise_density: 0.004
+    # prior std of roll and pitch, rad
+    #   default 0.5235987755982988, range [0.0001, 3.14159]
+    init_tilt_std: 0.5235987755982988
+    # prior std of heading, rad
+    #   default 3.141592653589793, range [0.0001, 6.28319]
+    init_heading_std: 3.141592653589793
+    # publish once the tilt std is below, rad
+    #   default 0.05235987755982989, range [0.0001, 3.14159]
+    aligned_tilt_std: 0.05235987755982989
+    # 9D: ... and the heading std is below, rad
+    #   default 0.17453292519943295, range [0.0001, 6.28319]
+    aligned_heading_std: 0.17453292519943295
+    # a gap between IMU samples longer than this re-aligns, s
+    #   default 0.5, range [0.001, 60]
+    max_dt: 0.5

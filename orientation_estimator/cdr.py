@@ -1,0 +1,147 @@
+"""Encode and decode the few messages on the hot path directly as CDR bytes (little endian).
+
+The node and ``replay`` both read ``sensor_msgs/Imu`` and ``sensor_msgs/MagneticField`` and
+write ``sensor_msgs/Imu`` and ``nav_msgs/Odometry`` through this module, so the live node
+publishes byte for byte what ``replay`` writes into a bag. The layouts are those of ROS 2 Jazzy
+(checked against rosbags' and rclpy's serialisers in ``test/test_cdr.py``); a field's offset
+depends only on the length of the header's ``frame_id``, so each layout is built once per
+frame_id and cached. Quaternions are reordered here, at the message boundary: the core's
+``[w, x, y, z]`` becomes ROS's ``(x, y, z, w)``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+from functools import lru_cache
+
+_HEADER = struct.Struct('<4siII')       # encapsulation, sec, nanosec, frame_id length
+_ENCAPSULATION = b'\x00\x01\x00\x00'    # CDR_LE
+
+
+class CdrError(ValueError):
+    """Bytes that are not the expected message."""
+
+
+def _align(pos: int, n: int) -> int:
+    """Return ``pos`` (relative to the start of the payload) rounded up to a multiple of n."""
+    return (pos + n - 1) // n * n
+
+
+def _read_header(buf: bytes) -> tuple[int, int, str, int]:
+    """Return ``(sec, nanosec, frame_id, payload offset after the string)``."""
+    if len(buf) < 16 or buf[0:2] != b'\x00\x01':
+        raise CdrError('not little-endian CDR (bad encapsulation header)')
+    _, sec, nsec, n = _HEADER.unpack_from(buf, 0)
+    end = 16 + n
+    if n == 0 or end > len(buf):
+        raise CdrError('truncated header frame_id')
+    frame = buf[16:end - 1].decode('utf-8', errors='replace')
+    return sec, nsec, frame, end - 4
+
+
+@dataclass
+class ImuIn:
+    """The fields of an incoming ``sensor_msgs/Imu`` that the estimator uses."""
+
+    stamp_ns: int
+    frame_id: str
+    gyr: tuple[float, float, float]
+    acc: tuple[float, float, float]
+    gyr_cov0: float
+    acc_cov: tuple[float, ...]
+
+
+@dataclass
+class MagIn:
+    """The fields of an incoming ``sensor_msgs/MagneticField``."""
+
+    stamp_ns: int
+    frame_id: str
+    mag: tuple[float, float, float]
+
+
+_IMU_BODY = struct.Struct('<4d9d3d9d3d9d')
+_MAG_BODY = struct.Struct('<3d9d')
+
+
+def decode_imu(buf: bytes) -> ImuIn:
+    """Decode a serialised ``sensor_msgs/msg/Imu``."""
+    sec, nsec, frame, pos = _read_header(buf)
+    off = 4 + _align(pos, 8)
+    if off + _IMU_BODY.size > len(buf):
+        raise CdrError(f'sensor_msgs/Imu too short: {len(buf)} bytes')
+    v = _IMU_BODY.unpack_from(buf, off)
+    return ImuIn(sec * 1_000_000_000 + nsec, frame, (v[13], v[14], v[15]), (v[25], v[26], v[27]),
+                 v[16], v[28:37])
+
+
+def decode_mag(buf: bytes) -> MagIn:
+    """Decode a serialised ``sensor_msgs/msg/MagneticField``."""
+    sec, nsec, frame, pos = _read_header(buf)
+    off = 4 + _align(pos, 8)
+    if off + _MAG_BODY.size > len(buf):
+        raise CdrError(f'sensor_msgs/MagneticField too short: {len(buf)} bytes')
+    v = _MAG_BODY.unpack_from(buf, off)
+    return MagIn(sec * 1_000_000_000 + nsec, frame, (v[0], v[1], v[2]))
+
+
+def _string(pos: int, s: str) -> tuple[bytes, int]:
+    """Return the CDR bytes of a string at payload offset ``pos`` (aligned) and the new offset."""
+    raw = s.encode('utf-8') + b'\x00'
+    pad = _align(pos, 4) - pos
+    return b'\x00' * pad + struct.pack('<I', len(raw)) + raw, pos + pad + 4 + len(raw)
+
+
+@lru_cache(maxsize=64)
+def _imu_layout(frame_id: str) -> tuple[bytes, int]:
+    """Return ``(header bytes up to the first float64, payload size)`` for an Imu frame_id."""
+    s, pos = _string(8, frame_id)
+    head = b'\x00' * 8 + s
+    pad = _align(pos, 8) - pos
+    return _ENCAPSULATION + head + b'\x00' * pad, pos + pad + _IMU_BODY.size
+
+
+def encode_imu(stamp_ns: int, frame_id: str, q_wb: tuple[float, float, float, float],
+               orientation_cov: tuple[float, ...], gyr: tuple[float, float, float],
+               gyr_cov: tuple[float, ...], acc: tuple[float, float, float],
+               acc_cov: tuple[float, ...]) -> bytes:
+    """Return a serialised ``sensor_msgs/msg/Imu``; ``q_wb`` is ``[w, x, y, z]``, covs 9 each."""
+    head, _ = _imu_layout(frame_id)
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    w, x, y, z = q_wb
+    return b''.join((head[:4], struct.pack('<iI', sec, nsec), head[12:],
+                     _IMU_BODY.pack(x, y, z, w, *orientation_cov, *gyr, *gyr_cov, *acc,
+                                    *acc_cov)))
+
+
+_POSE = struct.Struct('<3d4d36d')
+_TWIST = struct.Struct('<3d3d36d')
+
+
+@lru_cache(maxsize=64)
+def _odom_head(frame_id: str, child_frame_id: str) -> bytes:
+    s1, pos = _string(8, frame_id)
+    s2, pos = _string(pos, child_frame_id)
+    pad = _align(pos, 8) - pos
+    return _ENCAPSULATION + b'\x00' * 8 + s1 + s2 + b'\x00' * pad
+
+
+def encode_odometry(stamp_ns: int, frame_id: str, child_frame_id: str,
+                    position: tuple[float, float, float],
+                    q_wb: tuple[float, float, float, float], pose_cov: tuple[float, ...],
+                    linear: tuple[float, float, float], angular: tuple[float, float, float],
+                    twist_cov: tuple[float, ...]) -> bytes:
+    """Return a serialised ``nav_msgs/msg/Odometry``; covariances 36 each (x y z rx ry rz)."""
+    head = _odom_head(frame_id, child_frame_id)
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    w, x, y, z = q_wb
+    return b''.join((head[:4], struct.pack('<iI', sec, nsec), head[12:],
+                     _POSE.pack(*position, x, y, z, w, *pose_cov),
+                     _TWIST.pack(*linear, *angular, *twist_cov)))
+
+
+def is_finite(*values: float) -> bool:
+    """Return whether every value is finite."""
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,298 @@
+"""The parameter schema, shared by the node, ``replay`` and the Python API.
+
+One table (:data:`SCHEMA`) gives every parameter's default, type, unit, range and whether it is
+structural (read-only in the node). ``config/orientation_estimator.yaml`` carries the same keys
+with comments; a test keeps the two equal. Files are ROS params files
+(``<node>: ros__parameters:``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from .core.ekf import EkfParams
+
+NODE_NAME = 'orientation_estimator'
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: default, unit and meaning, allowed range or choices, structural or not."""
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+
+def _p(name: str, default: Any, description: str, low: float | None = None,
+       high: float | None = None, choices: tuple[str, ...] | None = None,
+       read_only: bool = False) -> Param:
+    return Param(name, default, description, low, high, choices, read_only)
+
+
+_E = EkfParams()
+SCHEMA: tuple[Param, ...] = (
+    # Structural: frames, topics, model (read-only in the node).
+    _p('model', 'orientation', 'estimator model', choices=('orientation',), read_only=True),
+    _p('world_frame', 'enu', 'convention of the published orientation (REP-103 enu, or ned)',
+       choices=('enu', 'ned'), read_only=True),
+    _p('fixed_frame', 'odom', 'frame_id of the odometry header and the TF parent',
+       read_only=True),
+    _p('child_frame', '', 'child_frame_id of the odometry; empty = the IMU message frame_id',
+       read_only=True),
+    _p('expected_frame_id', '', 'warn when IMU messages carry another frame_id; empty = any',
+       read_only=True),
+    _p('imu_topic', 'imu/data_raw', 'input sensor_msgs/Imu topic', read_only=True),
+    _p('mag_topic', 'imu/mag', 'input sensor_msgs/MagneticField topic (tesla)', read_only=True),
+    _p('output_imu_topic', 'imu/data', 'output sensor_msgs/Imu topic', read_only=True),
+    _p('odometry_topic', 'odometry/imu', 'output nav_msgs/Odometry topic', read_only=True),
+    _p('ground_truth_topic', '/ground_truth/orientation',
+       'replay only: ground-truth orientation topic for the metrics', read_only=True),
+    _p('publish_tf', False, 'broadcast fixed_frame → child_frame on /tf (needs tf2_ros)',
+       read_only=True),
+    _p('diagnostics_period', 1.0, 'period of /diagnostics, s', 0.05, 60.0, read_only=True),
+    _p('use_mag', _E.use_mag, 'fuse the magnetometer (9D); false = 6D, heading drifts',
+       read_only=True),
+    # Tunables (live-settable, validated together).
+    _p('gyro_noise_density', _E.gyro_noise_density, 'gyroscope white noise, rad/s/√Hz',
+       1e-6, 1.0),
+    _p('gyro_bias_random_walk', _E.gyro_bias_random_walk, 'gyroscope bias drift, rad/s²/√Hz',
+       1e-9, 1e-1),
+    _p('gyro_bias_init_std', _E.gyro_bias_init_std, 'prior std of each gyro-bias axis, rad/s',
+       1e-6, 1.0),
+    _p('acc_noise_density', _E.acc_noise_density,
+       'accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz', 1e-4, 100.0),
+    _p('acc_norm_tolerance', _E.acc_norm_tolerance,
+       'skip the tilt update when ||acc| - gravity| exceeds this, m/s²', 0.01, 1000.0),
+    _p('acc_gate_chi2', _E.acc_gate_chi2, 'χ²(2) innovation gate of the tilt update, 0 = off',
+       0.0, 1e6),
+    _p('acc_lowpass_tau', _E.acc_lowpass_tau,
+       'time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off',
+       0.0, 30.0),
+    _p('gravity', _E.gravity, 'local gravity magnitude, m/s²', 1.0, 20.0),
+    _p('mag_noise_density', _E.mag_noise_density,
+       'magnetometer noise incl. small disturbances, T/√Hz', 1e-10, 1e-3),
+    _p('mag_norm_tolerance', _E.mag_norm_tolerance,
+       'skip the heading update when ||mag|/reference - 1| exceeds this (fraction)', 1e-3, 10.0),
+    _p('mag_dip_tolerance', _E.mag_dip_tolerance,
+       'skip the heading update when the dip differs from the reference by more, rad',
+       1e-3, math.pi),
+    _p('mag_gate_chi2', _E.mag_gate_chi2, 'χ²(1) innovation gate of the heading update, 0 = off',
+       0.0, 1e6),
+    _p('mag_reference_norm', _E.mag_reference_norm,
+       'Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning', 0.0, 1e-3),
+    _p('mag_reference_dip', -100.0,
+       'magnetic dip (inclination), rad, positive down; -100 = learn while aligning',
+       -100.0, math.pi / 2),
+    _p('mag_reference_time', _E.mag_reference_time,
+       'time of magnetometer samples averaged to learn the reference, s', 0.01, 600.0),
+    _p('rest_gyro_threshold', _E.rest_gyro_threshold, 'rest detection: max gyro rate, rad/s',
+       1e-4, 1.0),
+    _p('rest_acc_threshold', _E.rest_acc_threshold,
+       'rest detection: max acc deviation from its low-pass, m/s²', 1e-3, 10.0),
+    _p('rest_min_duration', _E.rest_min_duration, 'rest detection: time below thresholds, s',
+       0.0, 60.0),
+    _p('rest_filter_tau', _E.rest_filter_tau, 'rest detection: low-pass time constant, s',
+       1e-3, 10.0),
+    _p('rest_bias_noise_density', _E.rest_bias_noise_density,
+       'gyro noise assumed when reading off the bias at rest, rad/s/√Hz', 1e-6, 1.0),
+    _p('init_tilt_std', _E.init_tilt_std, 'prior std of roll and pitch, rad', 1e-4, math.pi),
+    _p('init_heading_std', _E.init_heading_std, 'prior std of heading, rad', 1e-4, 2 * math.pi),
+    _p('aligned_tilt_std', _E.aligned_tilt_std, 'publish once the tilt std is below, rad',
+       1e-4, math.pi),
+    _p('aligned_heading_std', _E.aligned_heading_std,
+       '9D: ... and the heading std is below, rad', 1e-4, 2 * math.pi),
+    _p('max_dt', _E.max_dt, 'a gap between IMU samples longer than this re-aligns, s',
+       1e-3, 60.0),
+)
+BY_NAME = {p.name: p for p in SCHEMA}
+EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}
+
+
+class ParameterError(ValueError):
+    """A parameter file or value that cannot be used; the message names the key."""
+
+
+def defaults() -> dict[str, Any]:
+    """Return every parameter's default value."""
+    return {p.name: p.default for p in SCHEMA}
+
+
+def check_value(name: str, value: Any) -> Any:
+    """Return ``value`` converted to the parameter's type, or raise :class:`ParameterError`."""
+    spec = BY_NAME.get(name)
+    if spec is None:
+        raise ParameterError(f'unknown parameter {name!r}')
+    d = spec.default
+    if isinstance(d, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f'parameter {name!r} must be a bool, got {value!r}')
+        return value
+    if isinstance(d, str):
+        if not isinstance(value, str):
+            raise ParameterError(f'parameter {name!r} must be a string, got {value!r}')
+        if spec.choices is not None and value not in spec.choices:
+            raise ParameterError(f'parameter {name!r} must be one of {list(spec.choices)}, '
+                                 f'got {value!r}')
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f'parameter {name!r} must be a number, got {value!r}')
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(f'parameter {name!r} must be finite, got {value!r}')
+    if (spec.low is not None and v < spec.low) or (spec.high is not None and v > spec.high):
+        raise ParameterError(f'parameter {name!r} = {v} is outside [{spec.low}, {spec.high}]')
+    return v
+
+
+def validate(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Check every value and the filter's joint constraints; return the converted mapping."""
+    out = {k: check_value(k, v) for k, v in values.items()}
+    try:
+        ekf_params(out)
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ParameterError(str(exc)) from exc
+    return out
+
+
+def ekf_params(values: Mapping[str, Any]) -> EkfParams:
+    """Return the :class:`EkfParams` of a full or partial mapping (defaults for the rest)."""
+    merged = {**defaults(), **values}
+    ekf = {k: v for k, v in merged.items() if k in EKF_FIELDS}
+    if ekf['mag_reference_dip'] < -10.0:
+        ekf['mag_reference_dip'] = math.nan
+    return EkfParams.from_dict(ekf)
+
+
+def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
+    """Return the parameters for ``node_name`` in a ROS params file, validated.
+
+    Keys may sit under ``/**``, ``<node_name>`` or ``/<node_name>``; later sections override
+    earlier ones, as in ROS. Unknown keys, wrong types and out-of-range values raise
+    :class:`ParameterError` naming the key and the file.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError(f'no such params file: {p}')
+    try:
+        doc = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ParameterError(f'{p}: not valid YAML: {exc}') from exc
+    if not isinstance(doc, dict):
+        raise ParameterError(f'{p}: expected a mapping of node names')
+    values: dict[str, Any] = {}
+    found = False
+    for key in ('/**', node_name, '/' + node_name):
+        sect = doc.get(key)
+        if sect is None:
+            continue
+        if not isinstance(sect, dict) or 'ros__parameters' not in sect:
+            raise ParameterError(f'{p}: section {key!r} has no ros__parameters')
+        params = sect['ros__parameters'] or {}
+        for k, v in params.items():
+            if k == 'use_sim_time':
+                continue
+            try:
+                values[k] = check_value(k, v)
+            except ParameterError as exc:
+                raise ParameterError(f'{p}: {exc}') from exc
+        found = True
+    if not found:
+        raise ParameterError(f'{p}: no section for node {node_name!r} (or /**)')
+    try:
+        return validate(values)
+    except ParameterError as exc:
+        raise ParameterError(f'{p}: {exc}') from exc
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``name:=value`` (value in YAML syntax, as ``ros2 run ... -p``) into a checked pair."""
+    if ':=' not in text:
+        raise ParameterError(f'expected name:=value, got {text!r}')
+    name, raw = text.split(':=', 1)
+    value = yaml.safe_load(raw) if raw.strip() else ''
+    if isinstance(value, int) and not isinstance(value, bool) and isinstance(
+            BY_NAME.get(name, Param('', 0.0, '')).default, float):
+        value = float(value)
+    return name, check_value(name, value)
+
+
+def shipped_params_file() -> Path:
+    """Return the installed (or source-tree) ``config/orientation_estimator.yaml``."""
+    here = Path(__file__).resolve().parent
+    src = here.parent / 'config' / 'orientation_estimator.yaml'
+    if src.is_file():
+        return src
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory('orientation_estimator'))
+        return share / 'config' / 'orientation_estimator.yaml'
+    except Exception as exc:  # ament_index raises PackageNotFoundError or LookupError
+        raise ParameterError('cannot find config/orientation_estimator.yaml (neither in the '
+                             'source tree nor through ament_index)') from exc
+
+
+YAML_HEADER = """\
+# Parameters of orientation_estimator: the node, `replay` and the Python API read this file.
+# ROS params-file form; `/**` applies to the node whatever its name or namespace.
+#
+# Frames and conventions (REP-103, REP-105, REP-145):
+# * The estimate is the orientation of the IMU frame (the frame_id of the incoming Imu messages)
+#   in a world frame that is ENU (x east, y north, z up) by default, or NED with
+#   world_frame: ned. Heading is relative to magnetic north with the magnetometer (9D); without
+#   it (use_mag: false, 6D) heading starts at 0 and drifts, and its variance grows accordingly.
+# * Quaternions in messages are (x, y, z, w); the accelerometer reads +9.81 m/s² up at rest.
+# * The published orientation covariance is that of the attitude error about the world x, y, z
+#   axes (rad²); orientation_covariance[0] = -1 until the filter has aligned.
+# * Odometry: header.frame_id = fixed_frame, child_frame_id = child_frame (or the IMU frame);
+#   position and linear velocity are not estimated by the `orientation` model and carry a
+#   variance of 1e6.
+# * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
+#
+# Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
+# at start-up; the others can be changed live with `ros2 param set` (validated together).
+# This file is generated from orientation_estimator/params.py (SCHEMA):
+#   python -m orientation_estimator.params > config/orientation_estimator.yaml
+"""
+
+
+def _yaml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, str):
+        return f"'{v}'" if v == '' else v
+    text = repr(float(v))
+    if 'e' in text and '.' not in text.split('e')[0]:
+        text = text.replace('e', '.0e')   # YAML 1.1 reads 2e-05 as a string
+    return text
+
+
+def render_yaml() -> str:
+    """Return the commented params file of the defaults (config/orientation_estimator.yaml)."""
+    lines = [YAML_HEADER, '/**:', '  ros__parameters:']
+    for p in SCHEMA:
+        rng = ''
+        if p.choices is not None:
+            rng = ', one of ' + ' | '.join(p.choices)
+        elif p.low is not None:
+            rng = f', range [{p.low:g}, {p.high:g}]'
+        ro = ' [read-only]' if p.read_only else ''
+        lines.append(f'    # {p.description}{ro}')
+        lines.append(f'    #   default {_yaml_value(p.default)}{rng}')
+        lines.append(f'    {p.name}: {_yaml_value(p.default)}')
+    return '\n'.join(lines) + '\n'
+
+
+if __name__ == '__main__':
+    print(render_yaml(), end='')

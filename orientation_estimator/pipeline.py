@@ -1,0 +1,277 @@
+"""The message-level processing shared by the node and ``replay`` (no rclpy needed).
+
+:class:`Pipeline` takes serialised ``sensor_msgs/Imu`` and ``sensor_msgs/MagneticField`` bytes,
+checks them (stamps, frame ids, units, NaN, "not provided" covariances), runs the EKF, and
+returns the serialised ``sensor_msgs/Imu`` and ``nav_msgs/Odometry`` to publish. The node
+publishes those bytes; ``replay`` writes them into a bag. Everything rejected is counted by
+reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from typing import Any, Callable, Mapping
+
+from . import cdr
+from .core.ekf import OrientationEKF, Reject, Status
+from .params import defaults, ekf_params, validate
+
+WARN_PERIOD = 5.0
+"""Seconds between two warnings of the same kind."""
+
+BACKWARDS_RESET_NS = 1_000_000_000
+"""A stamp this much older than the last one is a restarted (looped) source: reset."""
+
+MAG_NORM_RANGE = (1e-7, 1e-3)
+"""Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
+
+UNKNOWN_VARIANCE = 1e6
+"""Variance published for quantities the model does not estimate (position, velocity)."""
+
+_S = math.sqrt(0.5)
+_Q_NED_ENU = (0.0, _S, _S, 0.0)   # rotates ENU world vectors into NED
+
+
+def _qmul(p: tuple[float, ...], q: list[float]) -> tuple[float, float, float, float]:
+    p0, p1, p2, p3 = p
+    q0, q1, q2, q3 = q
+    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3, p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1, p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
+
+
+class Pipeline:
+    """Validate, filter and encode: one instance per input stream."""
+
+    def __init__(self, values: Mapping[str, Any] | None = None,
+                 warn: Callable[[str], None] | None = None) -> None:
+        self.values = {**defaults(), **validate(values or {})}
+        self.ekf = OrientationEKF(ekf_params(self.values))
+        self.ned = self.values['world_frame'] == 'ned'
+        self._warn_cb = warn
+        self._warned: dict[str, float] = {}
+        self.counts: Counter[str] = Counter()
+        self.reset_state()
+
+    # -- housekeeping --------------------------------------------------------------------------
+
+    def reset_state(self) -> None:
+        """Forget the time base, the frame and the filter state (parameters are kept)."""
+        self.ekf.reset()
+        self.epoch_ns: int | None = None
+        self.last_imu_ns: int | None = None
+        self.last_mag_ns: int | None = None
+        self.frame_id: str | None = self.values['expected_frame_id'] or None
+        self.imu_in = 0
+        self.imu_out = 0
+        self.mag_in = 0
+        self.mag_used = 0
+
+    def reset(self, reason: str) -> None:
+        """Reset and re-align (the node's reset service, a looped bag)."""
+        self.counts['resets'] += 1
+        self.warn('reset', f'filter reset: {reason}')
+        frame = self.frame_id
+        self.reset_state()
+        if not self.values['expected_frame_id']:
+            self.frame_id = frame
+
+    def warn(self, key: str, message: str) -> None:
+        """Warn through the callback, at most once per WARN_PERIOD per key."""
+        now = time.monotonic()
+        last = self._warned.get(key)
+        if last is not None and now - last < WARN_PERIOD:
+            return
+        self._warned[key] = now
+        if self._warn_cb is not None:
+            n = self.counts.get(key, 0)
+            self._warn_cb(message + (f' ({n} so far)' if n > 1 else ''))
+
+    def _reject(self, key: str, message: str) -> None:
+        self.counts[key] += 1
+        self.warn(key, message)
+
+    def set_tunables(self, changes: Mapping[str, Any]) -> None:
+        """Apply tunable changes atomically; raise ``ParameterError``/``ValueError`` to refuse."""
+        merged = validate({**self.values, **changes})
+        new = ekf_params(merged)
+        self.ekf.set_params(new)
+        self.values = merged
+
+    # -- inputs --------------------------------------------------------------------------------
+
+    def on_imu(self, raw: bytes) -> tuple[bytes, bytes] | None:
+        """Process one serialised ``sensor_msgs/Imu``; return ``(imu, odometry)`` bytes or None."""
+        self.imu_in += 1
+        try:
+            m = cdr.decode_imu(raw)
+        except cdr.CdrError as exc:
+            self._reject('malformed', f'malformed Imu message dropped: {exc}')
+            return None
+        return self.on_imu_msg(m)
+
+    def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
+        """Process one decoded IMU message (see :meth:`on_imu`)."""
+        if not self._check_frame(m.frame_id):
+            return None
+        ns = m.stamp_ns
+        if ns == 0:
+            self._reject('zero_stamp', 'IMU message with a zero stamp dropped (driver not '
+                         'setting header.stamp?)')
+            return None
+        if self.last_imu_ns is not None and ns <= self.last_imu_ns:
+            if ns < self.last_imu_ns - BACKWARDS_RESET_NS:
+                self.reset(f'IMU time jumped back by {(self.last_imu_ns - ns) * 1e-9:.3f} s '
+                           '(restarted or looped bag?)')
+                self._check_frame(m.frame_id)
+            else:
+                key = 'duplicate_stamp' if ns == self.last_imu_ns else 'out_of_order'
+                self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
+                             f'({(ns - self.last_imu_ns) * 1e-9:+.6f} s)')
+                return None
+        if m.gyr_cov0 == -1.0:
+            self._reject('no_angular_velocity', 'IMU message without angular velocity '
+                         '(angular_velocity_covariance[0] = -1) dropped')
+            return None
+        gyr, acc = m.gyr, m.acc
+        if not cdr.is_finite(*gyr):
+            self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
+            return None
+        use_acc = True
+        if m.acc_cov[0] == -1.0:
+            self.counts['no_linear_acceleration'] += 1
+            use_acc = False
+        elif not cdr.is_finite(*acc):
+            self._reject('non_finite_acc', 'NaN/inf linear acceleration: gyro-only step')
+            use_acc = False
+        elif acc[0] == 0.0 and acc[1] == 0.0 and acc[2] == 0.0:
+            self._reject('zero_acc', 'all-zero linear acceleration: gyro-only step')
+            use_acc = False
+        if self.epoch_ns is None:
+            if not use_acc:
+                self.counts['not_aligned_no_acc'] += 1
+                return None
+            self.epoch_ns = ns
+        f = self.ekf
+        gaps = f.state.counters[Reject.GAP]
+        if not f.update_imu((ns - self.epoch_ns) * 1e-9, gyr, acc if use_acc else None):
+            self.counts['rejected_by_filter'] += 1
+            return None
+        if f.state.counters[Reject.GAP] != gaps:
+            self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
+        self.last_imu_ns = ns
+        self.imu_out += 1
+        return self._encode(m)
+
+    def on_mag(self, raw: bytes) -> bool:
+        """Process one serialised ``sensor_msgs/MagneticField``; return whether it was fused."""
+        self.mag_in += 1
+        try:
+            m = cdr.decode_mag(raw)
+        except cdr.CdrError as exc:
+            self._reject('malformed', f'malformed MagneticField message dropped: {exc}')
+            return False
+        return self.on_mag_msg(m)
+
+    def on_mag_msg(self, m: cdr.MagIn) -> bool:
+        """Process one decoded magnetometer message (see :meth:`on_mag`)."""
+        if not self.values['use_mag']:
+            return False
+        mx, my, mz = m.mag
+        if not cdr.is_finite(mx, my, mz):
+            self._reject('mag_non_finite', 'magnetometer message with NaN/inf dropped')
+            return False
+        n = math.sqrt(mx * mx + my * my + mz * mz)
+        if n == 0.0:
+            self._reject('mag_zero', 'all-zero magnetic field dropped')
+            return False
+        lo, hi = MAG_NORM_RANGE
+        if not (lo <= n <= hi):
+            hint = ' (µT or gauss instead of tesla?)' if n > hi else ' (nT instead of tesla?)'
+            self._reject('mag_units', f'magnetic field norm {n:.3g} T is implausible{hint}; '
+                         'sensor_msgs/MagneticField is in tesla; message dropped')
+            return False
+        if self.epoch_ns is None:
+            self.counts['mag_before_imu'] += 1
+            return False
+        ns = m.stamp_ns
+        if self.last_mag_ns is not None and ns <= self.last_mag_ns:
+            self._reject('mag_out_of_order', 'magnetometer message out of order dropped')
+            return False
+        self.last_mag_ns = ns
+        used = self.ekf.update_mag((ns - self.epoch_ns) * 1e-9, m.mag)
+        self.mag_used += used
+        return used
+
+    def _check_frame(self, frame: str) -> bool:
+        if self.frame_id is None:
+            self.frame_id = frame
+            return True
+        if frame != self.frame_id:
+            self._reject('unexpected_frame', f'IMU message in frame {frame!r} dropped; '
+                         f'expected {self.frame_id!r}')
+            return False
+        return True
+
+    # -- outputs -------------------------------------------------------------------------------
+
+    def _encode(self, m: cdr.ImuIn) -> tuple[bytes, bytes]:
+        s = self.ekf.state
+        v = self.values
+        P = s.P
+        c00, c01, c02, c11, c12, c22 = P[0], P[1], P[2], P[6], P[7], P[11]
+        q = s.q
+        if self.ned:
+            q = _qmul(_Q_NED_ENU, q)
+            # Covariance in NED axes: x↔y swapped, z negated.
+            c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
+        if s.status == Status.RUNNING:
+            ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
+        else:
+            ocov = (-1.0, c01, c02, c01, c11, c12, c02, c12, c22)
+        dt = s.dt
+        gn = v['gyro_noise_density']
+        gv = gn * gn / dt
+        gcov = (gv + P[15], P[16], P[17], P[16], gv + P[18], P[19], P[17], P[19], gv + P[20])
+        w = s.omega
+        imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, (w[0], w[1], w[2]), gcov,
+                             m.acc, m.acc_cov)
+        u = UNKNOWN_VARIANCE
+        pose_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    0.0, u, 0.0, 0.0, 0.0, 0.0,
+                    0.0, 0.0, u, 0.0, 0.0, 0.0,
+                    0.0, 0.0, 0.0, c00, c01, c02,
+                    0.0, 0.0, 0.0, c01, c11, c12,
+                    0.0, 0.0, 0.0, c02, c12, c22)
+        twist_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
+                     0.0, u, 0.0, 0.0, 0.0, 0.0,
+                     0.0, 0.0, u, 0.0, 0.0, 0.0,
+                     0.0, 0.0, 0.0, gcov[0], gcov[1], gcov[2],
+                     0.0, 0.0, 0.0, gcov[3], gcov[4], gcov[5],
+                     0.0, 0.0, 0.0, gcov[6], gcov[7], gcov[8])
+        odom = cdr.encode_odometry(m.stamp_ns, v['fixed_frame'], v['child_frame'] or m.frame_id,
+                                   (0.0, 0.0, 0.0), q, pose_cov, (0.0, 0.0, 0.0),
+                                   (w[0], w[1], w[2]), twist_cov)
+        return imu, odom
+
+    # -- diagnostics ---------------------------------------------------------------------------
+
+    def summary(self) -> dict[str, Any]:
+        """Return the numbers the diagnostics report (counts, state, biases, NIS)."""
+        s = self.ekf.state
+        out: dict[str, Any] = {
+            'status': Status(s.status).name.lower(),
+            'imu_in': self.imu_in, 'imu_out': self.imu_out,
+            'mag_in': self.mag_in, 'mag_used': self.mag_used,
+            'at_rest': s.at_rest,
+            'gyro_bias_x': s.b[0], 'gyro_bias_y': s.b[1], 'gyro_bias_z': s.b[2],
+            'acc_nis_mean': s.acc_nis_sum / s.acc_updates if s.acc_updates else float('nan'),
+            'mag_nis_mean': s.mag_nis_sum / s.mag_updates if s.mag_updates else float('nan'),
+            'mag_reference_norm': s.mag_ref_norm, 'mag_reference_dip': s.mag_ref_dip,
+        }
+        for r in Reject:
+            out['filter_' + r.name.lower()] = s.counters[r]
+        for k, n in sorted(self.counts.items()):
+            out['dropped_' + k] = n
+        return out
