@@ -10,7 +10,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'bench']),
-    package_data={package_name: ['py.typed', 'data/*']},
+    package_data={package_name: ['py.typed', 'data/*.json', 'data/*.md', 'data/broad_sample/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -27,6 +27,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'orientation_estimator_node = orientation_estimator.node:main',
             'replay = orientation_estimator.replay:main',
         ],
     },

@@ -145,3 +145,12 @@ def encode_odometry(stamp_ns: int, frame_id: str, child_frame_id: str,
 def is_finite(*values: float) -> bool:
     """Return whether every value is finite."""
     return all(math.isfinite(v) for v in values)
+
+
+def decode_imu_orientation(buf: bytes) -> tuple[int, tuple[float, float, float, float],
+                                               tuple[float, ...]]:
+    """Return ``(stamp_ns, q [w, x, y, z], orientation covariance (9))`` of a serialised Imu."""
+    sec, nsec, _, pos = _read_header(buf)
+    off = 4 + _align(pos, 8)
+    v = _IMU_BODY.unpack_from(buf, off)
+    return sec * 1_000_000_000 + nsec, (v[3], v[0], v[1], v[2]), v[4:13]

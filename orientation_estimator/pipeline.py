@@ -27,6 +27,9 @@ BACKWARDS_RESET_NS = 1_000_000_000
 MAG_NORM_RANGE = (1e-7, 1e-3)
 """Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
 
+MAX_PENDING_MAG = 64
+"""Magnetometer samples kept while waiting for the next IMU sample."""
+
 UNKNOWN_VARIANCE = 1e6
 """Variance published for quantities the model does not estimate (position, velocity)."""
 
@@ -63,6 +66,7 @@ class Pipeline:
         self.last_imu_ns: int | None = None
         self.last_mag_ns: int | None = None
         self.frame_id: str | None = self.values['expected_frame_id'] or None
+        self.mag_pending: list[tuple[int, tuple[float, float, float]]] = []
         self.imu_in = 0
         self.imu_out = 0
         self.mag_in = 0
@@ -154,6 +158,8 @@ class Pipeline:
                 return None
             self.epoch_ns = ns
         f = self.ekf
+        if self.mag_pending:
+            self._flush_mag(ns)
         gaps = f.state.counters[Reject.GAP]
         if not f.update_imu((ns - self.epoch_ns) * 1e-9, gyr, acc if use_acc else None):
             self.counts['rejected_by_filter'] += 1
@@ -165,7 +171,10 @@ class Pipeline:
         return self._encode(m)
 
     def on_mag(self, raw: bytes) -> bool:
-        """Process one serialised ``sensor_msgs/MagneticField``; return whether it was fused."""
+        """Queue one serialised ``sensor_msgs/MagneticField``; return whether it was accepted.
+
+        It is fused before the next IMU sample with a later stamp (see :meth:`_flush_mag`).
+        """
         self.mag_in += 1
         try:
             m = cdr.decode_mag(raw)
@@ -200,9 +209,29 @@ class Pipeline:
             self._reject('mag_out_of_order', 'magnetometer message out of order dropped')
             return False
         self.last_mag_ns = ns
-        used = self.ekf.update_mag((ns - self.epoch_ns) * 1e-9, m.mag)
-        self.mag_used += used
-        return used
+        if self.last_imu_ns is not None and ns < self.last_imu_ns:
+            self.counts['mag_late'] += 1
+        if len(self.mag_pending) >= MAX_PENDING_MAG:
+            self.mag_pending.pop(0)
+            self._reject('mag_overflow', 'magnetometer messages without IMU messages: dropped')
+        self.mag_pending.append((ns, m.mag))
+        return True
+
+    def _flush_mag(self, imu_ns: int) -> None:
+        """Fuse the pending magnetometer samples older than the IMU sample at ``imu_ns``.
+
+        A magnetometer sample is fused right after the last IMU sample whose stamp is not
+        later than its own, whatever order the two topics arrive in: this makes the live node
+        deterministic and equal to ``replay`` and :func:`~.core.ekf.run_batch`.
+        """
+        pend = self.mag_pending
+        k = 0
+        epoch = self.epoch_ns or 0
+        while k < len(pend) and pend[k][0] < imu_ns:
+            ns, mag = pend[k]
+            self.mag_used += self.ekf.update_mag((ns - epoch) * 1e-9, mag)
+            k += 1
+        del pend[:k]
 
     def _check_frame(self, frame: str) -> bool:
         if self.frame_id is None:

@@ -708,9 +708,10 @@ def run_batch(params: EkfParams, t_imu: ArrayLike, gyr: ArrayLike, acc: ArrayLik
               ekf: OrientationEKF | None = None) -> BatchResult:
     """Run the filter over arrays: times in s (increasing), ``gyr`` rad/s, ``acc`` m/s², ``mag`` T.
 
-    Samples are processed in time order, an IMU sample before a magnetometer sample with the
-    same stamp (the order in which the node sees them in a bag), which is the same sequence of
-    :meth:`OrientationEKF.update_imu` / :meth:`~OrientationEKF.update_mag` calls the node makes.
+    A magnetometer sample is fused right after the last IMU sample whose stamp is not later
+    than its own (so an IMU sample comes before a magnetometer sample with the same stamp): the
+    same sequence of :meth:`OrientationEKF.update_imu` / :meth:`~OrientationEKF.update_mag`
+    calls as the node and ``replay`` make, whatever order the messages arrive in.
     """
     f = ekf if ekf is not None else OrientationEKF(params)
     t_imu = np.asarray(t_imu, dtype=float)
@@ -722,8 +723,8 @@ def run_batch(params: EkfParams, t_imu: ArrayLike, gyr: ArrayLike, acc: ArrayLik
     else:
         t_m = np.asarray(t_mag, dtype=float)
         mag_l = np.asarray(mag, dtype=float).tolist()
-    # Index of the first magnetometer sample after each IMU sample (ties: IMU first).
-    mag_end = np.searchsorted(t_m, t_imu, side='right').tolist()
+    # After IMU sample i, fuse the magnetometer samples older than IMU sample i + 1.
+    mag_end = np.searchsorted(t_m, np.append(t_imu[1:], np.inf), side='left').tolist()
     q = np.empty((n, 4))
     cov = np.empty((n, 3, 3))
     bias = np.empty((n, 3))

@@ -1,0 +1,254 @@
+"""``orientation_estimator_node``: the ROS 2 node, a thin rclpy layer over :mod:`.pipeline`.
+
+Subscribes ``imu/data_raw`` (sensor_msgs/Imu) and ``imu/mag`` (sensor_msgs/MagneticField),
+publishes ``imu/data`` (sensor_msgs/Imu), ``odometry/imu`` (nav_msgs/Odometry) and
+``/diagnostics``; the names match imu_filter_madgwick's, so the node drops in for it. Messages
+are taken and published as serialised bytes, through the same code as ``replay``.
+
+    ros2 run orientation_estimator orientation_estimator_node --ros-args \
+        --params-file config/orientation_estimator.yaml
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import Imu, MagneticField
+from std_srvs.srv import Trigger
+
+from .params import BY_NAME, NODE_NAME, SCHEMA, ParameterError, validate
+from .pipeline import Pipeline
+
+STALE_AFTER = 1.0
+"""Seconds without IMU messages after which diagnostics report ERROR."""
+
+QUEUE_DEPTH = 200
+"""Depth of the input and output queues (messages)."""
+
+_ALLOWED_EXTRA = ('use_sim_time', 'start_type_description_service')
+
+
+class StartupError(RuntimeError):
+    """Parameters that prevent the node from starting; the message names the key."""
+
+
+def _descriptor(p) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=p.description, read_only=p.read_only)
+    if isinstance(p.default, bool):
+        d.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(p.default, str):
+        d.type = ParameterType.PARAMETER_STRING
+        if p.choices:
+            d.additional_constraints = 'one of: ' + ', '.join(p.choices)
+    else:
+        d.type = ParameterType.PARAMETER_DOUBLE
+        if p.low is not None and p.high is not None:
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                         to_value=float(p.high), step=0.0)]
+    return d
+
+
+class OrientationEstimatorNode(Node):
+    """The estimator node; construct it after ``rclpy.init``."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = self._declare_all()
+        self._tf = None
+        self.pipeline = Pipeline(values, warn=self.get_logger().warning)
+        v = self.pipeline.values
+        qin = QoSProfile(depth=QUEUE_DEPTH, reliability=qos_profile_sensor_data.reliability,
+                         durability=qos_profile_sensor_data.durability,
+                         history=qos_profile_sensor_data.history)
+        self.pub_imu = self.create_publisher(Imu, v['output_imu_topic'], QUEUE_DEPTH)
+        self.pub_odom = self.create_publisher(Odometry, v['odometry_topic'], QUEUE_DEPTH)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # The magnetometer subscription is made first: when both have messages waiting, the
+        # executor takes the magnetometer's first, so a magnetometer sample is never fused
+        # later than in replay (the pipeline holds it until the next IMU sample).
+        self.sub_mag = None
+        if v['use_mag']:
+            self.sub_mag = self.create_subscription(MagneticField, v['mag_topic'], self._on_mag,
+                                                    qin, raw=True)
+        self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, qin, raw=True)
+        self.srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._diag_prev = (time.monotonic(), 0, 0)
+        self._last_imu_wall: float | None = None
+        self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
+        if v['publish_tf']:
+            self._setup_tf()
+        self.get_logger().info(
+            f'estimating on {self.sub_imu.topic_name}'
+            + (f' + {self.sub_mag.topic_name}' if self.sub_mag else ' (6D, no magnetometer)')
+            + f' → {self.pub_imu.topic_name}, {self.pub_odom.topic_name}')
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _declare_all(self) -> dict[str, Any]:
+        overrides = getattr(self, '_parameter_overrides', {})
+        unknown = sorted(k for k in overrides if k not in BY_NAME and k not in _ALLOWED_EXTRA
+                         and not k.startswith('qos_overrides.'))
+        if unknown:
+            raise StartupError(f'unknown parameter(s) {unknown}; known: '
+                               f'{sorted(BY_NAME)}')
+        values: dict[str, Any] = {}
+        for p in SCHEMA:
+            try:
+                par = self.declare_parameter(p.name, p.default, _descriptor(p))
+            except Exception as exc:  # InvalidParameterTypeException, ...ValueException
+                raise StartupError(f'parameter {p.name!r}: {exc}') from exc
+            values[p.name] = par.value
+        try:
+            return validate(values)
+        except ParameterError as exc:
+            raise StartupError(str(exc)) from exc
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {}
+        for p in params:
+            if p.name in _ALLOWED_EXTRA:
+                continue
+            spec = BY_NAME.get(p.name)
+            if spec is None:
+                return SetParametersResult(successful=False, reason=f'unknown parameter {p.name}')
+            if spec.read_only:
+                return SetParametersResult(successful=False,
+                                           reason=f'{p.name} is read-only (structural)')
+            changes[p.name] = p.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            self.pipeline.set_tunables(changes)
+        except (ParameterError, ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.get_logger().info(f'parameters changed: {changes}')
+        return SetParametersResult(successful=True)
+
+    # -- callbacks -----------------------------------------------------------------------------
+
+    def _on_imu(self, raw: bytes) -> None:
+        self._last_imu_wall = time.monotonic()
+        out = self.pipeline.on_imu(raw)
+        if out is None:
+            return
+        self.pub_imu.publish(out[0])
+        self.pub_odom.publish(out[1])
+        if self._tf is not None:
+            self._broadcast_tf()
+
+    def _on_mag(self, raw: bytes) -> None:
+        self.pipeline.on_mag(raw)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        self.pipeline.reset('reset service called')
+        response.success = True
+        response.message = 'filter reset; re-aligning on the next IMU messages'
+        return response
+
+    # -- TF (optional) -------------------------------------------------------------------------
+
+    def _setup_tf(self) -> None:
+        try:
+            from tf2_ros import TransformBroadcaster
+        except ImportError:
+            self.get_logger().warning('publish_tf is true but tf2_ros is not importable; '
+                                      'no TF will be broadcast')
+            return
+        self._tf = TransformBroadcaster(self)
+
+    def _broadcast_tf(self) -> None:
+        from geometry_msgs.msg import TransformStamped
+        pl = self.pipeline
+        s = pl.ekf.state
+        t = TransformStamped()
+        ns = pl.last_imu_ns or 0
+        t.header.stamp.sec, t.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        t.header.frame_id = pl.values['fixed_frame']
+        t.child_frame_id = pl.values['child_frame'] or (pl.frame_id or '')
+        w, x, y, z = s.q
+        t.transform.rotation.w, t.transform.rotation.x = w, x
+        t.transform.rotation.y, t.transform.rotation.z = y, z
+        self._tf.sendTransform(t)
+
+    # -- diagnostics ---------------------------------------------------------------------------
+
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """Return the current diagnostic status (also published on /diagnostics)."""
+        pl = self.pipeline
+        summ = pl.summary()
+        now = time.monotonic()
+        t_prev, imu_prev, mag_prev = self._diag_prev
+        dt = max(now - t_prev, 1e-6)
+        imu_rate = (pl.imu_in - imu_prev) / dt
+        mag_rate = (pl.mag_in - mag_prev) / dt
+        self._diag_prev = (now, pl.imu_in, pl.mag_in)
+        level, msg = DiagnosticStatus.OK, 'running'
+        dropped = sum(n for k, n in pl.counts.items() if k != 'resets')
+        if self._last_imu_wall is None:
+            level, msg = DiagnosticStatus.WARN, 'no IMU messages received yet'
+        elif now - self._last_imu_wall > STALE_AFTER:
+            level, msg = DiagnosticStatus.ERROR, (
+                f'no IMU messages for {now - self._last_imu_wall:.1f} s')
+        elif summ['status'] != 'running':
+            level, msg = DiagnosticStatus.WARN, f'{summ["status"]} (orientation not yet valid)'
+        elif pl.counts.get('mag_units'):
+            level, msg = DiagnosticStatus.WARN, 'magnetometer not in tesla: messages dropped'
+        elif dropped:
+            level, msg = DiagnosticStatus.WARN, f'{dropped} input messages dropped (see values)'
+        st = DiagnosticStatus(level=level, name=f'{self.get_name()}: orientation filter',
+                              message=msg, hardware_id=pl.frame_id or '')
+        vals = {'imu_rate_hz': imu_rate, 'mag_rate_hz': mag_rate,
+                'last_imu_stamp_ns': pl.last_imu_ns or 0, 'last_mag_stamp_ns': pl.last_mag_ns or 0,
+                **summ}
+        st.values = [KeyValue(key=k, value=(f'{v:.6g}' if isinstance(v, float) else str(v)))
+                     for k, v in vals.items()]
+        return st
+
+    def _publish_diagnostics(self) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [self.diagnostic_status()]
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until Ctrl-C or shutdown; exit code 1 when the parameters are unusable."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = OrientationEstimatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        print(f'orientation_estimator_node: {exc}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            pl = node.pipeline
+            # The context may already be shut down (Ctrl-C): print, do not log to /rosout.
+            print(f'[orientation_estimator] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
+                  f'messages in, {pl.imu_out} estimates out; dropped: {dict(pl.counts)}',
+                  file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
+
