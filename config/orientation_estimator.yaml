@@ -64,38 +64,41 @@
     #   default 0.004, range [1e-06, 1]
     gyro_noise_density: 0.004
     # gyroscope bias drift, rad/s²/√Hz
-    #   default 2.0e-05, range [1e-09, 0.1]
-    gyro_bias_random_walk: 2.0e-05
+    #   default 1.4e-05, range [1e-09, 0.1]
+    gyro_bias_random_walk: 1.4e-05
     # prior std of each gyro-bias axis, rad/s
     #   default 0.01, range [1e-06, 1]
     gyro_bias_init_std: 0.01
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
-    #   default 0.3, range [0.0001, 100]
-    acc_noise_density: 0.3
+    #   default 0.108, range [0.0001, 100]
+    acc_noise_density: 0.108
     # skip the tilt update when ||acc| - gravity| exceeds this, m/s²
-    #   default 2.0, range [0.01, 1000]
-    acc_norm_tolerance: 2.0
+    #   default 20.0, range [0.01, 1000]
+    acc_norm_tolerance: 20.0
     # χ²(2) innovation gate of the tilt update, 0 = off
     #   default 0.0, range [0, 1e+06]
     acc_gate_chi2: 0.0
     # time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off
-    #   default 0.0, range [0, 30]
-    acc_lowpass_tau: 0.0
+    #   default 0.5, range [0, 30]
+    acc_lowpass_tau: 0.5
     # local gravity magnitude, m/s²
     #   default 9.80665, range [1, 20]
     gravity: 9.80665
     # magnetometer noise incl. small disturbances, T/√Hz
-    #   default 3.0e-07, range [1e-10, 0.001]
-    mag_noise_density: 3.0e-07
+    #   default 1.4e-06, range [1e-10, 0.001]
+    mag_noise_density: 1.4e-06
     # skip the heading update when ||mag|/reference - 1| exceeds this (fraction)
     #   default 0.08, range [0.001, 10]
     mag_norm_tolerance: 0.08
     # skip the heading update when the dip differs from the reference by more, rad
     #   default 0.08726646259971647, range [0.001, 3.14159]
     mag_dip_tolerance: 0.08726646259971647
-    # χ²(1) innovation gate of the heading update, 0 = off
-    #   default 0.0, range [0, 1e+06]
-    mag_gate_chi2: 0.0
+    # largest heading innovation fused (or 3σ of the heading if larger), rad; 0 = off
+    #   default 0.3490658503988659, range [0, 3.14159]
+    mag_heading_gate: 0.3490658503988659
+    # after this long without a fused heading the gate opens, s
+    #   default 20.0, range [0, 3600]
+    mag_gate_timeout: 20.0
     # Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning
     #   default 0.0, range [0, 0.001]
     mag_reference_norm: 0.0

@@ -147,8 +147,10 @@ def is_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def decode_imu_orientation(buf: bytes) -> tuple[int, tuple[float, float, float, float],
-                                               tuple[float, ...]]:
+Orientation = tuple[float, float, float, float]
+
+
+def decode_imu_orientation(buf: bytes) -> tuple[int, Orientation, tuple[float, ...]]:
     """Return ``(stamp_ns, q [w, x, y, z], orientation covariance (9))`` of a serialised Imu."""
     sec, nsec, _, pos = _read_header(buf)
     off = 4 + _align(pos, 8)

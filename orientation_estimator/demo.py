@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     msgs = read_raw(a.bag)
     with tempfile.TemporaryDirectory() as home:
         env = ros_env(a.domain_id, home)
-        os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                'ROS_HOME')})
+        for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_HOME'):
+            os.environ[k] = env[k]
         proc = start_node(venv_executable('orientation_estimator_node'), params, env)
         try:
             live = play(msgs, window=50)

@@ -23,6 +23,7 @@ a few microseconds; :meth:`OrientationEKF.covariance` returns it as an array.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import math
@@ -71,21 +72,22 @@ class EkfParams:
 
     use_mag: bool = True
     gyro_noise_density: float = 0.004          # rad/s/√Hz, gyroscope white noise
-    gyro_bias_random_walk: float = 2e-5        # rad/s²/√Hz, bias drift
+    gyro_bias_random_walk: float = 1.4e-5      # rad/s²/√Hz, bias drift
     gyro_bias_init_std: float = 0.01           # rad/s, prior std of each bias component
-    acc_noise_density: float = 0.3             # m/s²/√Hz, incl. unmodelled linear acceleration
-    acc_norm_tolerance: float = 2.0            # m/s², reject acc when ||a| - g| exceeds it
+    acc_noise_density: float = 0.108           # m/s²/√Hz, incl. unmodelled linear acceleration
+    acc_norm_tolerance: float = 20.0           # m/s², reject acc when ||a| - g| exceeds it
     acc_gate_chi2: float = 0.0                 # χ²(2) innovation gate for acc, 0 = off
-    acc_lowpass_tau: float = 0.0               # s, 2nd-order low-pass of the world-frame tilt
+    acc_lowpass_tau: float = 0.5               # s, 2nd-order low-pass of the world-frame tilt
     gravity: float = 9.80665                   # m/s², local gravity magnitude
-    mag_noise_density: float = 3e-7           # T/√Hz, incl. small unmodelled disturbances
+    mag_noise_density: float = 1.4e-6          # T/√Hz, incl. small unmodelled disturbances
     mag_norm_tolerance: float = 0.08           # relative, reject mag when ||m|/ref - 1| exceeds it
     mag_dip_tolerance: float = 5.0 * _DEG      # rad, reject mag when |dip - ref| exceeds it
-    mag_gate_chi2: float = 0.0                 # χ²(1) innovation gate for mag, 0 = off
+    mag_heading_gate: float = 20.0 * _DEG      # rad, largest heading innovation fused, 0 = off
+    mag_gate_timeout: float = 20.0             # s without a fused heading: open the gate
     mag_reference_norm: float = 0.0            # T, 0 = learn during alignment
     mag_reference_dip: float = math.nan        # rad, NaN = learn during alignment
     mag_reference_time: float = 1.0            # s of accepted mag samples to learn the reference
-    rest_gyro_threshold: float = 2.0 * _DEG    # rad/s
+    rest_gyro_threshold: float = 2.0 * _DEG    # rad/s, on the bias-corrected, low-passed rate
     rest_acc_threshold: float = 0.5            # m/s²
     rest_min_duration: float = 1.5             # s
     rest_filter_tau: float = 0.5               # s, low-pass for the rest detector
@@ -126,7 +128,8 @@ class EkfParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'parameter {name!r} must be finite and > 0, got {v!r}')
-        for name in ('acc_gate_chi2', 'mag_gate_chi2', 'mag_reference_norm', 'rest_min_duration'):
+        for name in ('acc_gate_chi2', 'mag_reference_norm', 'rest_min_duration',
+                     'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'parameter {name!r} must be finite and >= 0, got {v!r}')
@@ -151,12 +154,14 @@ class EkfState:
     t: float = math.nan
     dt: float = 0.01
     t_mag: float = math.nan
+    t_mag_fused: float = -math.inf
     dt_mag_last: float = 0.01
     omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     gyr_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     acc_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rest_time: float = 0.0
     tilt_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    tilt_lp_ok: bool = False
     at_rest: bool = False
     acc_rejected: bool = False
     mag_rejected: bool = False
@@ -232,16 +237,11 @@ class OrientationEKF:
 
     def get_state(self) -> EkfState:
         """Return a deep copy of the state."""
-        return dataclasses.replace(self.state, q=list(self.state.q), b=list(self.state.b),
-                                   omega=list(self.state.omega), gyr_lp=list(self.state.gyr_lp),
-                                   acc_lp=list(self.state.acc_lp),
-                                   mag_ref_sum=list(self.state.mag_ref_sum),
-                                   counters=list(self.state.counters))
+        return copy.deepcopy(self.state)
 
     def set_state(self, state: EkfState) -> None:
         """Replace the state (a copy is taken)."""
-        self.state = state
-        self.state = self.get_state()
+        self.state = copy.deepcopy(state)
 
     def set_params(self, params: EkfParams) -> None:
         """Apply new parameters atomically (validated first; the state is kept)."""
@@ -423,8 +423,13 @@ class OrientationEKF:
                 scale = math.atan2(sh, uz) / sh if sh > 1e-9 else 1.0
                 ux, uy = ux * scale, uy * scale
             z0, z1 = uy, -ux                           # rotation vector taking u onto +z
-            if p.acc_lowpass_tau > 0.0 and s.status == Status.RUNNING:
+            lowpass = p.acc_lowpass_tau > 0.0 and s.status == Status.RUNNING
+            if lowpass:
                 lp = s.tilt_lp
+                if not s.tilt_lp_ok:            # start the filter at the current signal
+                    lp[0] = lp[2] = z0
+                    lp[1] = lp[3] = z1
+                    s.tilt_lp_ok = True
                 al = dt / (p.acc_lowpass_tau + dt)
                 lp[0] += al * (z0 - lp[0])
                 lp[1] += al * (z1 - lp[1])
@@ -455,7 +460,7 @@ class OrientationEKF:
                      b00, b01, b02, b11, b12, b22), k0, k1, h0, h1)
                 q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d[0], d[1], d[2])
                 s.b = [b0 + d[3], b1 + d[4], b2 + d[5]]
-                if p.acc_lowpass_tau > 0.0:
+                if lowpass:
                     # The filtered tilt error is corrected too (it is in the same world frame).
                     lp = s.tilt_lp
                     lp[0] -= d[0]
@@ -523,7 +528,12 @@ class OrientationEKF:
         h = [P[_PACK[2][j]] for j in range(6)]
         sv = h[2] + r
         nis = z * z / sv
-        if p.mag_gate_chi2 > 0 and nis > p.mag_gate_chi2 and s.status == Status.RUNNING:
+        if (p.mag_heading_gate > 0 and s.status == Status.RUNNING
+                and z * z > max(p.mag_heading_gate ** 2, 9.0 * h[2])
+                and t - s.t_mag_fused < p.mag_gate_timeout):
+            # More than the gate (or 3σ of the heading, if larger) away: a disturbed field
+            # that passed the norm and dip tests. After mag_gate_timeout without a fused
+            # sample the gate opens, so a heading that really drifted can be corrected.
             s.counters[Reject.MAG_GATE] += 1
             return False
         k = [x / sv for x in h]
@@ -533,6 +543,7 @@ class OrientationEKF:
         b = s.b
         s.b = [b[0] + d[3], b[1] + d[4], b[2] + d[5]]
         s.mag_rejected = False
+        s.t_mag_fused = t
         s.mag_nis_sum += nis
         s.mag_updates += 1
         self._update_status()
@@ -603,6 +614,7 @@ class OrientationEKF:
         s.t = t
         s.rest_time = 0.0
         s.at_rest = False
+        s.tilt_lp_ok = False
         s.status = Status.ALIGNING
         s.acc_lp = list(acc)
         s.gyr_lp = list(gyr)
@@ -623,7 +635,8 @@ class OrientationEKF:
         tha = p.rest_acc_threshold * p.rest_acc_threshold
         dg = (gx - gl[0]) ** 2 + (gy - gl[1]) ** 2 + (gz - gl[2]) ** 2
         da = (ax - al[0]) ** 2 + (ay - al[1]) ** 2 + (az - al[2]) ** 2
-        ng = gl[0] * gl[0] + gl[1] * gl[1] + gl[2] * gl[2]
+        b = s.b
+        ng = (gl[0] - b[0]) ** 2 + (gl[1] - b[1]) ** 2 + (gl[2] - b[2]) ** 2
         if dg < thg and ng < thg and da < tha:
             s.rest_time += dt
         else:

@@ -1,0 +1,199 @@
+"""The quaternion EKF on simulated data: poses by hand, convergence, biases, robustness."""
+
+import math
+
+import numpy as np
+import pytest
+
+from orientation_estimator.core.ekf import (EkfParams, OrientationEKF, Reject, Status,
+                                            run_batch, unpack_covariance)
+from orientation_estimator.core.quaternion import (quat_angle_between, quat_from_axis_angle,
+                                                   quat_to_matrix)
+from orientation_estimator.sim import EARTH_FIELD_ENU, SimConfig, simulate
+
+G = 9.80665
+S = math.sqrt(0.5)
+# Stationary poses, q_wb worked out by hand (ENU world, x east; body x forward, z up).
+POSES = {
+    'level': (1.0, 0.0, 0.0, 0.0),             # body x east, z up
+    'upside_down': (0.0, 1.0, 0.0, 0.0),       # 180° about x: body z down, y west
+    'on_its_side': (S, S, 0.0, 0.0),           # +90° about x: body y up
+    'yawed_90': (S, 0.0, 0.0, S),              # +90° about z: body x north
+    'nose_down': (S, 0.0, S, 0.0),             # +90° about y: body x down
+}
+
+
+def stationary(q, n=2000, rate=100.0, mag=True):
+    R = quat_to_matrix(q)
+    acc = np.tile(R.T @ np.array([0.0, 0.0, G]), (n, 1))
+    m = np.tile(R.T @ EARTH_FIELD_ENU, (n, 1))
+    t = np.arange(n) / rate
+    return t, np.zeros((n, 3)), acc, (t, m) if mag else (None, None)
+
+
+@pytest.mark.parametrize('pose', sorted(POSES))
+def test_stationary_poses_enu_9d(pose):
+    q = np.array(POSES[pose])
+    t, gyr, acc, (tm, mag) = stationary(q)
+    r = run_batch(EkfParams(), t, gyr, acc, tm, mag)
+    assert r.status[-1] == Status.RUNNING
+    assert math.degrees(quat_angle_between(r.q[-1], q)) < 0.05
+
+
+@pytest.mark.parametrize('pose', sorted(POSES))
+def test_stationary_poses_enu_6d_tilt(pose):
+    q = np.array(POSES[pose])
+    t, gyr, acc, _ = stationary(q, mag=False)
+    r = run_batch(EkfParams(use_mag=False), t, gyr, acc)
+    R = quat_to_matrix(r.q[-1])
+    up_est = R.T @ np.array([0.0, 0.0, 1.0])
+    up_true = quat_to_matrix(q).T @ np.array([0.0, 0.0, 1.0])
+    assert math.degrees(math.acos(min(1.0, up_est @ up_true))) < 0.05
+
+
+def test_alignment_status_and_published_covariance():
+    t, gyr, acc, (tm, mag) = stationary(np.array(POSES['level']))
+    r = run_batch(EkfParams(), t, gyr, acc, tm, mag)
+    assert r.status[0] == Status.ALIGNING
+    first_running = int(np.argmax(r.status == Status.RUNNING))
+    assert 0 < first_running < 200
+    std = np.degrees(np.sqrt(np.diagonal(r.cov[-1])))
+    assert np.all(std < 3.0)
+
+
+def test_6d_heading_variance_grows_honestly():
+    t, gyr, acc, _ = stationary(np.array(POSES['level']), n=6000, rate=100.0, mag=False)
+    gyr = gyr + 0.001 * np.random.default_rng(1).normal(size=gyr.shape)
+    r = run_batch(EkfParams(use_mag=False), t, gyr, acc)
+    var_z = r.cov[:, 2, 2]
+    assert var_z[-1] > var_z[1000] > 0
+    assert r.cov[-1, 0, 0] < 1e-3 * var_z[-1]
+
+
+def sim_error_deg(r, rec, mask=None):
+    err = np.array([quat_angle_between(a, b) for a, b in zip(r.q, rec.q_true)])
+    if mask is not None:
+        err = err[mask]
+    return np.degrees(err)
+
+
+def test_convergence_and_gyro_bias_recovery_9d():
+    rec = simulate(SimConfig(duration=60.0, seed=3, rest_length=4.0))
+    r = run_batch(EkfParams(), rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
+    late = rec.t > 20.0
+    assert sim_error_deg(r, rec, late).max() < 1.5
+    assert np.sqrt(np.mean(sim_error_deg(r, rec, late) ** 2)) < 0.6
+    assert np.abs(r.bias[-1] - np.array(rec.config.gyro_bias)).max() < 1.5e-3
+    assert r.at_rest[rec.at_rest].mean() > 0.25     # rests are detected (after 1.5 s) ...
+    moving = np.linalg.norm(rec.omega_true, axis=1) > 2 * EkfParams().rest_gyro_threshold
+    assert r.at_rest[moving].mean() < 0.01               # ... and motion hardly ever is rest
+
+
+def test_gyro_bias_recovery_6d_and_bias_std_shrinks():
+    rec = simulate(SimConfig(duration=60.0, seed=4, gyro_bias=(-0.03, 0.01, 0.02)))
+    f = OrientationEKF(EkfParams(use_mag=False))
+    run_batch(f.params, rec.t, rec.gyr, rec.acc, ekf=f)
+    assert np.abs(f.gyro_bias() - np.array(rec.config.gyro_bias)).max() < 2e-3
+    assert np.all(np.sqrt(np.diag(f.bias_covariance())) < 2e-3)
+
+
+def test_covariance_stays_symmetric_positive_definite():
+    rec = simulate(SimConfig(duration=30.0, seed=5))
+    f = OrientationEKF(EkfParams())
+    for k in range(len(rec.t)):
+        f.update_imu(rec.t[k], rec.gyr[k], rec.acc[k])
+        f.update_mag(rec.t[k], rec.mag[k])
+        if k % 500 == 0:
+            P = f.covariance()
+            assert np.allclose(P, P.T)
+            assert np.linalg.eigvalsh(P).min() > 0
+
+
+def test_tapping_spikes_do_not_pull_the_estimate():
+    rec = simulate(SimConfig(duration=40.0, seed=6))
+    acc = rec.acc.copy()
+    rng = np.random.default_rng(0)
+    for k in range(400, len(acc), 100):          # a 30 m/s² tap every 0.5 s, 15 ms long
+        acc[k:k + 3] += rng.normal(scale=30.0, size=3)
+    clean = run_batch(EkfParams(), rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
+    tapped = run_batch(EkfParams(), rec.t, rec.gyr, acc, rec.t, rec.mag)
+    late = rec.t > 15
+    assert sim_error_deg(tapped, rec, late).max() < 2.0
+    assert np.sqrt(np.mean(sim_error_deg(tapped, rec, late) ** 2)) < 2.0 * max(
+        0.3, np.sqrt(np.mean(sim_error_deg(clean, rec, late) ** 2)))
+
+
+def test_magnetic_step_is_rejected():
+    rec = simulate(SimConfig(duration=60.0, seed=7))
+    mag = rec.mag.copy()
+    step = (rec.t > 25) & (rec.t < 45)
+    mag[step] += np.array([30e-6, -20e-6, 10e-6])   # a magnet near the sensor, in body frame
+    r = run_batch(EkfParams(), rec.t, rec.gyr, rec.acc, rec.t, mag)
+    assert r.counters[Reject.MAG_NORM] + r.counters[Reject.MAG_DIP] > 0.8 * step.sum()
+    assert sim_error_deg(r, rec, rec.t > 20).max() < 2.0
+
+
+def test_nan_samples_are_rejected_and_leave_the_state_alone():
+    f = OrientationEKF(EkfParams(use_mag=False))
+    for k in range(300):
+        f.update_imu(0.01 * k, [0.0, 0.0, 0.0], [0.0, 0.0, G])
+    before = f.get_state()
+    assert not f.update_imu(3.0, [math.nan, 0.0, 0.0], [0.0, 0.0, G])
+    assert not f.update_imu(3.0, [0.0, 0.0, 0.0], [0.0, math.inf, G])
+    assert not f.update_imu(2.5, [0.0, 0.0, 0.0], [0.0, 0.0, G])       # time backwards
+    assert not f.update_imu(2.99, [0.0, 0.0, 0.0], [0.0, 0.0, G])      # duplicate stamp
+    after = f.get_state()
+    assert after.q == before.q and after.P == before.P and after.b == before.b
+    assert after.counters[Reject.NON_FINITE] == 2
+    assert after.counters[Reject.TIME_NOT_INCREASING] == 2
+    assert not f.update_mag(3.0, [math.nan, 1e-5, 1e-5])
+
+
+def test_gap_realigns_and_recovers():
+    q = quat_from_axis_angle([1.0, 0.0, 0.0], 0.5)
+    R = quat_to_matrix(q)
+    f = OrientationEKF(EkfParams(use_mag=False))
+    for k in range(300):
+        f.update_imu(0.01 * k, [0.0, 0.0, 0.0], [0.0, 0.0, G])
+    assert f.aligned
+    a = R.T @ np.array([0.0, 0.0, G])
+    f.update_imu(10.0, [0.0, 0.0, 0.0], a)                   # 7 s gap, sensor turned meanwhile
+    assert f.state.status == Status.ALIGNING
+    assert f.state.counters[Reject.GAP] == 1
+    for k in range(1, 300):
+        f.update_imu(10.0 + 0.01 * k, [0.0, 0.0, 0.0], a)
+    assert f.aligned
+    up = quat_to_matrix(f.quaternion()).T @ np.array([0.0, 0.0, 1.0])
+    assert math.degrees(math.acos(min(1.0, up @ (R.T @ np.array([0, 0, 1.0]))))) < 0.5
+
+
+def test_any_rate_and_missing_magnetometer():
+    for rate in (50.0, 400.0, 1000.0):
+        rec = simulate(SimConfig(duration=30.0, rate=rate, seed=8))
+        keep = np.arange(0, len(rec.t), int(rate // 25))   # magnetometer at 25 Hz
+        r = run_batch(EkfParams(), rec.t, rec.gyr, rec.acc, rec.t[keep], rec.mag[keep])
+        assert np.sqrt(np.mean(sim_error_deg(r, rec, rec.t > 15) ** 2)) < 1.0, rate
+
+
+def test_state_roundtrip_and_reset():
+    f = OrientationEKF(EkfParams())
+    rec = simulate(SimConfig(duration=5.0, seed=9))
+    run_batch(f.params, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+    st = f.get_state()
+    g = OrientationEKF(EkfParams())
+    g.set_state(st)
+    assert np.array_equal(g.quaternion(), f.quaternion())
+    assert np.array_equal(unpack_covariance(g.state.P), f.covariance())
+    f.reset()
+    assert f.state.status == Status.UNINITIALISED
+
+
+def test_parameter_validation_names_the_key():
+    with pytest.raises(KeyError, match='no_such'):
+        EkfParams.from_dict({'no_such': 1.0})
+    with pytest.raises(TypeError, match='use_mag'):
+        EkfParams.from_dict({'use_mag': 1})
+    with pytest.raises(ValueError, match='gyro_noise_density'):
+        EkfParams.from_dict({'gyro_noise_density': -1.0})
+    with pytest.raises(ValueError, match='tesla'):
+        EkfParams.from_dict({'mag_reference_norm': 45.0})
