@@ -73,8 +73,8 @@
     #   default 0.108, range [0.0001, 100]
     acc_noise_density: 0.108
     # skip the tilt update when ||acc| - gravity| exceeds this, m/s²
-    #   default 20.0, range [0.01, 1000]
-    acc_norm_tolerance: 20.0
+    #   default 100.0, range [0.01, 1000]
+    acc_norm_tolerance: 100.0
     # χ²(2) innovation gate of the tilt update, 0 = off
     #   default 0.0, range [0, 1e+06]
     acc_gate_chi2: 0.0
@@ -99,6 +99,9 @@
     # after this long without a fused heading the gate opens, s
     #   default 20.0, range [0, 3600]
     mag_gate_timeout: 20.0
+    # time after a norm or dip rejection during which the field is not fused, s
+    #   default 0.0, range [0, 600]
+    mag_disturbance_hold: 0.0
     # Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning
     #   default 0.0, range [0, 0.001]
     mag_reference_norm: 0.0

@@ -93,6 +93,8 @@ SCHEMA: tuple[Param, ...] = (
        0.0, math.pi),
     _p('mag_gate_timeout', _E.mag_gate_timeout,
        'after this long without a fused heading the gate opens, s', 0.0, 3600.0),
+    _p('mag_disturbance_hold', _E.mag_disturbance_hold,
+       'time after a norm or dip rejection during which the field is not fused, s', 0.0, 600.0),
     _p('mag_reference_norm', _E.mag_reference_norm,
        'Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning', 0.0, 1e-3),
     _p('mag_reference_dip', -100.0,

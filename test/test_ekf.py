@@ -113,14 +113,24 @@ def test_tapping_spikes_do_not_pull_the_estimate():
     rec = simulate(SimConfig(duration=40.0, seed=6))
     acc = rec.acc.copy()
     rng = np.random.default_rng(0)
-    for k in range(400, len(acc), 100):          # a 30 m/s² tap every 0.5 s, 15 ms long
+    for k in range(400, len(acc), 100):          # a ~5 g tap every 0.5 s, 15 ms long
         acc[k:k + 3] += rng.normal(scale=30.0, size=3)
-    clean = run_batch(EkfParams(), rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
-    tapped = run_batch(EkfParams(), rec.t, rec.gyr, acc, rec.t, rec.mag)
     late = rec.t > 15
-    assert sim_error_deg(tapped, rec, late).max() < 2.0
-    assert np.sqrt(np.mean(sim_error_deg(tapped, rec, late) ** 2)) < 2.0 * max(
-        0.3, np.sqrt(np.mean(sim_error_deg(clean, rec, late) ** 2)))
+
+    def rms(params, a):
+        r = run_batch(params, rec.t, rec.gyr, a, rec.t, rec.mag)
+        e = sim_error_deg(r, rec, late)
+        return np.sqrt(np.mean(e ** 2)), e.max(), r
+
+    clean, _, _ = rms(EkfParams(), rec.acc)
+    # Defaults: taps enter the low-passed tilt signal (no rejection by |acc|, which biases the
+    # tilt in fast translation; see the README). Stated bound: at most 3° RMS more, 6° worst.
+    tapped, worst, _ = rms(EkfParams(), acc)
+    assert tapped < clean + 3.0 and worst < 6.0
+    # With acc_norm_tolerance the taps are rejected and cost almost nothing.
+    gated, worst, r = rms(EkfParams(acc_norm_tolerance=20.0), acc)
+    assert gated < clean + 0.5 and worst < 1.5
+    assert r.counters[Reject.ACC_NORM] >= 3 * 0.9 * (len(acc) - 400) // 100
 
 
 def test_magnetic_step_is_rejected():
@@ -130,7 +140,10 @@ def test_magnetic_step_is_rejected():
     mag[step] += np.array([30e-6, -20e-6, 10e-6])   # a magnet near the sensor, in body frame
     r = run_batch(EkfParams(), rec.t, rec.gyr, rec.acc, rec.t, mag)
     assert r.counters[Reject.MAG_NORM] + r.counters[Reject.MAG_DIP] > 0.8 * step.sum()
-    assert sim_error_deg(r, rec, rec.t > 20).max() < 2.0
+    assert r.counters[Reject.MAG_GATE] > 0
+    # Stated bound: 5° at worst during a 40 µT disturbance (69° without any rejection).
+    assert sim_error_deg(r, rec, rec.t > 20).max() < 5.0
+    assert sim_error_deg(r, rec, rec.t > 55).max() < 1.0     # and it recovers afterwards
 
 
 def test_nan_samples_are_rejected_and_leave_the_state_alone():

@@ -41,6 +41,8 @@ GYRO_BIAS = slice(3, 6)
 ERROR_STATES = 6
 
 _DEG = math.pi / 180.0
+MAG_GATE_TAU = 0.4
+"""Time constant (s) of the low-passed heading innovation that the magnetometer gate tests."""
 
 
 class Status(enum.IntEnum):
@@ -64,6 +66,7 @@ class Reject(enum.IntEnum):
     MAG_DIP = 7
     MAG_GATE = 8
     MAG_BEFORE_ALIGNED = 9
+    MAG_HOLD = 10
 
 
 @dataclass
@@ -75,7 +78,7 @@ class EkfParams:
     gyro_bias_random_walk: float = 1.4e-5      # rad/s²/√Hz, bias drift
     gyro_bias_init_std: float = 0.01           # rad/s, prior std of each bias component
     acc_noise_density: float = 0.108           # m/s²/√Hz, incl. unmodelled linear acceleration
-    acc_norm_tolerance: float = 20.0           # m/s², reject acc when ||a| - g| exceeds it
+    acc_norm_tolerance: float = 100.0          # m/s², reject acc when ||a| - g| exceeds it
     acc_gate_chi2: float = 0.0                 # χ²(2) innovation gate for acc, 0 = off
     acc_lowpass_tau: float = 0.5               # s, 2nd-order low-pass of the world-frame tilt
     gravity: float = 9.80665                   # m/s², local gravity magnitude
@@ -84,6 +87,7 @@ class EkfParams:
     mag_dip_tolerance: float = 5.0 * _DEG      # rad, reject mag when |dip - ref| exceeds it
     mag_heading_gate: float = 20.0 * _DEG      # rad, largest heading innovation fused, 0 = off
     mag_gate_timeout: float = 20.0             # s without a fused heading: open the gate
+    mag_disturbance_hold: float = 0.0          # s after a norm/dip rejection without fusing
     mag_reference_norm: float = 0.0            # T, 0 = learn during alignment
     mag_reference_dip: float = math.nan        # rad, NaN = learn during alignment
     mag_reference_time: float = 1.0            # s of accepted mag samples to learn the reference
@@ -129,7 +133,8 @@ class EkfParams:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'parameter {name!r} must be finite and > 0, got {v!r}')
         for name in ('acc_gate_chi2', 'mag_reference_norm', 'rest_min_duration',
-                     'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout'):
+                     'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout',
+                     'mag_disturbance_hold'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'parameter {name!r} must be finite and >= 0, got {v!r}')
@@ -155,6 +160,8 @@ class EkfState:
     dt: float = 0.01
     t_mag: float = math.nan
     t_mag_fused: float = -math.inf
+    t_mag_disturbed: float = -math.inf
+    mag_z_lp: float = 0.0
     dt_mag_last: float = 0.01
     omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     gyr_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -514,9 +521,15 @@ class OrientationEKF:
             self._learn_mag_reference(mn, dip)
         elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
             s.counters[Reject.MAG_NORM] += 1
+            s.t_mag_disturbed = t
             return False
         elif abs(dip - s.mag_ref_dip) > p.mag_dip_tolerance:
             s.counters[Reject.MAG_DIP] += 1
+            s.t_mag_disturbed = t
+            return False
+        elif t - s.t_mag_disturbed < p.mag_disturbance_hold:
+            # Norm and dip look right again, but the field was disturbed a moment ago.
+            s.counters[Reject.MAG_HOLD] += 1
             return False
         if hn < 1e-9:
             return False
@@ -528,14 +541,20 @@ class OrientationEKF:
         h = [P[_PACK[2][j]] for j in range(6)]
         sv = h[2] + r
         nis = z * z / sv
-        if (p.mag_heading_gate > 0 and s.status == Status.RUNNING
-                and z * z > max(p.mag_heading_gate ** 2, 9.0 * h[2])
-                and t - s.t_mag_fused < p.mag_gate_timeout):
-            # More than the gate (or 3σ of the heading, if larger) away: a disturbed field
-            # that passed the norm and dip tests. After mag_gate_timeout without a fused
-            # sample the gate opens, so a heading that really drifted can be corrected.
-            s.counters[Reject.MAG_GATE] += 1
-            return False
+        if p.mag_heading_gate > 0 and s.status == Status.RUNNING:
+            # The gate looks at the heading innovation low-passed over about a second: a
+            # consistent offset is a disturbed field that passed the norm and dip tests, while
+            # sample-to-sample noise is not. Beyond the gate (or 3σ of the heading, if larger)
+            # the sample is not fused; after mag_gate_timeout without a fused sample the gate
+            # opens, so that a heading that really drifted can be corrected.
+            zl = s.mag_z_lp + dt_m / (MAG_GATE_TAU + dt_m) * (z - s.mag_z_lp)
+            s.mag_z_lp = zl
+            if (zl * zl > max(p.mag_heading_gate ** 2, 9.0 * h[2])
+                    and t - s.t_mag_fused < p.mag_gate_timeout):
+                s.counters[Reject.MAG_GATE] += 1
+                return False
+        else:
+            s.mag_z_lp = 0.0
         k = [x / sv for x in h]
         s.P = _sym_update(P, k, h)
         d = [x * z for x in k]
@@ -544,6 +563,7 @@ class OrientationEKF:
         s.b = [b[0] + d[3], b[1] + d[4], b[2] + d[5]]
         s.mag_rejected = False
         s.t_mag_fused = t
+        s.mag_z_lp -= d[2]
         s.mag_nis_sum += nis
         s.mag_updates += 1
         self._update_status()
