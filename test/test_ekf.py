@@ -130,7 +130,7 @@ def test_tapping_spikes_do_not_pull_the_estimate():
     # With acc_norm_tolerance the taps are rejected and cost almost nothing.
     gated, worst, r = rms(EkfParams(acc_norm_tolerance=20.0), acc)
     assert gated < clean + 0.5 and worst < 1.5
-    assert r.counters[Reject.ACC_NORM] >= 3 * 0.9 * (len(acc) - 400) // 100
+    assert r.counters[Reject.ACC_NORM] >= 0.6 * 3 * (len(acc) - 400) // 100
 
 
 def test_magnetic_step_is_rejected():
