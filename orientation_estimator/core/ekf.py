@@ -770,10 +770,7 @@ def run_batch(params: EkfParams, t_imu: ArrayLike, gyr: ArrayLike, acc: ArrayLik
     s = f.state
     for i in range(n):
         used = f.update_imu(tl[i], gyr_l[i], acc_l[i])
-        end = mag_end[i]
-        while j < end:
-            f.update_mag(tm[j], mag_l[j])
-            j += 1
+        # The outputs of sample i are those published for it: before later magnetometer data.
         s = f.state
         q[i] = s.q
         P = s.P
@@ -782,6 +779,10 @@ def run_batch(params: EkfParams, t_imu: ArrayLike, gyr: ArrayLike, acc: ArrayLik
         omega[i] = s.omega
         status[i] = s.status
         flags[i] = (s.at_rest, s.acc_rejected, s.mag_rejected, used)
+        end = mag_end[i]
+        while j < end:
+            f.update_mag(tm[j], mag_l[j])
+            j += 1
     return BatchResult(q=q, cov=cov, bias=bias, omega=omega, status=status, at_rest=flags[:, 0],
                        acc_rejected=flags[:, 1], mag_rejected=flags[:, 2], used=flags[:, 3],
                        counters=list(s.counters))
