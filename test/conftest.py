@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import tarfile
 from pathlib import Path
 
 import numpy as np
@@ -32,3 +35,46 @@ def broad_dir() -> Path:
 def random_quaternion(rng: np.random.Generator) -> np.ndarray:
     q = rng.normal(size=4)
     return q / np.linalg.norm(q)
+
+
+def _package_files() -> list[str]:
+    r = subprocess.run(['git', 'ls-files', '-co', '--exclude-standard'], cwd=REPO,
+                       capture_output=True, text=True, check=True)
+    return [f for f in r.stdout.splitlines() if (REPO / f).is_file()]
+
+
+@pytest.fixture(scope='session')
+def colcon_install(tmp_path_factory) -> Path:
+    """Build the package with colcon in a temporary workspace; return its install prefix."""
+    ws = tmp_path_factory.mktemp('ws')
+    src = ws / 'src' / 'orientation_estimator'
+    src.mkdir(parents=True)
+    archive = ws / 'pkg.tar'
+    with tarfile.open(archive, 'w') as tar:
+        for f in _package_files():
+            tar.add(REPO / f, arcname=f)
+    with tarfile.open(archive) as tar:
+        tar.extractall(src, filter='data')
+    colcon = Path(sys.executable).parent / 'colcon'
+    if not colcon.exists():
+        pytest.fail(f'colcon is not installed beside {sys.executable}; run `make venv`')
+    env = {**os.environ, 'COLCON_HOME': str(ws / '.colcon')}
+    r = subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=ws, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f'colcon build failed:\n{r.stdout}\n{r.stderr}'
+    return ws / 'install' / 'orientation_estimator'
+
+
+def install_env(prefix: Path) -> dict[str, str]:
+    """Return the environment `source install/setup.bash` would give for this package."""
+    site = next(prefix.glob('lib/python3*/site-packages'))
+    return {**os.environ, 'AMENT_PREFIX_PATH': str(prefix), 'PYTHONPATH': str(site)}
+
+
+def ros2_run_path(env: dict[str, str], package: str, exe: str) -> Path:
+    """Find an executable the way `ros2 run` does: <prefix>/lib/<package>/<exe>."""
+    code = ('from ament_index_python.packages import get_package_prefix\n'
+            f"print(get_package_prefix('{package}'))")
+    r = subprocess.run([sys.executable, '-c', code], env=env, cwd=env['AMENT_PREFIX_PATH'],
+                       capture_output=True, text=True, check=True)
+    return Path(r.stdout.strip()) / 'lib' / package / exe

@@ -1,48 +1,22 @@
 """A real colcon build of the package, and what `ros2 run` / `ros2 launch` rely on in it."""
 
 import os
+import signal
 import subprocess
 import sys
-import tarfile
+import time
 from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, install_env, ros2_run_path
 
-EXECUTABLES = ['replay']
-
-
-def _package_files() -> list[str]:
-    r = subprocess.run(['git', 'ls-files', '-co', '--exclude-standard'], cwd=REPO,
-                       capture_output=True, text=True, check=True)
-    return [f for f in r.stdout.splitlines() if (REPO / f).is_file()]
+EXECUTABLES = ['replay', 'orientation_estimator_node']
 
 
 @pytest.fixture(scope='module')
-def install(tmp_path_factory) -> Path:
-    ws = tmp_path_factory.mktemp('ws')
-    src = ws / 'src' / 'orientation_estimator'
-    src.mkdir(parents=True)
-    archive = ws / 'pkg.tar'
-    with tarfile.open(archive, 'w') as tar:
-        for f in _package_files():
-            tar.add(REPO / f, arcname=f)
-    with tarfile.open(archive) as tar:
-        tar.extractall(src, filter='data')
-    colcon = Path(sys.executable).parent / 'colcon'
-    if not colcon.exists():
-        pytest.fail(f'colcon is not installed beside {sys.executable}; run `make venv`')
-    env = {**os.environ, 'COLCON_HOME': str(ws / '.colcon')}
-    r = subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=ws, env=env,
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, f'colcon build failed:\n{r.stdout}\n{r.stderr}'
-    return ws / 'install' / 'orientation_estimator'
-
-
-def _env(prefix: Path) -> dict[str, str]:
-    site = next(prefix.glob('lib/python3*/site-packages'))
-    return {**os.environ, 'AMENT_PREFIX_PATH': str(prefix), 'PYTHONPATH': str(site)}
+def install(colcon_install) -> Path:
+    return colcon_install
 
 
 def test_install_tree(install):
@@ -61,7 +35,7 @@ def test_ament_index_finds_the_install(install):
             'get_package_share_directory\n'
             "print(get_package_prefix('orientation_estimator'))\n"
             "print(get_package_share_directory('orientation_estimator'))\n")
-    r = subprocess.run([sys.executable, '-c', code], env=_env(install), cwd=install,
+    r = subprocess.run([sys.executable, '-c', code], env=install_env(install), cwd=install,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     prefix, share = r.stdout.split()
@@ -69,18 +43,9 @@ def test_ament_index_finds_the_install(install):
     assert Path(share) == install / 'share' / 'orientation_estimator'
 
 
-def ros2_run_path(env: dict[str, str], package: str, exe: str) -> Path:
-    """Find an executable the way `ros2 run` does: <prefix>/lib/<package>/<exe>."""
-    code = ('import sys\nfrom ament_index_python.packages import get_package_prefix\n'
-            f"print(get_package_prefix('{package}'))")
-    r = subprocess.run([sys.executable, '-c', code], env=env, cwd=env['AMENT_PREFIX_PATH'],
-                       capture_output=True, text=True, check=True)
-    return Path(r.stdout.strip()) / 'lib' / package / exe
-
-
-@pytest.mark.parametrize('exe', EXECUTABLES)
+@pytest.mark.parametrize('exe', ['replay'])
 def test_executables_start_from_the_install(install, exe):
-    env = _env(install)
+    env = install_env(install)
     path = ros2_run_path(env, 'orientation_estimator', exe)
     r = subprocess.run([str(path), '--help'], env=env, cwd=install, capture_output=True,
                        text=True, timeout=120)
@@ -97,3 +62,31 @@ def test_installed_config_is_the_shipped_one(install):
     shipped = (REPO / 'config' / 'orientation_estimator.yaml').read_text()
     assert (install / 'share/orientation_estimator/config/orientation_estimator.yaml'
             ).read_text() == shipped
+
+
+def test_node_starts_from_the_install_and_ctrl_c_exits_zero(install, tmp_path):
+    env = install_env(install)
+    env.update({'ROS_DOMAIN_ID': str(150 + os.getpid() % 50), 'ROS_HOME': str(tmp_path),
+                'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    path = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
+    share = install / 'share/orientation_estimator/config/orientation_estimator.yaml'
+    p = subprocess.Popen([str(path), '--ros-args', '--params-file', str(share)], env=env,
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+    out = ''
+    deadline = time.monotonic() + 30
+    while 'estimating on' not in out and time.monotonic() < deadline:
+        line = p.stdout.readline()
+        if not line:
+            break
+        out += line
+    p.send_signal(signal.SIGINT)
+    rest, _ = p.communicate(timeout=20)
+    assert 'estimating on /imu/data_raw + /imu/mag' in out, out + rest
+    assert p.returncode == 0, out + rest
+
+
+def test_launch_file_compiles_and_is_installed(install):
+    src = (install / 'share/orientation_estimator/launch/orientation_estimator.launch.py')
+    compile(src.read_text(), str(src), 'exec')
+    assert 'orientation_estimator_node' in src.read_text()

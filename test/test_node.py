@@ -1,0 +1,291 @@
+"""The ROS 2 node for real: rclpy, Fast DDS on loopback, a private domain per test run.
+
+* live equals offline: the node started as its own process the way `ros2 run` finds it, the
+  bundled sample published into it, every output compared with `replay`'s;
+* parameters: params files that must stop start-up, live changes accepted or refused;
+* bad input through the node: it survives, counts it in /diagnostics, and its state is the one
+  it would have had without the bad messages.
+"""
+
+import math
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from bagtools import imu_raw, mag_raw
+from conftest import install_env, ros2_run_path
+from orientation_estimator import cdr
+from orientation_estimator.demo import SAMPLE
+from orientation_estimator.live import play, read_raw, start_node
+from orientation_estimator.params import load_params_file, shipped_params_file
+from orientation_estimator.pipeline import Pipeline
+from orientation_estimator.replay import replay_bag
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import Imu, MagneticField  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from orientation_estimator.node import OrientationEstimatorNode, StartupError  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope='module', autouse=True)
+def isolated_ros(tmp_path_factory):
+    """A domain of this test run's own, loopback discovery and a temporary ROS_HOME."""
+    old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                          'ROS_HOME')}
+    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_HOME'] = str(tmp_path_factory.mktemp('ros_home'))
+    yield
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def test_live_node_equals_offline_replay(colcon_install, tmp_path):
+    env = install_env(colcon_install)
+    exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
+    params = colcon_install / 'share/orientation_estimator/config/orientation_estimator.yaml'
+    msgs = read_raw(SAMPLE)
+    proc = start_node(exe, params, env)
+    try:
+        live = play(msgs, window=50, timeout=60)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    n = sum(1 for t, _ in msgs if t == '/imu/data_raw')
+    assert live.imu_sent == n and len(live.imu_out) == n and live.odom_out == n, out
+    offline = replay_bag(SAMPLE, load_params_file(params))
+    q_live = np.array([cdr.decode_imu_orientation(r)[1] for r in live.imu_out])
+    stamps = [cdr.decode_imu_orientation(r)[0] for r in live.imu_out]
+    assert stamps == offline.stamps_ns
+    # Same code, same order of fusion: equal to the last bit, not only to 1e-9.
+    assert np.array_equal(q_live, np.array(offline.q))
+
+
+# --- in-process nodes with a private context -----------------------------------------------
+
+class Harness:
+    """The node and a test peer in one executor, talking over DDS."""
+
+    def __init__(self, args=None):
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, args=args)
+        self.node = None
+        self.node = OrientationEstimatorNode(context=self.ctx)
+        self.peer = rclpy.create_node('peer', context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(self.peer)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_imu = self.peer.create_publisher(Imu, '/imu/data_raw', qos)
+        self.pub_mag = self.peer.create_publisher(MagneticField, '/imu/mag', qos)
+        self.out = []
+        self.diag = []
+        self.peer.create_subscription(Imu, '/imu/data', self.out.append, qos, raw=True)
+        self.peer.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, 10)
+        self.wait(lambda: self.pub_imu.get_subscription_count() > 0
+                  and self.peer.count_subscribers('/imu/data_raw') > 0, 10)
+
+    def wait(self, cond, timeout=5.0):
+        end = time.monotonic() + timeout
+        while not cond():
+            self.ex.spin_once(timeout_sec=0.01)
+            if time.monotonic() > end:
+                return False
+        return True
+
+    def send(self, items):
+        """Publish (topic, raw) pairs one at a time, letting the node take each."""
+        for topic, raw in items:
+            (self.pub_imu if topic == 'imu' else self.pub_mag).publish(raw)
+            before = self.node.pipeline.imu_in + self.node.pipeline.mag_in
+            self.wait(lambda: self.node.pipeline.imu_in + self.node.pipeline.mag_in > before, 2)
+
+    def close(self):
+        self.ex.shutdown()
+        if self.node is not None:
+            self.node.destroy_node()
+        self.peer.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def params_args(tmp_path, body):
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n' + body)
+    return ['--ros-args', '--params-file', str(f)]
+
+
+@pytest.mark.parametrize('body,needle', [
+    ('    gyro_noise_densty: 0.004\n', 'gyro_noise_densty'),
+    ("    gyro_noise_density: 'fast'\n", 'gyro_noise_density'),
+    ('    max_dt: 1000.0\n', 'max_dt'),
+    ('    world_frame: nwu\n', 'world_frame'),
+    ('    use_mag: 3\n', 'use_mag'),
+])
+def test_bad_params_file_stops_startup_naming_the_key(tmp_path, body, needle):
+    ctx = Context()
+    rclpy.init(context=ctx, args=params_args(tmp_path, body))
+    try:
+        with pytest.raises(StartupError, match=needle):
+            OrientationEstimatorNode(context=ctx)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_bad_params_file_exits_nonzero(colcon_install, tmp_path):
+    env = install_env(colcon_install)
+    exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
+    proc = start_node(exe, None, env, params_args(tmp_path, '    acc_noise_densty: 1.0\n')[1:])
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 1
+    assert 'acc_noise_densty' in out
+
+
+def test_live_parameter_changes(tmp_path):
+    h = Harness(params_args(tmp_path, '    use_mag: true\n'))
+    try:
+        n = h.node
+        r = n.set_parameters_atomically([Parameter('acc_noise_density', value=0.2),
+                                         Parameter('mag_noise_density', value=2e-6)])
+        assert r.successful
+        assert n.pipeline.ekf.params.acc_noise_density == 0.2
+        assert n.pipeline.ekf.params.mag_noise_density == 2e-6
+        before = n.pipeline.ekf.params.acc_noise_density
+        r = n.set_parameters_atomically([Parameter('acc_noise_density', value=0.3),
+                                         Parameter('gyro_noise_density', value=-1.0)])
+        assert not r.successful                           # one bad value refuses the batch
+        assert n.pipeline.ekf.params.acc_noise_density == before
+        r = n.set_parameters([Parameter('world_frame', value='ned')])[0]
+        assert not r.successful and 'read-only' in r.reason
+        r = n.set_parameters([Parameter('max_dt', value=1e9)])[0]
+        assert not r.successful
+    finally:
+        h.close()
+
+
+def good_stream(n=600, rate=100.0, t0=1_700_000_000_000_000_000):
+    """A level, still IMU with a magnetometer, as (topic, raw) pairs."""
+    out = []
+    for k in range(n):
+        ns = t0 + int(k * 1e9 / rate)
+        out.append(('imu', imu_raw(ns, 'imu_link', [0.001, -0.002, 0.0005], [0.0, 0.0, 9.81])))
+        out.append(('mag', mag_raw(ns, 'imu_link', [0.0, 19e-6, -44e-6])))
+    return out
+
+
+def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
+    h = Harness(params_args(tmp_path, '    diagnostics_period: 0.2\n'))
+    try:
+        good = good_stream()
+        t_bad = 1_700_000_000_000_000_000 + int(3.005e9)
+        nan = math.nan
+        bad = [
+            ('imu', imu_raw(t_bad, 'imu_link', [nan, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(t_bad, 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81],
+                            gyr_cov0=-1.0)),
+            ('imu', imu_raw(t_bad, 'other_frame', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(0, 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(t_bad - int(20e6), 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('mag', mag_raw(t_bad, 'imu_link', [0.0, 19.0, -44.0])),          # µT, not T
+            ('mag', mag_raw(t_bad, 'imu_link', [0.0, 0.0, 0.0])),
+            ('mag', mag_raw(t_bad, 'imu_link', [nan, 0.0, 0.0])),
+            ('imu', b'\x00\x01\x00\x00garbage'),
+        ]
+        h.send(good[:600] + bad + good[600:])
+        assert h.wait(lambda: len(h.out) >= 600, 10)
+        ref = Pipeline(load_params_file(shipped_params_file()) | {'diagnostics_period': 0.2})
+        for topic, raw in good:
+            (ref.on_imu if topic == 'imu' else ref.on_mag)(raw)
+        assert h.node.pipeline.ekf.state.q == ref.ekf.state.q
+        assert h.node.pipeline.ekf.state.P == ref.ekf.state.P
+        c = h.node.pipeline.counts
+        for key in ('non_finite', 'no_angular_velocity', 'unexpected_frame', 'zero_stamp',
+                    'out_of_order', 'mag_units', 'mag_zero', 'mag_non_finite', 'malformed'):
+            assert c[key] >= 1, (key, dict(c))
+        # Zero acceleration and acceleration "not provided" are gyro-only steps, not drops.
+        h.send([('imu', imu_raw(1_700_000_006_100_000_000, 'imu_link', [0.0, 0.0, 0.0],
+                                [0.0, 0.0, 0.0])),
+                ('imu', imu_raw(1_700_000_006_110_000_000, 'imu_link', [0.0, 0.0, 0.0],
+                                [0.0, 0.0, 9.81], acc_cov0=-1.0))])
+        assert h.wait(lambda: len(h.out) >= 602, 5)
+        assert c['zero_acc'] == 1 and c['no_linear_acceleration'] == 1
+        h.diag.clear()
+        assert h.wait(lambda: len(h.diag) > 0, 5)
+        st = h.diag[-1].status[0]
+        vals = {kv.key: kv.value for kv in st.values}
+        assert st.level == st.WARN and 'magnetometer not in tesla' in st.message
+        assert int(vals['dropped_mag_units']) >= 1 and vals['status'] == 'running'
+        for raw in h.out:
+            _, q, _ = cdr.decode_imu_orientation(raw)
+            assert all(math.isfinite(x) for x in q)
+    finally:
+        h.close()
+
+
+def test_time_going_backwards_resets_and_realigns(tmp_path):
+    h = Harness(params_args(tmp_path, '    use_mag: false\n'))
+    try:
+        h.send([x for x in good_stream(300) if x[0] == 'imu'])
+        assert h.node.pipeline.ekf.aligned
+        h.send([x for x in good_stream(5, t0=1_600_000_000_000_000_000) if x[0] == 'imu'])
+        assert h.node.pipeline.counts['resets'] == 1
+        assert not h.node.pipeline.ekf.aligned
+        assert h.wait(lambda: len(h.out) == 305, 5)
+        _, _, cov = cdr.decode_imu_orientation(h.out[-1])
+        assert cov[0] == -1.0                               # not aligned: covariance unknown
+    finally:
+        h.close()
+
+
+def test_reset_service_and_burst(tmp_path):
+    h = Harness(params_args(tmp_path, '    use_mag: false\n'))
+    try:
+        cli = h.peer.create_client(Trigger, '/orientation_estimator/reset')
+        assert cli.wait_for_service(timeout_sec=5)
+        stream = [x for x in good_stream(3000, rate=1000.0) if x[0] == 'imu']
+        for _, raw in stream:                           # a burst, faster than the filter
+            h.pub_imu.publish(raw)
+        h.wait(lambda: h.node.pipeline.imu_in >= 3000, 10)
+        assert h.node.pipeline.imu_in > 0
+        fut = cli.call_async(Trigger.Request())
+        assert h.wait(fut.done, 5)
+        assert fut.result().success
+        assert not h.node.pipeline.ekf.aligned and h.node.pipeline.counts['resets'] == 1
+    finally:
+        h.close()
+
+
+@pytest.mark.broad
+@pytest.mark.slow
+def test_whole_broad_trial_live(colcon_install, broad_dir):
+    bag = broad_dir / '01_undisturbed_slow_rotation_A'
+    env = install_env(colcon_install)
+    exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
+    params = colcon_install / 'share/orientation_estimator/config/orientation_estimator.yaml'
+    msgs = read_raw(bag)
+    proc = start_node(exe, params, env)
+    try:
+        live = play(msgs, window=50, timeout=120)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out
+    assert len(live.imu_out) == live.imu_sent == 56940, out
+    offline = replay_bag(bag, load_params_file(params))
+    q_live = np.array([cdr.decode_imu_orientation(r)[1] for r in live.imu_out])
+    assert np.array_equal(q_live, np.array(offline.q))
