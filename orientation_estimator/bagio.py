@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from .cdr import decode_imu, decode_mag
+
 Array = NDArray[np.float64]
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
@@ -65,8 +67,15 @@ def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def _stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+def gt_quaternion(msg, msgtype: str) -> tuple[float, float, float, float]:
+    """Return ``(w, x, y, z)`` of a deserialised ground-truth message (one of GT_TYPES)."""
+    if msgtype == GT_TYPES[0]:
+        o = msg.quaternion
+    elif msgtype == GT_TYPES[1]:
+        o = msg.pose.orientation
+    else:
+        o = msg.pose.pose.orientation
+    return o.w, o.x, o.y, o.z
 
 
 def bag_path(path: str | Path) -> Path:
@@ -120,22 +129,17 @@ def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
         imu, mag, gt = [], [], []
         frame_id = ''
         for conn, _, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == imu_topic:
-                w, a = msg.angular_velocity, msg.linear_acceleration
-                imu.append((_stamp_ns(msg), w.x, w.y, w.z, a.x, a.y, a.z))
-                frame_id = msg.header.frame_id
-            elif conn.topic == mag_topic:
-                m = msg.magnetic_field
-                mag.append((_stamp_ns(msg), m.x, m.y, m.z))
-            else:
-                if conn.msgtype == GT_TYPES[0]:
-                    o = msg.quaternion
-                elif conn.msgtype == GT_TYPES[1]:
-                    o = msg.pose.orientation
-                else:
-                    o = msg.pose.pose.orientation
-                gt.append((_stamp(msg), o.w, o.x, o.y, o.z))
+                m = decode_imu(raw)
+                imu.append((m.stamp_ns, *m.gyr, *m.acc))
+                frame_id = m.frame_id
+                continue
+            if conn.topic == mag_topic:
+                mm = decode_mag(raw)
+                mag.append((mm.stamp_ns, *mm.mag))
+                continue
+            msg = reader.deserialize(raw, conn.msgtype)
+            gt.append((_stamp(msg), *gt_quaternion(msg, conn.msgtype)))
     finally:
         reader.close()
     if not imu:

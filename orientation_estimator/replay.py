@@ -21,7 +21,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .bagio import GT_TYPES, IMU_TYPE, MAG_TYPE, BagError, bag_path, find_sidecar
+from .bagio import (GT_TYPES, IMU_TYPE, MAG_TYPE, BagError, bag_path, find_sidecar,
+                    gt_quaternion)
 from .metrics import broad_metrics, inclination_within_2sigma
 from .params import ParameterError, load_params_file, parse_override, shipped_params_file
 from .pipeline import Pipeline
@@ -152,15 +153,9 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                         writer.write(c_odom, t_ns, out_msgs[1])
             elif conn.id == gt_id:
                 msg = reader.deserialize(raw, conn.msgtype)
-                if conn.msgtype == GT_TYPES[0]:
-                    o = msg.quaternion
-                elif conn.msgtype == GT_TYPES[1]:
-                    o = msg.pose.orientation
-                else:
-                    o = msg.pose.pose.orientation
                 st = msg.header.stamp
                 res.gt_ns.append(st.sec * 1_000_000_000 + st.nanosec)
-                res.gt_q.append((o.w, o.x, o.y, o.z))
+                res.gt_q.append(gt_quaternion(msg, conn.msgtype))
             else:
                 pipe.on_mag(raw)
             if done % 2000 == 0:

@@ -25,7 +25,7 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
 
 
-@pytest.fixture
+@pytest.fixture(scope='session')
 def broad_dir() -> Path:
     if not broad_trials():
         pytest.skip(f'BROAD bags not found at {BROAD} (set BROAD_DIR, or place ../shared/broad)')
