@@ -41,6 +41,8 @@ GYRO_BIAS = slice(3, 6)
 ERROR_STATES = 6
 
 _DEG = math.pi / 180.0
+READOFF_PERIOD = 0.05
+"""Seconds of rest data averaged into one gyroscope-bias read-off."""
 MAG_GATE_TAU = 0.4
 """Time constant (s) of the low-passed heading innovation that the magnetometer gate tests."""
 
@@ -167,6 +169,7 @@ class EkfState:
     gyr_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     acc_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rest_time: float = 0.0
+    rest_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     tilt_lp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
     tilt_lp_ok: bool = False
     at_rest: bool = False
@@ -205,13 +208,16 @@ def unpack_covariance(p: tuple[float, ...]) -> Array:
 
 
 def _sym_update(p: tuple[float, ...], k: list[float], h: list[float]) -> tuple[float, ...]:
-    """Return ``P - k h^T`` for a rank-one update whose result is symmetric (``h = P e_j``)."""
-    out = []
-    for i in range(6):
-        ki = k[i]
-        for j in range(i, 6):
-            out.append(p[_PACK[i][j]] - ki * h[j])
-    return tuple(out)
+    """Return ``P - k h^T`` (packed) for a rank-one update with ``h = P e_j`` (unrolled)."""
+    k0, k1, k2, k3, k4, k5 = k
+    h0, h1, h2, h3, h4, h5 = h
+    return (
+        p[0] - k0 * h0, p[1] - k0 * h1, p[2] - k0 * h2, p[3] - k0 * h3, p[4] - k0 * h4,
+        p[5] - k0 * h5, p[6] - k1 * h1, p[7] - k1 * h2, p[8] - k1 * h3, p[9] - k1 * h4,
+        p[10] - k1 * h5, p[11] - k2 * h2, p[12] - k2 * h3, p[13] - k2 * h4, p[14] - k2 * h5,
+        p[15] - k3 * h3, p[16] - k3 * h4, p[17] - k3 * h5, p[18] - k4 * h4, p[19] - k4 * h5,
+        p[20] - k5 * h5,
+    )
 
 
 class OrientationEKF:
@@ -454,34 +460,59 @@ class OrientationEKF:
             else:
                 s.acc_nis_sum += nis
                 s.acc_updates += 1
-                # Columns 0 and 1 of P (= P H^T) and the gain K = P H^T S^-1.
-                h0 = (a00, a01, a02, c00, c01, c02)
-                h1 = (a01, a11, a12, c10, c11, c12)
-                k0 = [x0 * i00 + x1 * i01 for x0, x1 in zip(h0, h1)]
-                k1 = [x0 * i01 + x1 * i11 for x0, x1 in zip(h0, h1)]
-                d = [u * z0 + v * z1 for u, v in zip(k0, k1)]
-                # P ← P - K H P, with H P = rows 0 and 1 of P (= h0, h1 by symmetry).
-                (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
-                 b00, b01, b02, b11, b12, b22) = _rank2_update(
-                    (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
-                     b00, b01, b02, b11, b12, b22), k0, k1, h0, h1)
-                q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d[0], d[1], d[2])
-                s.b = [b0 + d[3], b1 + d[4], b2 + d[5]]
+                # Gain K = P H^T S^-1 with P H^T = columns 0 and 1 of P; then P ← P - K H P.
+                u0 = a00 * i00 + a01 * i01
+                v0 = a00 * i01 + a01 * i11
+                u1 = a01 * i00 + a11 * i01
+                v1 = a01 * i01 + a11 * i11
+                u2 = a02 * i00 + a12 * i01
+                v2 = a02 * i01 + a12 * i11
+                u3 = c00 * i00 + c10 * i01
+                v3 = c00 * i01 + c10 * i11
+                u4 = c01 * i00 + c11 * i01
+                v4 = c01 * i01 + c11 * i11
+                u5 = c02 * i00 + c12 * i01
+                v5 = c02 * i01 + c12 * i11
+                (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22, b00,
+                 b01, b02, b11, b12, b22) = (
+                 a00 - u0 * a00 - v0 * a01, a01 - u0 * a01 - v0 * a11, a02 - u0 * a02 - v0 * a12,
+                 c00 - u0 * c00 - v0 * c10, c01 - u0 * c01 - v0 * c11, c02 - u0 * c02 - v0 * c12,
+                 a11 - u1 * a01 - v1 * a11, a12 - u1 * a02 - v1 * a12, c10 - u1 * c00 - v1 * c10,
+                 c11 - u1 * c01 - v1 * c11, c12 - u1 * c02 - v1 * c12, a22 - u2 * a02 - v2 * a12,
+                 c20 - u2 * c00 - v2 * c10, c21 - u2 * c01 - v2 * c11, c22 - u2 * c02 - v2 * c12,
+                 b00 - u3 * c00 - v3 * c10, b01 - u3 * c01 - v3 * c11, b02 - u3 * c02 - v3 * c12,
+                 b11 - u4 * c01 - v4 * c11, b12 - u4 * c02 - v4 * c12, b22 - u5 * c02 - v5 * c12)
+                d0, d1, d2 = u0 * z0 + v0 * z1, u1 * z0 + v1 * z1, u2 * z0 + v2 * z1
+                q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d0, d1, d2)
+                s.b = [b0 + u3 * z0 + v3 * z1, b1 + u4 * z0 + v4 * z1, b2 + u5 * z0 + v5 * z1]
                 if lowpass:
                     # The filtered tilt error is corrected too (it is in the same world frame).
                     lp = s.tilt_lp
-                    lp[0] -= d[0]
-                    lp[1] -= d[1]
-                    lp[2] -= d[0]
-                    lp[3] -= d[1]
+                    lp[0] -= d0
+                    lp[1] -= d1
+                    lp[2] -= d0
+                    lp[3] -= d1
 
         s.P = (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
                b00, b01, b02, b11, b12, b22)
         n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         s.q = [q0 * n, q1 * n, q2 * n, q3 * n]
         if s.at_rest:
-            self._bias_readoff(dt, gx, gy, gz)
-        self._update_status()
+            # Bias read-off from the mean rate over READOFF_PERIOD (the same information as
+            # every sample for white gyro noise, at a fraction of the cost).
+            acc_r = s.rest_sum
+            acc_r[0] += gx * dt
+            acc_r[1] += gy * dt
+            acc_r[2] += gz * dt
+            acc_r[3] += dt
+            if acc_r[3] >= READOFF_PERIOD:
+                T = acc_r[3]
+                self._bias_readoff(T, acc_r[0] / T, acc_r[1] / T, acc_r[2] / T)
+                acc_r[0] = acc_r[1] = acc_r[2] = acc_r[3] = 0.0
+        elif s.rest_sum[3]:
+            s.rest_sum = [0.0, 0.0, 0.0, 0.0]
+        if s.status != Status.RUNNING:
+            self._update_status()
         return True
 
     def update_mag(self, t: float, mag: ArrayLike) -> bool:
@@ -538,7 +569,7 @@ class OrientationEKF:
         dt_m = self._mag_interval(t)
         r = p.mag_noise_density * p.mag_noise_density / (dt_m * hn * hn)
         P = s.P
-        h = [P[_PACK[2][j]] for j in range(6)]
+        h = [P[2], P[7], P[11], P[12], P[13], P[14]]     # row 2 of P (packed)
         sv = h[2] + r
         nis = z * z / sv
         if p.mag_heading_gate > 0 and s.status == Status.RUNNING:
@@ -566,7 +597,8 @@ class OrientationEKF:
         s.mag_z_lp -= d[2]
         s.mag_nis_sum += nis
         s.mag_updates += 1
-        self._update_status()
+        if s.status != Status.RUNNING:
+            self._update_status()
         return True
 
     # -- helpers -------------------------------------------------------------------------------
@@ -664,7 +696,10 @@ class OrientationEKF:
         s.at_rest = s.rest_time >= p.rest_min_duration
 
     def _bias_readoff(self, dt: float, gx: float, gy: float, gz: float) -> None:
-        """At rest the gyroscope measures its bias: three scalar updates on ``δb``."""
+        """At rest the gyroscope measures its bias: three scalar updates on ``δb``.
+
+        ``gx, gy, gz`` is the mean rate (rad/s) over the last ``dt`` seconds.
+        """
         s, p = self.state, self.params
         r = p.rest_bias_noise_density * p.rest_bias_noise_density / dt
         P = s.P
@@ -697,17 +732,6 @@ class OrientationEKF:
 # The packed covariance is the row-wise upper triangle of P over [δθ, δb], i.e. the order
 # (A00 A01 A02 C00 C01 C02 A11 A12 C10 C11 C12 A22 C20 C21 C22 B00 B01 B02 B11 B12 B22)
 # with A = P[θ,θ], C = P[θ,b], B = P[b,b]; the hot path unpacks it in that order.
-def _rank2_update(p: tuple[float, ...], k0: list[float], k1: list[float],
-                  h0: tuple[float, ...], h1: tuple[float, ...]) -> tuple[float, ...]:
-    """Return ``P - k0 h0^T - k1 h1^T`` (packed), ``h0``, ``h1`` the rows 0 and 1 of ``P``."""
-    out = []
-    for i in range(6):
-        u, v = k0[i], k1[i]
-        for j in range(i, 6):
-            out.append(p[_PACK[i][j]] - u * h0[j] - v * h1[j])
-    return tuple(out)
-
-
 def _inject(q0: float, q1: float, q2: float, q3: float,
             dx: float, dy: float, dz: float) -> tuple[float, float, float, float]:
     """Return ``Exp(δθ) ⊗ q`` (world-frame correction), first-order exponential, normalised."""

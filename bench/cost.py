@@ -1,0 +1,142 @@
+"""Cost per IMU sample of the per-sample APIs, and replay speed, beside VQF and ahrs.
+
+    .venv/bin/python bench/cost.py [--bag BAG] [--samples N] [--json out.json]
+
+Each estimator is driven one sample at a time from Python on the same data (the first N
+samples of the bag; default the bundled sample): this estimator's ``update_imu`` +
+``update_mag``, VQF's ``update`` (C++ core), ahrs' ``Madgwick.updateMARG``/``updateIMU`` and
+``EKF.update``. The best of three runs is reported in µs per sample. Then ``replay`` runs over
+the whole bag (bag read, filter, bag write) and its speed is reported as a multiple of real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from orientation_estimator.bagio import read_recording  # noqa: E402
+from orientation_estimator.broad import relative_times  # noqa: E402
+from orientation_estimator.core.ekf import OrientationEKF  # noqa: E402
+from orientation_estimator.demo import SAMPLE  # noqa: E402
+from orientation_estimator.params import (ekf_params, load_params_file,  # noqa: E402
+                                          shipped_params_file)
+from orientation_estimator.replay import replay_bag  # noqa: E402
+
+
+def best_of(fn, runs: int = 3) -> float:
+    best = float('inf')
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def ours(t, gyr, acc, mag, use_mag, values):
+    def run():
+        f = OrientationEKF(ekf_params({**values, 'use_mag': use_mag}))
+        up_imu, up_mag = f.update_imu, f.update_mag
+        if use_mag:
+            for k in range(len(t)):
+                up_imu(t[k], gyr[k], acc[k])
+                up_mag(t[k], mag[k])
+        else:
+            for k in range(len(t)):
+                up_imu(t[k], gyr[k], acc[k])
+    return run
+
+
+def vqf(dt, gyr, acc, mag, use_mag):
+    from vqf import VQF
+
+    def run():
+        v = VQF(dt)
+        if use_mag:
+            for k in range(len(gyr)):
+                v.update(gyr[k], acc[k], mag[k])
+        else:
+            for k in range(len(gyr)):
+                v.update(gyr[k], acc[k])
+    return run
+
+
+def ahrs_run(dt, gyr, acc, mag, use_mag, kind):
+    import ahrs.filters
+
+    def run():
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        if kind == 'madgwick':
+            f = ahrs.filters.Madgwick(Dt=dt, gain=0.033)
+            for k in range(len(gyr)):
+                q = f.updateMARG(q, gyr[k], acc[k], mag[k]) if use_mag else f.updateIMU(
+                    q, gyr[k], acc[k])
+        else:
+            # Built on two samples so that it sets itself up for 9D; then one sample at a time.
+            f = ahrs.filters.EKF(gyr=gyr[:2], acc=-acc[:2], mag=mag[:2], Dt=dt, frame='NED')
+            for k in range(len(gyr)):
+                q = f.update(q, gyr[k], -acc[k], mag[k] if use_mag else None)
+    return run
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--bag', default=str(SAMPLE))
+    ap.add_argument('--samples', type=int, default=10000)
+    ap.add_argument('--json', help='also write the JSON here')
+    a = ap.parse_args()
+    rec = read_recording(a.bag)
+    n = min(a.samples, len(rec.t_imu))
+    t, _ = relative_times(rec)
+    t = t[:n].tolist()
+    dt = float(np.median(np.diff(rec.t_imu)))
+    gyr_l, acc_l, mag_l = (x[:n].tolist() for x in (rec.gyr, rec.acc, rec.mag))
+    gyr_a, acc_a = (np.ascontiguousarray(x[:n]) for x in (rec.gyr, rec.acc))
+    mag_ut = np.ascontiguousarray(rec.mag[:n] * 1e6)
+    values = load_params_file(shipped_params_file())
+    rows = {}
+    for use_mag in (True, False):
+        mode = '9D' if use_mag else '6D'
+        rows[f'orientation_estimator {mode}'] = best_of(
+            ours(t, gyr_l, acc_l, mag_l, use_mag, values)) / n * 1e6
+        for name, fn in (('vqf (C++)', lambda: vqf(dt, gyr_a, acc_a, mag_ut, use_mag)),
+                         ('ahrs Madgwick', lambda: ahrs_run(dt, gyr_a, acc_a, mag_ut, use_mag,
+                                                            'madgwick')),
+                         ('ahrs EKF', lambda: ahrs_run(dt, gyr_a, acc_a, rec.mag[:n] * 1e9,
+                                                       use_mag, 'ekf'))):
+            if name == 'ahrs EKF' and not use_mag:
+                continue                      # its per-sample update is set up for 9D
+            try:
+                runs = 1 if name == 'ahrs EKF' else 3
+                rows[f'{name} {mode}'] = best_of(fn(), runs) / n * 1e6
+            except ImportError as exc:
+                print(f'skipping {name}: {exc}', file=sys.stderr)
+    print(f'cost per IMU sample, per-sample API from Python, {n} samples of {a.bag}')
+    for k, v in rows.items():
+        print(f'  {k:32s} {v:8.2f} µs')
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        res = replay_bag(a.bag, values, output=Path(d) / 'out')
+        wall = time.perf_counter() - t0
+    speed = res.bag_duration_s / wall
+    print(f'replay (read + filter + write MCAP) of {res.imu_in} IMU and {res.mag_in} '
+          f'magnetometer messages, {res.bag_duration_s:.1f} s of data: {wall:.2f} s, '
+          f'{speed:.0f}x real time')
+    doc = {'us_per_sample': rows, 'replay': {'wall_s': wall, 'data_s': res.bag_duration_s,
+                                             'speed_vs_real_time': speed,
+                                             'imu_messages': res.imu_in}}
+    print(json.dumps(doc, indent=1))
+    if a.json:
+        Path(a.json).write_text(json.dumps(doc, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
