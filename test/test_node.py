@@ -41,7 +41,7 @@ pytestmark = pytest.mark.ros
 
 @pytest.fixture(scope='module', autouse=True)
 def isolated_ros(tmp_path_factory):
-    """A domain of this test run's own, loopback discovery and a temporary ROS_HOME."""
+    """Give this test run a domain of its own, loopback discovery and a temporary ROS_HOME."""
     old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
                                           'ROS_HOME')}
     os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
@@ -179,7 +179,7 @@ def test_live_parameter_changes(tmp_path):
 
 
 def good_stream(n=600, rate=100.0, t0=1_700_000_000_000_000_000):
-    """A level, still IMU with a magnetometer, as (topic, raw) pairs."""
+    """Return a level, still IMU with a magnetometer, as (topic, raw) pairs."""
     out = []
     for k in range(n):
         ns = t0 + int(k * 1e9 / rate)
