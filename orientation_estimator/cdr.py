@@ -116,6 +116,15 @@ def encode_imu(stamp_ns: int, frame_id: str, q_wb: tuple[float, float, float, fl
                                     *acc_cov)))
 
 
+def encode_mag(stamp_ns: int, frame_id: str, mag: tuple[float, float, float],
+               cov: tuple[float, ...] = (0.0,) * 9) -> bytes:
+    """Return a serialised ``sensor_msgs/msg/MagneticField`` (field in tesla)."""
+    head, _ = _imu_layout(frame_id)            # same header layout, float64 aligned
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    return b''.join((head[:4], struct.pack('<iI', sec, nsec), head[12:],
+                     _MAG_BODY.pack(*mag, *cov)))
+
+
 _POSE = struct.Struct('<3d4d36d')
 _TWIST = struct.Struct('<3d3d36d')
 

@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 from typing import Any
+
+import numpy as np
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -86,6 +89,7 @@ class OrientationEstimatorNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diag_prev = (time.monotonic(), 0, 0)
         self._last_imu_wall: float | None = None
+        self._latency_ns: deque[int] = deque(maxlen=100_000)
         self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
         if v['publish_tf']:
             self._setup_tf()
@@ -145,6 +149,10 @@ class OrientationEstimatorNode(Node):
             return
         self.pub_imu.publish(out[0])
         self.pub_odom.publish(out[1])
+        # Input stamp to publish, where the stamps are wall-clock times (live drivers).
+        lat = time.time_ns() - (self.pipeline.last_imu_ns or 0)
+        if 0 <= lat < 1_000_000_000:
+            self._latency_ns.append(lat)
         if self._tf is not None:
             self._broadcast_tf()
 
@@ -210,7 +218,16 @@ class OrientationEstimatorNode(Node):
             level, msg = DiagnosticStatus.WARN, f'{dropped} input messages dropped (see values)'
         st = DiagnosticStatus(level=level, name=f'{self.get_name()}: orientation filter',
                               message=msg, hardware_id=pl.frame_id or '')
+        lat = np.array(self._latency_ns, dtype=float)
+        self._latency_ns.clear()
+        if len(lat):
+            lat_p50, lat_p99, lat_max = (float(x) * 1e-6
+                                         for x in np.percentile(lat, [50, 99, 100]))
+        else:
+            lat_p50 = lat_p99 = lat_max = float('nan')
         vals = {'imu_rate_hz': imu_rate, 'mag_rate_hz': mag_rate,
+                'latency_p50_ms': lat_p50, 'latency_p99_ms': lat_p99, 'latency_max_ms': lat_max,
+                'latency_samples': len(lat),
                 'last_imu_stamp_ns': pl.last_imu_ns or 0, 'last_mag_stamp_ns': pl.last_mag_ns or 0,
                 **summ}
         st.values = [KeyValue(key=k, value=(f'{v:.6g}' if isinstance(v, float) else str(v)))

@@ -49,9 +49,11 @@ def test_imu_roundtrip_against_rosbags(frame, rng):
 def test_mag_decode(frame):
     msg = Mag(header=header(frame, 5, 7), magnetic_field=Vector3(x=1e-5, y=-2e-5, z=3e-5),
               magnetic_field_covariance=np.zeros(9))
-    d = cdr.decode_mag(bytes(TS.serialize_cdr(msg, Mag.__msgtype__)))
+    raw = bytes(TS.serialize_cdr(msg, Mag.__msgtype__))
+    d = cdr.decode_mag(raw)
     assert d.stamp_ns == 5_000_000_007 and d.frame_id == frame
     assert d.mag == (1e-5, -2e-5, 3e-5)
+    assert cdr.encode_mag(5_000_000_007, frame, (1e-5, -2e-5, 3e-5)) == raw
 
 
 @pytest.mark.parametrize('frame,child', [('odom', 'imu_link'), ('', ''), ('map', 'a'),
