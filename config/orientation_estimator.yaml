@@ -69,9 +69,12 @@
     # prior std of each gyro-bias axis, rad/s
     #   default 0.01, range [1e-06, 1]
     gyro_bias_init_std: 0.01
+    # gyro noise proportional to the rate (scale-factor, misalignment errors), √s
+    #   default 0.0012, range [0, 1]
+    gyro_scale_noise: 0.0012
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
-    #   default 0.108, range [0.0001, 100]
-    acc_noise_density: 0.108
+    #   default 0.12, range [0.0001, 100]
+    acc_noise_density: 0.12
     # skip the tilt update when ||acc| - gravity| exceeds this, m/s²
     #   default 100.0, range [0.01, 1000]
     acc_norm_tolerance: 100.0
@@ -85,8 +88,8 @@
     #   default 9.80665, range [1, 20]
     gravity: 9.80665
     # magnetometer noise incl. small disturbances, T/√Hz
-    #   default 1.4e-06, range [1e-10, 0.001]
-    mag_noise_density: 1.4e-06
+    #   default 2.0e-06, range [1e-10, 0.001]
+    mag_noise_density: 2.0e-06
     # skip the heading update when ||mag|/reference - 1| exceeds this (fraction)
     #   default 0.08, range [0.001, 10]
     mag_norm_tolerance: 0.08

@@ -71,6 +71,8 @@ SCHEMA: tuple[Param, ...] = (
        1e-9, 1e-1),
     _p('gyro_bias_init_std', _E.gyro_bias_init_std, 'prior std of each gyro-bias axis, rad/s',
        1e-6, 1.0),
+    _p('gyro_scale_noise', _E.gyro_scale_noise,
+       'gyro noise proportional to the rate (scale-factor, misalignment errors), √s', 0.0, 1.0),
     _p('acc_noise_density', _E.acc_noise_density,
        'accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz', 1e-4, 100.0),
     _p('acc_norm_tolerance', _E.acc_norm_tolerance,

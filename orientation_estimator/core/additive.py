@@ -1,6 +1,8 @@
-r"""The slides' quaternion EKF: ``q`` itself in the state, its norm kept by projection or by a
-virtual measurement (slide "Unit quaternions"). Kept to compare with the default
-multiplicative filter (:mod:`.ekf`); ``bench/norm_handling.py`` runs both on BROAD.
+r"""The slides' quaternion EKF: ``q`` itself in the state, its norm kept by the slides' means.
+
+The norm is kept by projection or by a virtual measurement (slide "Unit quaternions"). Kept to
+compare with the default multiplicative filter (:mod:`.ekf`); ``bench/norm_handling.py`` runs
+both on BROAD.
 
 State ``x = [q (4), b_g (3)]``, covariance 7×7 (numpy). Prediction with the gyroscope as input:
 :math:`q_{k+1} = \Phi(\omega) q_k`, :math:`F = \begin{bmatrix}\Phi & -\tfrac T2 \bar S(q)\\

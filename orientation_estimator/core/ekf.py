@@ -79,12 +79,13 @@ class EkfParams:
     gyro_noise_density: float = 0.004          # rad/s/√Hz, gyroscope white noise
     gyro_bias_random_walk: float = 1.4e-5      # rad/s²/√Hz, bias drift
     gyro_bias_init_std: float = 0.01           # rad/s, prior std of each bias component
-    acc_noise_density: float = 0.108           # m/s²/√Hz, incl. unmodelled linear acceleration
+    gyro_scale_noise: float = 0.0012           # √s, rate-proportional gyro noise (scale errors)
+    acc_noise_density: float = 0.12            # m/s²/√Hz, incl. unmodelled linear acceleration
     acc_norm_tolerance: float = 100.0          # m/s², reject acc when ||a| - g| exceeds it
     acc_gate_chi2: float = 0.0                 # χ²(2) innovation gate for acc, 0 = off
     acc_lowpass_tau: float = 0.5               # s, 2nd-order low-pass of the world-frame tilt
     gravity: float = 9.80665                   # m/s², local gravity magnitude
-    mag_noise_density: float = 1.4e-6          # T/√Hz, incl. small unmodelled disturbances
+    mag_noise_density: float = 2e-6            # T/√Hz, incl. small unmodelled disturbances
     mag_norm_tolerance: float = 0.08           # relative, reject mag when ||m|/ref - 1| exceeds it
     mag_dip_tolerance: float = 5.0 * _DEG      # rad, reject mag when |dip - ref| exceeds it
     mag_heading_gate: float = 20.0 * _DEG      # rad, largest heading innovation fused, 0 = off
@@ -135,6 +136,7 @@ class EkfParams:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'parameter {name!r} must be finite and > 0, got {v!r}')
         for name in ('acc_gate_chi2', 'mag_reference_norm', 'rest_min_duration',
+                     'gyro_scale_noise',
                      'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout',
                      'mag_disturbance_hold'):
             v = getattr(self, name)
@@ -391,7 +393,10 @@ class OrientationEKF:
         m20 = g20 * c00 + g21 * c01 + g22 * c02
         m21 = g20 * c10 + g21 * c11 + g22 * c12
         m22 = g20 * c20 + g21 * c21 + g22 * c22
-        qg = p.gyro_noise_density * p.gyro_noise_density * dt
+        # Gyro white noise, plus rate-proportional noise for scale-factor and misalignment
+        # errors (so fast rotations are honestly less certain).
+        qg = (p.gyro_noise_density * p.gyro_noise_density
+              + p.gyro_scale_noise * p.gyro_scale_noise * nw * nw) * dt
         qb = p.gyro_bias_random_walk * p.gyro_bias_random_walk * dt
         a00 += 2 * m00 + qg
         a01 += m01 + m10

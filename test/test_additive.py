@@ -1,0 +1,30 @@
+"""The slides' additive quaternion EKF (used for the norm-handling comparison)."""
+
+import numpy as np
+import pytest
+
+from orientation_estimator.core.additive import AdditiveQuaternionEKF
+from orientation_estimator.core.ekf import EkfParams
+from orientation_estimator.core.quaternion import quat_angle_between
+from orientation_estimator.sim import SimConfig, simulate
+
+
+@pytest.mark.parametrize('norm', ['projection', 'virtual_measurement'])
+def test_additive_filter_keeps_the_norm_and_tracks(norm):
+    rec = simulate(SimConfig(duration=20.0, seed=11))
+    f = AdditiveQuaternionEKF(EkfParams(acc_lowpass_tau=0.0, mag_heading_gate=0.0,
+                                        init_heading_std=0.5), norm)
+    err = []
+    for k in range(len(rec.t)):
+        f.update_imu(rec.t[k], rec.gyr[k], rec.acc[k])
+        f.update_mag(rec.t[k], rec.mag[k])
+        assert abs(np.linalg.norm(f.x[:4]) - 1.0) < 1e-4
+        err.append(quat_angle_between(f.quaternion(), rec.q_true[k]))
+    late = np.degrees(np.array(err))[rec.t > 10]
+    assert np.sqrt(np.mean(late ** 2)) < 2.0
+    assert np.linalg.eigvalsh(f.P).min() > -1e-12
+
+
+def test_unknown_norm_method():
+    with pytest.raises(ValueError, match='norm'):
+        AdditiveQuaternionEKF(EkfParams(), 'renormalise')
