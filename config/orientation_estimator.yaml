@@ -144,3 +144,21 @@
     # a gap between IMU samples longer than this re-aligns, s
     #   default 0.5, range [0.001, 60]
     max_dt: 0.5
+    # initial gyro bias estimate, rad/s (x, y, z)
+    #   default [0.0, 0.0, 0.0], range [-1, 1]
+    gyro_bias_init: [0.0, 0.0, 0.0]
+    # accelerometer offset, m/s² (x, y, z)
+    #   default [0.0, 0.0, 0.0], range [-20, 20]
+    acc_offset: [0.0, 0.0, 0.0]
+    # accelerometer scale/misalignment correction, 3×3 row-major
+    #   default [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], range [-10, 10]
+    acc_matrix: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    # magnetometer hard-iron offset, T (x, y, z)
+    #   default [0.0, 0.0, 0.0], range [-0.001, 0.001]
+    mag_hard_iron: [0.0, 0.0, 0.0]
+    # magnetometer soft-iron correction, 3×3 row-major
+    #   default [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], range [-10, 10]
+    mag_soft_iron: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    # refine the hard-iron offset online (sphere fit over distinct directions)
+    #   default false
+    mag_hard_iron_online: false

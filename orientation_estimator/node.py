@@ -48,7 +48,9 @@ class StartupError(RuntimeError):
 
 def _descriptor(p) -> ParameterDescriptor:
     d = ParameterDescriptor(description=p.description, read_only=p.read_only)
-    if isinstance(p.default, bool):
+    if isinstance(p.default, list):
+        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+    elif isinstance(p.default, bool):
         d.type = ParameterType.PARAMETER_BOOL
     elif isinstance(p.default, str):
         d.type = ParameterType.PARAMETER_STRING
@@ -113,7 +115,7 @@ class OrientationEstimatorNode(Node):
                 par = self.declare_parameter(p.name, p.default, _descriptor(p))
             except Exception as exc:  # InvalidParameterTypeException, ...ValueException
                 raise StartupError(f'parameter {p.name!r}: {exc}') from exc
-            values[p.name] = par.value
+            values[p.name] = list(par.value) if isinstance(p.default, list) else par.value
         try:
             return validate(values)
         except ParameterError as exc:
@@ -130,7 +132,7 @@ class OrientationEstimatorNode(Node):
             if spec.read_only:
                 return SetParametersResult(successful=False,
                                            reason=f'{p.name} is read-only (structural)')
-            changes[p.name] = p.value
+            changes[p.name] = list(p.value) if isinstance(spec.default, list) else p.value
         if not changes:
             return SetParametersResult(successful=True)
         try:

@@ -122,6 +122,18 @@ SCHEMA: tuple[Param, ...] = (
        '9D: ... and the heading std is below, rad', 1e-4, 2 * math.pi),
     _p('max_dt', _E.max_dt, 'a gap between IMU samples longer than this re-aligns, s',
        1e-3, 60.0),
+    # Calibration (written by `calibrate`): corrected = matrix @ (raw - offset), row-major.
+    _p('gyro_bias_init', list(_E.gyro_bias_init), 'initial gyro bias estimate, rad/s (x, y, z)',
+       -1.0, 1.0),
+    _p('acc_offset', list(_E.acc_offset), 'accelerometer offset, m/s² (x, y, z)', -20.0, 20.0),
+    _p('acc_matrix', list(_E.acc_matrix),
+       'accelerometer scale/misalignment correction, 3×3 row-major', -10.0, 10.0),
+    _p('mag_hard_iron', list(_E.mag_hard_iron), 'magnetometer hard-iron offset, T (x, y, z)',
+       -1e-3, 1e-3),
+    _p('mag_soft_iron', list(_E.mag_soft_iron),
+       'magnetometer soft-iron correction, 3×3 row-major', -10.0, 10.0),
+    _p('mag_hard_iron_online', _E.mag_hard_iron_online,
+       'refine the hard-iron offset online (sphere fit over distinct directions)'),
 )
 BY_NAME = {p.name: p for p in SCHEMA}
 EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}
@@ -142,6 +154,17 @@ def check_value(name: str, value: Any) -> Any:
     if spec is None:
         raise ParameterError(f'unknown parameter {name!r}')
     d = spec.default
+    if isinstance(d, list):
+        if (not isinstance(value, (list, tuple)) or len(value) != len(d)
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           for v in value)):
+            raise ParameterError(f'parameter {name!r} must be a list of {len(d)} numbers, '
+                                 f'got {value!r}')
+        vals = [float(v) for v in value]
+        if not all(math.isfinite(v) and spec.low <= v <= spec.high for v in vals):
+            raise ParameterError(f'parameter {name!r} = {vals} has a value outside '
+                                 f'[{spec.low}, {spec.high}]')
+        return vals
     if isinstance(d, bool):
         if not isinstance(value, bool):
             raise ParameterError(f'parameter {name!r} must be a bool, got {value!r}')
@@ -275,6 +298,8 @@ YAML_HEADER = """\
 
 
 def _yaml_value(v: Any) -> str:
+    if isinstance(v, list):
+        return '[' + ', '.join(_yaml_value(x) for x in v) + ']'
     if isinstance(v, bool):
         return 'true' if v else 'false'
     if isinstance(v, str):

@@ -104,6 +104,13 @@ class EkfParams:
     aligned_tilt_std: float = 3.0 * _DEG       # rad, ALIGNING → RUNNING below this tilt std
     aligned_heading_std: float = 10.0 * _DEG   # rad, ... and this heading std (9D only)
     max_dt: float = 0.5                        # s, a longer gap re-aligns
+    # Calibration (from `calibrate`): corrected = matrix @ (raw - offset); matrices row-major.
+    gyro_bias_init: tuple[float, ...] = (0.0, 0.0, 0.0)                   # rad/s
+    acc_offset: tuple[float, ...] = (0.0, 0.0, 0.0)                       # m/s²
+    acc_matrix: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    mag_hard_iron: tuple[float, ...] = (0.0, 0.0, 0.0)                    # T
+    mag_soft_iron: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    mag_hard_iron_online: bool = False         # refine the hard-iron offset online
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> 'EkfParams':
@@ -114,6 +121,14 @@ class EkfParams:
             if key not in known:
                 raise KeyError(f'unknown estimator parameter {key!r}')
             default = getattr(out, key)
+            if isinstance(default, tuple):
+                if (not isinstance(value, (list, tuple)) or len(value) != len(default)
+                        or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                   for v in value)):
+                    raise TypeError(f'parameter {key!r} must be a list of {len(default)} '
+                                    f'numbers, got {value!r}')
+                setattr(out, key, tuple(float(v) for v in value))
+                continue
             if isinstance(default, bool):
                 if not isinstance(value, bool):
                     raise TypeError(f'parameter {key!r} must be a bool, got {value!r}')
@@ -147,6 +162,12 @@ class EkfParams:
         if self.mag_reference_norm > 1e-3:
             raise ValueError("parameter 'mag_reference_norm' is in tesla (Earth: about 5e-5); "
                              f'got {self.mag_reference_norm}')
+        for name in ('gyro_bias_init', 'acc_offset', 'acc_matrix', 'mag_hard_iron',
+                     'mag_soft_iron'):
+            if not all(math.isfinite(v) for v in getattr(self, name)):
+                raise ValueError(f'parameter {name!r} must be finite')
+        if any(abs(v) > 1e-3 for v in self.mag_hard_iron):
+            raise ValueError("parameter 'mag_hard_iron' is in tesla (|offset| < 1e-3)")
         d = self.mag_reference_dip
         if not math.isnan(d) and not (-math.pi / 2 <= d <= math.pi / 2):
             raise ValueError(f"parameter 'mag_reference_dip' must be in [-π/2, π/2] rad, got {d}")
@@ -245,10 +266,26 @@ class OrientationEKF:
         """Forget everything but the parameters: the next IMU sample re-aligns."""
         p = self.params
         self.state = EkfState()
+        self.state.b = list(p.gyro_bias_init)
+        self._calibration()
         self.state.mag_ref_norm = p.mag_reference_norm
         self.state.mag_ref_dip = p.mag_reference_dip
         self.state.mag_ref_ok = p.mag_reference_norm > 0 and not math.isnan(p.mag_reference_dip)
         self.state.P = self._initial_covariance()
+
+    def _calibration(self) -> None:
+        """Derive what the hot path needs from the calibration parameters."""
+        p = self.params
+        eye = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        self._acc_cal = (p.acc_offset, p.acc_matrix) if (
+            any(p.acc_offset) or p.acc_matrix != eye) else None
+        self._mag_cal = (p.mag_hard_iron, p.mag_soft_iron) if (
+            any(p.mag_hard_iron) or p.mag_soft_iron != eye or p.mag_hard_iron_online) else None
+        if p.mag_hard_iron_online:
+            from .calibration import HardIronEstimator
+            self.hard_iron = HardIronEstimator()
+        else:
+            self.hard_iron = None
 
     def get_state(self) -> EkfState:
         """Return a deep copy of the state."""
@@ -264,6 +301,7 @@ class OrientationEKF:
         if params.use_mag != self.params.use_mag:
             raise ValueError('use_mag cannot change while running; create a new filter')
         self.params = params
+        self._calibration()
         s = self.state
         if params.mag_reference_norm > 0 and not math.isnan(params.mag_reference_dip):
             s.mag_ref_norm, s.mag_ref_dip, s.mag_ref_ok = (
@@ -327,6 +365,8 @@ class OrientationEKF:
             ax = ay = az = 0.0
         else:
             ax, ay, az = float(acc[0]), float(acc[1]), float(acc[2])
+            if self._acc_cal is not None:
+                ax, ay, az = _apply(self._acc_cal, ax, ay, az)
         if not math.isfinite(gx + gy + gz + ax + ay + az + t):
             s.counters[Reject.NON_FINITE] += 1
             return False
@@ -532,6 +572,13 @@ class OrientationEKF:
         if not math.isfinite(mx + my + mz):
             s.counters[Reject.NON_FINITE] += 1
             return False
+        if self._mag_cal is not None:
+            cal = self._mag_cal
+            if self.hard_iron is not None:
+                self.hard_iron.update((mx, my, mz))
+                if self.hard_iron.ready:
+                    cal = (tuple(self.hard_iron.offset()), cal[1])
+            mx, my, mz = _apply(cal, mx, my, mz)
         mn = math.sqrt(mx * mx + my * my + mz * mz)
         if mn < 1e-9:
             s.counters[Reject.ZERO_VECTOR] += 1
@@ -737,6 +784,15 @@ class OrientationEKF:
 # The packed covariance is the row-wise upper triangle of P over [δθ, δb], i.e. the order
 # (A00 A01 A02 C00 C01 C02 A11 A12 C10 C11 C12 A22 C20 C21 C22 B00 B01 B02 B11 B12 B22)
 # with A = P[θ,θ], C = P[θ,b], B = P[b,b]; the hot path unpacks it in that order.
+def _apply(cal: tuple[tuple[float, ...], tuple[float, ...]], x: float, y: float,
+           z: float) -> tuple[float, float, float]:
+    """Return ``M @ (v - offset)`` for ``cal = (offset, M row-major)``."""
+    (o0, o1, o2), m = cal
+    x, y, z = x - o0, y - o1, z - o2
+    return (m[0] * x + m[1] * y + m[2] * z, m[3] * x + m[4] * y + m[5] * z,
+            m[6] * x + m[7] * y + m[8] * z)
+
+
 def _inject(q0: float, q1: float, q2: float, q3: float,
             dx: float, dy: float, dz: float) -> tuple[float, float, float, float]:
     """Return ``Exp(δθ) ⊗ q`` (world-frame correction), first-order exponential, normalised."""

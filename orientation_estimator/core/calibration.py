@@ -1,0 +1,235 @@
+r"""Sensor calibration (slide "Sensor model": stand-still detection and ellipse fitting).
+
+* :func:`fit_ellipsoid`: samples of a field of constant norm (magnetometer, or accelerometer at
+  rest) lie on an ellipsoid :math:`\|A (y - b)\| = r`; ``b`` is the offset (hard iron, bias) and
+  the symmetric ``A`` the soft-iron / scale-and-misalignment correction. An algebraic quadric fit
+  starts ``scipy.optimize.least_squares`` on the geometric residual.
+* :func:`direction_coverage`: how much of the sphere of directions the samples cover.
+* :func:`rest_segments` and :func:`gyro_bias_at_rest`: stand-still detection and bias read-off.
+* :func:`allan_deviation` and :func:`noise_from_allan`: noise density and bias instability.
+* :class:`HardIronEstimator`: a slow online sphere fit (recursive least squares with forgetting)
+  of the magnetometer offset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class EllipsoidFit:
+    """``corrected = A @ (y - b)`` has norm ``radius``; residuals are ``|corrected| - radius``."""
+
+    offset: Array          # (3,) b, the sensor's unit
+    matrix: Array          # (3, 3) A, symmetric positive definite
+    radius: float          # the field norm after correction
+    rms_before: float      # RMS of |y - mean norm| before, the sensor's unit
+    rms_after: float       # RMS of the residual after
+    coverage: float        # share of direction bins with samples, 0..1
+
+
+def _quadric_fit(y: Array) -> tuple[Array, Array]:
+    """Return the centre and shape matrix of the algebraic least-squares quadric."""
+    x, yy, z = y.T
+    D = np.column_stack((x * x, yy * yy, z * z, 2 * x * yy, 2 * x * z, 2 * yy * z,
+                         2 * x, 2 * yy, 2 * z))
+    v = np.linalg.lstsq(D, np.ones(len(y)), rcond=None)[0]
+    M = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
+    c = -np.linalg.solve(M, v[6:9])
+    return c, M
+
+
+def _sym(p: Array) -> Array:
+    return np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
+
+
+def fit_ellipsoid(y: ArrayLike, radius: float | None = None) -> EllipsoidFit:
+    """Fit ``|A (y - b)| = radius`` to samples ``y`` (N, 3); ``radius`` None keeps the scale.
+
+    With ``radius`` None, ``A`` is scaled so that its determinant is 1 (shape only) and the
+    fitted radius is returned; with a radius (e.g. g for an accelerometer), ``A`` also corrects
+    the scale.
+    """
+    y_in = np.asarray(y, dtype=float)
+    if y_in.ndim != 2 or y_in.shape[1] != 3 or len(y_in) < 12:
+        raise ValueError('need at least 12 samples of shape (N, 3)')
+    scale = float(np.median(np.linalg.norm(y_in, axis=1)))   # work in units of the norm
+    y = y_in / scale
+    radius = radius / scale if radius is not None else None
+    c0, M0 = _quadric_fit(y)
+    w, V = np.linalg.eigh(M0)
+    if np.any(w <= 0):                                   # poor coverage: start from a sphere
+        c0 = y.mean(axis=0)
+        A0 = np.eye(3)
+    else:
+        A0 = V @ np.diag(np.sqrt(w)) @ V.T
+    A0 = A0 / np.cbrt(np.linalg.det(A0))
+    r0 = float(np.mean(np.linalg.norm((y - c0) @ A0.T, axis=1)))
+
+    def residual(p: Array) -> Array:
+        A = _sym(p[3:9])
+        r = radius if radius is not None else p[9]
+        return np.linalg.norm((y - p[:3]) @ A.T, axis=1) - r
+
+    p0 = np.concatenate((c0, [A0[0, 0], A0[1, 1], A0[2, 2], A0[0, 1], A0[0, 2], A0[1, 2]]))
+    if radius is None:
+        p0 = np.concatenate((p0, [r0]))
+    else:
+        p0[3:9] *= radius / r0
+    sol = least_squares(residual, p0, method='lm', xtol=1e-12, ftol=1e-12)
+    b, A = sol.x[:3], _sym(sol.x[3:9])
+    r = float(radius if radius is not None else sol.x[9])
+    if radius is None:                                   # fix the scale: det(A) = 1
+        s = np.cbrt(np.linalg.det(A))
+        A, r = A / s, r / s
+    n0 = np.linalg.norm(y, axis=1)
+    res = np.linalg.norm((y - b) @ A.T, axis=1) - r
+    return EllipsoidFit(offset=b * scale, matrix=A, radius=r * scale,
+                        rms_before=float(np.sqrt(np.mean((n0 - n0.mean()) ** 2))) * scale,
+                        rms_after=float(np.sqrt(np.mean(res ** 2))) * scale,
+                        coverage=direction_coverage(y - b))
+
+
+def direction_coverage(v: ArrayLike, bins: int = 6) -> float:
+    """Return the share of 2·bins² equal-area bins on the sphere that hold a direction of ``v``.
+
+    Bins are ``bins`` bands of equal ``z`` times ``2 bins`` sectors of azimuth.
+    """
+    v = np.asarray(v, dtype=float)
+    u = v / np.linalg.norm(v, axis=1, keepdims=True)
+    iz = np.clip(((u[:, 2] + 1) / 2 * bins).astype(int), 0, bins - 1)
+    ia = np.clip(((np.arctan2(u[:, 1], u[:, 0]) + math.pi) / (2 * math.pi) * 2 * bins)
+                 .astype(int), 0, 2 * bins - 1)
+    return len(set(zip(iz.tolist(), ia.tolist()))) / (2 * bins * bins)
+
+
+def rest_segments(t: ArrayLike, gyr: ArrayLike, acc: ArrayLike, gyro_threshold: float = 0.035,
+                  acc_threshold: float = 0.5, min_duration: float = 1.5,
+                  window: float = 0.5) -> Array:
+    """Return a boolean mask of samples in stand-still segments (slide "Stand-still detection").
+
+    At rest when, over a sliding ``window`` (s), every gyro sample is within ``gyro_threshold``
+    (rad/s) of the window mean with the mean below it too, and the accelerometer stays within
+    ``acc_threshold`` (m/s²) of its mean, for at least ``min_duration`` s.
+    """
+    t, gyr, acc = (np.asarray(x, dtype=float) for x in (t, gyr, acc))
+    dt = float(np.median(np.diff(t)))
+    n = max(int(round(window / dt)), 1)
+    kern = np.ones(n) / n
+
+    def movmean(x: Array) -> Array:
+        return np.stack([np.convolve(x[:, k], kern, mode='same') for k in range(3)], axis=1)
+
+    gm, am = movmean(gyr), movmean(acc)
+    still = ((np.linalg.norm(gyr - gm, axis=1) < gyro_threshold)
+             & (np.linalg.norm(gm, axis=1) < gyro_threshold)
+             & (np.linalg.norm(acc - am, axis=1) < acc_threshold))
+    # Keep runs of at least min_duration.
+    out = np.zeros_like(still)
+    k = 0
+    m = int(round(min_duration / dt))
+    while k < len(still):
+        if still[k]:
+            j = k
+            while j < len(still) and still[j]:
+                j += 1
+            if j - k >= m:
+                out[k:j] = True
+            k = j
+        else:
+            k += 1
+    return out
+
+
+def gyro_bias_at_rest(gyr: ArrayLike, rest: ArrayLike) -> tuple[Array, Array]:
+    """Return the mean gyro rate over the rest samples and its standard error (rad/s)."""
+    g = np.asarray(gyr, dtype=float)[np.asarray(rest, dtype=bool)]
+    if len(g) < 2:
+        raise ValueError('no stand-still samples to read the gyroscope bias from')
+    return g.mean(axis=0), g.std(axis=0, ddof=1) / math.sqrt(len(g))
+
+
+def allan_deviation(x: ArrayLike, rate: float, taus: ArrayLike | None = None
+                    ) -> tuple[Array, Array]:
+    r"""Return ``(tau, adev)``: the overlapping Allan deviation of a rate ``x``, (N,) or (N, k).
+
+    :math:`\sigma^2(\tau) = \frac{1}{2(N - 2m)\tau^2}\sum_i (\theta_{i+2m} - 2\theta_{i+m} +
+    \theta_i)^2` with :math:`\theta` the integral of ``x`` and ``m = τ·rate`` (IEEE Std 952).
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    n = len(x)
+    dt = 1.0 / rate
+    if taus is None:
+        ms = np.unique(np.logspace(0, math.log10(max(n // 9, 2)), 60).astype(int))
+    else:
+        ms = np.unique(np.maximum((np.asarray(taus) * rate).astype(int), 1))
+    theta = np.vstack((np.zeros((1, x.shape[1])), np.cumsum(x, axis=0) * dt))
+    out = []
+    for m in ms:
+        d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+        out.append(np.sqrt(np.mean(d ** 2, axis=0) / (2 * (m * dt) ** 2)))
+    return ms * dt, np.array(out)
+
+
+def noise_from_allan(tau: Array, adev: Array) -> tuple[float, float]:
+    """Return ``(noise density, bias instability)`` from one Allan curve.
+
+    The density is the white-noise line (slope -1/2) fitted at short τ and read at τ = 1 s
+    (units/√Hz); the bias instability is the curve's minimum over 0.664 (units).
+    """
+    tau, adev = np.asarray(tau), np.asarray(adev)
+    short = tau <= max(tau[0] * 10, tau[min(5, len(tau) - 1)])
+    density = float(np.exp(np.mean(np.log(adev[short]) + 0.5 * np.log(tau[short]))))
+    return density, float(np.min(adev) / 0.664)
+
+
+class HardIronEstimator:
+    """Slow online estimate of the magnetometer offset: a sphere fit by recursive least squares.
+
+    ``|m - b|² = r²`` is linear in ``(b, c = r² - |b|²)``: ``2 m·b + c = |m|²``. Samples are
+    used only when their direction differs from the last one used by ``min_angle`` (rad), so a
+    still sensor does not dominate; ``forgetting`` (per used sample) lets the offset follow slow
+    changes. The estimate is reported once the directions seen span the sphere well enough.
+    """
+
+    def __init__(self, forgetting: float = 0.999, min_angle: float = 0.05,
+                 min_samples: int = 200) -> None:
+        self.lam, self.min_angle, self.min_samples = forgetting, min_angle, min_samples
+        self.theta = np.zeros(4)
+        self.P = np.eye(4) * 1e3
+        self.last: Array | None = None
+        self.n = 0
+
+    def update(self, m: ArrayLike) -> None:
+        """Feed one sample (T); cheap when it is skipped."""
+        m = np.asarray(m, dtype=float) * 1e6             # µT keeps the problem well scaled
+        if self.last is not None:
+            c = m @ self.last / (np.linalg.norm(m) * np.linalg.norm(self.last) + 1e-30)
+            if c > math.cos(self.min_angle):
+                return
+        self.last = m
+        phi = np.array([2 * m[0], 2 * m[1], 2 * m[2], 1.0])
+        y = m @ m
+        Pp = self.P @ phi
+        k = Pp / (self.lam + phi @ Pp)
+        self.theta += k * (y - phi @ self.theta)
+        self.P = (self.P - np.outer(k, Pp)) / self.lam
+        self.n += 1
+
+    @property
+    def ready(self) -> bool:
+        """Whether enough distinct directions were seen."""
+        return self.n >= self.min_samples
+
+    def offset(self) -> Array:
+        """Return the offset estimate (T)."""
+        return self.theta[:3] * 1e-6
