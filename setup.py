@@ -27,8 +27,10 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'calibrate = orientation_estimator.calibrate:main',
             'orientation_estimator_node = orientation_estimator.node:main',
             'replay = orientation_estimator.replay:main',
+            'tune = orientation_estimator.tune:main',
         ],
     },
 )

@@ -52,7 +52,7 @@ def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: st
     n = int(seconds * rate)
     ctx = Context()
     rclpy.init(context=ctx)
-    out = {'rate_hz': rate, 'sent': 0, 'answered': 0}
+    out = {'rate_hz': rate, 'sent': 0}
     try:
         node = rclpy.create_node('perf_publisher', context=ctx)
         ex = SingleThreadedExecutor(context=ctx)
@@ -61,16 +61,19 @@ def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: st
         pub_mag = node.create_publisher(MagneticField, '/imu/mag', qos_profile_sensor_data)
         got = [0]
         diags: list = []
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(Imu, '/imu/data', lambda m: got.__setitem__(0, got[0] + 1),
-                                 qos, raw=True)
-        node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+                                 raw=True)
+        node.create_subscription(DiagnosticArray, '/diagnostics', diags.append,
+                                 QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
         end = time.monotonic() + 20
         while pub_imu.get_subscription_count() == 0 or node.count_publishers('/imu/data') == 0:
             ex.spin_once(timeout_sec=0.05)
             if time.monotonic() > end:
                 raise TimeoutError('node did not come up')
         time.sleep(0.5)
+        # Nothing is spun while publishing (a second thread would take the GIL between a
+        # message's stamp and its publish); answers and diagnostics queue up meanwhile.
         zeros = (0.0,) * 9
         period = 1.0 / rate
         t_next = time.perf_counter()
@@ -87,19 +90,25 @@ def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: st
             if k % mag_every == 0:
                 pub_mag.publish(cdr.encode_mag(ns, 'imu_link', tuple(rec.mag[i])))
             out['sent'] += 1
-            if k % 20 == 0:
-                ex.spin_once(timeout_sec=0.0)
-        diags.clear()
-        end = time.monotonic() + 3.0
-        while time.monotonic() < end:
+        t_stop = time.monotonic()
+        while time.monotonic() < t_stop + 1.5:
             ex.spin_once(timeout_sec=0.05)
-            if got[0] >= out['sent'] and diags:
-                break
-        out['answered'] = got[0]
-        out['dropped'] = out['sent'] - got[0]
+        windows = [{kv.key: kv.value for kv in d.status[0].values} for d in diags]
+        windows = [w for w in windows if int(w.get('latency_samples', 0)) > 0.4 * rate * 0.5]
+        out['window_p99_ms'] = [float(w['latency_p99_ms']) for w in windows]
         vals = {}
-        for d in diags[:1]:
-            vals = {kv.key: kv.value for kv in d.status[0].values}
+        if windows:
+            p50 = sorted(float(w['latency_p50_ms']) for w in windows)
+            p99 = sorted(float(w['latency_p99_ms']) for w in windows)
+            vals = {'latency_p50_ms': round(p50[len(p50) // 2], 3),
+                    'latency_p99_ms': round(p99[len(p99) // 2], 3),
+                    'latency_p99_worst_window_ms': round(p99[-1], 3),
+                    'latency_max_ms': round(max(float(w['latency_max_ms']) for w in windows), 3),
+                    'latency_samples': sum(int(w['latency_samples']) for w in windows)}
+        last = {kv.key: kv.value for kv in diags[-1].status[0].values} if diags else {}
+        out['node_received'] = int(last.get('imu_in', 0))
+        out['node_published'] = int(last.get('imu_out', 0))
+        out['dropped'] = out['sent'] - out['node_published']
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
@@ -124,17 +133,22 @@ def main() -> int:
         r = run_rate(1000.0, a.seconds, 10, env)
         results.append(r)
         lat = r['latency']
-        print(f'1 kHz IMU + 100 Hz magnetometer, {a.seconds:.0f} s: sent {r["sent"]}, answered '
-              f'{r["answered"]}, dropped {r["dropped"]}; input stamp → publish '
+        print(f'1 kHz IMU + 100 Hz magnetometer, {a.seconds:.0f} s: sent {r["sent"]}, node '
+              f'received {r["node_received"]} and published {r["node_published"]} (dropped '
+              f'{r["dropped"]}); input stamp → publish '
               f'p50 {lat.get("latency_p50_ms", "?")} ms, p99 {lat.get("latency_p99_ms", "?")} '
-              f'ms, max {lat.get("latency_max_ms", "?")} ms (last 0.5 s window, '
-              f'{lat.get("latency_samples", "?")} samples)', flush=True)
+              f'ms (medians over 0.5 s windows; worst window p99 '
+              f'{lat.get("latency_p99_worst_window_ms", "?")} ms, max '
+              f'{lat.get("latency_max_ms", "?")} ms; {lat.get("latency_samples", "?")} samples)',
+              flush=True)
         best = 1000.0
         for rate in (2000.0, 3000.0, 4000.0, 6000.0):
             r = run_rate(rate, 3.0, 10, env)
             results.append(r)
             ok = r['dropped'] == 0
-            print(f'{rate:.0f} Hz IMU: sent {r["sent"]}, dropped {r["dropped"]}'
+            print(f'{rate:.0f} Hz IMU: sent {r["sent"]}, published {r["node_published"]}, '
+                  f'dropped {r["dropped"]}, latency p50 {r["latency"].get("latency_p50_ms")} ms, '
+                  f'p99 {r["latency"].get("latency_p99_ms")} ms'
                   f'{"" if ok else " (limit)"}', flush=True)
             if not ok:
                 break

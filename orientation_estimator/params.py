@@ -310,8 +310,12 @@ def _yaml_value(v: Any) -> str:
     return text
 
 
-def render_yaml() -> str:
-    """Return the commented params file of the defaults (config/orientation_estimator.yaml)."""
+def render_yaml(values: Mapping[str, Any] | None = None) -> str:
+    """Return the commented params file of ``values`` (default: config/orientation_estimator.yaml).
+
+    Comments always give the defaults; keys not in ``values`` keep their default.
+    """
+    values = values or {}
     lines = [YAML_HEADER, '/**:', '  ros__parameters:']
     for p in SCHEMA:
         rng = ''
@@ -322,7 +326,7 @@ def render_yaml() -> str:
         ro = ' [read-only]' if p.read_only else ''
         lines.append(f'    # {p.description}{ro}')
         lines.append(f'    #   default {_yaml_value(p.default)}{rng}')
-        lines.append(f'    {p.name}: {_yaml_value(p.default)}')
+        lines.append(f'    {p.name}: {_yaml_value(values.get(p.name, p.default))}')
     return '\n'.join(lines) + '\n'
 
 

@@ -255,9 +255,14 @@ def plot(res: ReplayResult, path: str | Path, use_mag: bool) -> None:
     plt.close(fig)
 
 
-def load_values(params_file: str | None, overrides: Iterable[str]) -> dict[str, Any]:
-    """Return the parameters: the shipped file (or ``params_file``), then ``-p`` overrides."""
-    values = load_params_file(params_file or shipped_params_file())
+def load_values(params_files: str | Sequence[str] | None, overrides: Iterable[str]
+                ) -> dict[str, Any]:
+    """Return the parameters: the shipped file (or the given files, in order), then ``-p``."""
+    if isinstance(params_files, str):
+        params_files = [params_files]
+    values: dict[str, Any] = {}
+    for f in params_files or [shipped_params_file()]:
+        values.update(load_params_file(f))
     for text in overrides:
         k, val = parse_override(text)
         values[k] = val
@@ -271,7 +276,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         '(MCAP or sqlite3): write /imu/data and /odometry/imu, print metrics against a '
         'ground-truth topic when the bag has one.')
     ap.add_argument('bag', help='input bag directory or file')
-    ap.add_argument('--params-file', help='ROS params YAML (default: the shipped '
+    ap.add_argument('--params-file', action='append', default=None,
+                    help='ROS params YAML (repeatable, later files win; default: the shipped '
                     'config/orientation_estimator.yaml)')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                     help='override one parameter, as in ros2 run ... -p (repeatable)')

@@ -1,0 +1,230 @@
+"""``calibrate``: sensor calibration from a bag, written as a params file the node and replay load.
+
+    calibrate BAG [--output calibration.yaml] [--plot calibration.png] [--allan allan.png]
+
+* magnetometer: ellipsoid fit (hard-iron offset, soft-iron matrix) over all samples;
+* accelerometer: ellipsoid fit with radius ``gravity`` over quasi-static samples (offset and
+  scale/misalignment), only when they cover enough directions;
+* gyroscope: bias read off the stand-still segments;
+* ``--allan``: noise density and bias instability (Allan deviation) of the longest rest.
+
+Residuals before and after, and how well the directions were covered, are printed; too few
+directions give a warning (turn the sensor through many orientations: a figure of eight with
+each axis up and down).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .bagio import BagError, ImuRecording, read_recording
+from .core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gyro_bias_at_rest,
+                               noise_from_allan, rest_segments)
+from .params import _yaml_value
+
+MIN_COVERAGE = 0.5
+"""Share of direction bins below which a fit is warned about (mag) or skipped (acc)."""
+
+
+def quasi_static(rec: ImuRecording, window: float = 0.3, acc_std: float = 0.15,
+                 gyro_max: float = 0.2) -> np.ndarray:
+    """Return which samples are nearly static: low acc variation and low rate."""
+    dt = float(np.median(np.diff(rec.t_imu)))
+    n = max(int(window / dt), 1)
+    k = np.ones(n) / n
+    mean = np.stack([np.convolve(rec.acc[:, i], k, mode='same') for i in range(3)], 1)
+    dev = np.linalg.norm(rec.acc - mean, axis=1)
+    dev = np.convolve(dev, k, mode='same')
+    return (dev < acc_std) & (np.linalg.norm(rec.gyr, axis=1) < gyro_max)
+
+
+def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print) -> dict[str, Any]:
+    """Return the calibration of one recording: parameters, fits and diagnostics."""
+    out: dict[str, Any] = {'params': {}, 'fits': {}}
+    rest = rest_segments(rec.t_imu, rec.gyr, rec.acc)
+    out['rest_fraction'] = float(rest.mean())
+    if rest.any():
+        b, se = gyro_bias_at_rest(rec.gyr, rest)
+        out['params']['gyro_bias_init'] = b.tolist()
+        out['gyro_bias_stderr'] = se.tolist()
+    else:
+        warn('no stand-still segment found: gyroscope bias not read off (keep the sensor '
+             'still for a few seconds)')
+    if len(rec.mag) >= 12:
+        fm = fit_ellipsoid(rec.mag)
+        out['fits']['mag'] = fm
+        if fm.rms_after >= 0.8 * fm.rms_before:
+            warn(f'the magnetometer samples do not lie on one ellipsoid (residual RMS '
+                 f'{fm.rms_before * 1e6:.3g} → {fm.rms_after * 1e6:.3g} µT): a disturbance '
+                 'during the recording? Magnetometer calibration skipped')
+        else:
+            out['params']['mag_hard_iron'] = fm.offset.tolist()
+            out['params']['mag_soft_iron'] = fm.matrix.reshape(-1).tolist()
+        if fm.coverage < MIN_COVERAGE:
+            warn(f'magnetometer directions cover only {100 * fm.coverage:.0f}% of the sphere: '
+                 'the fit is poorly constrained; turn the sensor through more orientations')
+    qs = quasi_static(rec)
+    if qs.sum() >= 50:
+        fa = fit_ellipsoid(rec.acc[qs], radius=gravity)
+        out['fits']['acc'] = fa
+        if fa.coverage >= MIN_COVERAGE:
+            out['params']['acc_offset'] = fa.offset.tolist()
+            out['params']['acc_matrix'] = fa.matrix.reshape(-1).tolist()
+        else:
+            warn(f'quasi-static accelerometer samples cover only {100 * fa.coverage:.0f}% of '
+                 'the directions: accelerometer calibration skipped (hold the sensor still in '
+                 'six or more attitudes)')
+    return out
+
+
+def longest_rest(rec: ImuRecording) -> slice | None:
+    """Return the longest stand-still segment as a slice, or None."""
+    rest = rest_segments(rec.t_imu, rec.gyr, rec.acc)
+    best, k = None, 0
+    while k < len(rest):
+        if rest[k]:
+            j = k
+            while j < len(rest) and rest[j]:
+                j += 1
+            if best is None or j - k > best.stop - best.start:
+                best = slice(k, j)
+            k = j
+        else:
+            k += 1
+    return best
+
+
+def noise_identification(rec: ImuRecording) -> dict[str, Any]:
+    """Return Allan curves and noise figures of the gyroscope and accelerometer at rest."""
+    seg = longest_rest(rec)
+    if seg is None:
+        raise ValueError('no stand-still segment: record the sensor lying still')
+    rate = 1.0 / float(np.median(np.diff(rec.t_imu)))
+    out: dict[str, Any] = {'rest_seconds': (seg.stop - seg.start) / rate}
+    for name, x in (('gyro', rec.gyr[seg]), ('acc', rec.acc[seg])):
+        tau, ad = allan_deviation(x - x.mean(axis=0), rate)
+        dens, inst = zip(*(noise_from_allan(tau, ad[:, k]) for k in range(3)))
+        out[name] = {'tau': tau, 'adev': ad, 'density': list(dens), 'instability': list(inst)}
+    return out
+
+
+def write_params(path: str | Path, params: dict[str, Any], comment: str) -> None:
+    """Write a ROS params file (``/**: ros__parameters:``) with the given keys."""
+    lines = [f'# {line}' for line in comment.splitlines()] + ['/**:', '  ros__parameters:']
+    for k, v in params.items():
+        lines.append(f'    {k}: {_yaml_value(v)}')
+    Path(path).write_text('\n'.join(lines) + '\n')
+
+
+def plot_fits(res: dict[str, Any], rec: ImuRecording, path: str | Path) -> None:
+    """Draw the field norm before and after the corrections."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6))
+    for ax, key, data, unit, s in ((axes[0], 'mag', rec.mag, 'µT', 1e6),
+                                   (axes[1], 'acc', rec.acc, 'm/s²', 1.0)):
+        fit: EllipsoidFit | None = res['fits'].get(key)
+        t = rec.t_imu - rec.t_imu[0] if key == 'acc' else rec.t_mag - rec.t_imu[0]
+        ax.plot(t, np.linalg.norm(data, axis=1) * s, lw=0.5, label='raw norm')
+        if fit is not None:
+            corr = (data - fit.offset) @ fit.matrix.T
+            ax.plot(t, np.linalg.norm(corr, axis=1) * s, lw=0.5, label='corrected norm')
+            ax.set_title(f'{key}: residual RMS {fit.rms_before * s:.3g} → '
+                         f'{fit.rms_after * s:.3g} {unit}, coverage {100 * fit.coverage:.0f}%')
+        ax.set_ylabel(unit)
+        ax.legend(loc='upper right')
+    axes[1].set_xlabel('time (s)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def plot_allan(noise: dict[str, Any], path: str | Path) -> None:
+    """Draw the Allan deviation curves of the gyroscope and the accelerometer."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, name, unit in ((axes[0], 'gyro', 'rad/s'), (axes[1], 'acc', 'm/s²')):
+        d = noise[name]
+        for k, c in enumerate('xyz'):
+            ax.loglog(d['tau'], d['adev'][:, k], label=f'{c}: N = {d["density"][k]:.2g}')
+        ax.set_xlabel('τ (s)')
+        ax.set_ylabel(f'Allan deviation ({unit})')
+        ax.set_title(name)
+        ax.grid(True, which='both', lw=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``calibrate``; exit code 0 on success, 2 on unusable input."""
+    ap = argparse.ArgumentParser(prog='calibrate', description=__doc__.splitlines()[0])
+    ap.add_argument('bag')
+    ap.add_argument('--imu-topic', default='/imu/data_raw')
+    ap.add_argument('--mag-topic', default='/imu/mag')
+    ap.add_argument('--gravity', type=float, default=9.80665, help='m/s²')
+    ap.add_argument('--output', default='calibration.yaml', help='params file to write')
+    ap.add_argument('--plot', help='PNG of the norms before and after')
+    ap.add_argument('--allan', help='also identify the noise; PNG of the Allan curves')
+    a = ap.parse_args(argv)
+
+    def warn(msg: str) -> None:
+        print(f'calibrate: warning: {msg}', file=sys.stderr)
+
+    try:
+        rec = read_recording(a.bag, a.imu_topic, a.mag_topic)
+    except BagError as exc:
+        print(f'calibrate: {exc}', file=sys.stderr)
+        return 2
+    res = calibrate(rec, a.gravity, warn)
+    params = res['params']
+    for key, unit, s in (('mag', 'µT', 1e6), ('acc', 'm/s²', 1.0)):
+        f = res['fits'].get(key)
+        if f is not None:
+            print(f'{key}: offset {np.round(f.offset * s, 4).tolist()} {unit}, norm '
+                  f'{f.radius * s:.4g} {unit}; residual RMS {f.rms_before * s:.4g} → '
+                  f'{f.rms_after * s:.4g} {unit}; directions covered {100 * f.coverage:.0f}%')
+    if 'gyro_bias_init' in params:
+        print(f'gyro bias at rest ({100 * res["rest_fraction"]:.0f}% of the samples): '
+              f'{np.round(params["gyro_bias_init"], 6).tolist()} rad/s')
+    if a.allan:
+        try:
+            noise = noise_identification(rec)
+        except ValueError as exc:
+            warn(str(exc))
+        else:
+            g = noise['gyro']
+            # At rest the gyroscope noise is exactly what the bias read-off needs. The
+            # filter's gyro_noise_density also covers model errors; it is reported, not set.
+            params['rest_bias_noise_density'] = float(np.mean(g['density']))
+            res['gyro_noise_density_sensor'] = float(np.mean(g['density']))
+            print(f'noise over {noise["rest_seconds"]:.0f} s at rest: gyro density '
+                  f'{np.round(g["density"], 6).tolist()} rad/s/√Hz, bias instability '
+                  f'{np.round(g["instability"], 6).tolist()} rad/s; acc density '
+                  f'{np.round(noise["acc"]["density"], 5).tolist()} m/s²/√Hz')
+            plot_allan(noise, a.allan)
+    note = (f'Written by calibrate from {a.bag}.\n'
+            'Load it after the main params file: --params-file main.yaml --params-file this.yaml')
+    if 'gyro_noise_density_sensor' in res:
+        note += (f'\nSensor white noise of the gyroscope: {res["gyro_noise_density_sensor"]:.3g} '
+                 "rad/s/√Hz (gyro_noise_density, the filter's\nprocess noise, also covers "
+                 'model errors and is left as tuned).')
+    write_params(a.output, params, note)
+    print(f'wrote {a.output}')
+    if a.plot:
+        plot_fits(res, rec, a.plot)
+        print(f'wrote {a.plot}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
