@@ -58,7 +58,7 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print) -> dict[s
     if len(rec.mag) >= 12:
         fm = fit_ellipsoid(rec.mag)
         out['fits']['mag'] = fm
-        if fm.rms_after >= 0.8 * fm.rms_before:
+        if fm.rms_after > 0.05 * fm.radius or fm.rms_after > 1.1 * fm.rms_before:
             warn(f'the magnetometer samples do not lie on one ellipsoid (residual RMS '
                  f'{fm.rms_before * 1e6:.3g} → {fm.rms_after * 1e6:.3g} µT): a disturbance '
                  'during the recording? Magnetometer calibration skipped')

@@ -1,0 +1,133 @@
+"""Calibration on simulated data with known distortions and noise; calibrate and tune end to end."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from bagtools import write_sim_bag
+from orientation_estimator import calibrate as cal_cli
+from orientation_estimator import tune as tune_cli
+from orientation_estimator.bagio import read_recording
+from orientation_estimator.core.calibration import (HardIronEstimator, allan_deviation,
+                                                    direction_coverage, fit_ellipsoid,
+                                                    gyro_bias_at_rest, noise_from_allan,
+                                                    rest_segments)
+from orientation_estimator.core.ekf import EkfParams, run_batch
+from orientation_estimator.core.quaternion import quat_angle_between
+from orientation_estimator.params import load_params_file
+from orientation_estimator.sim import SimConfig, simulate
+
+B = np.array([12e-6, -8e-6, 20e-6])                           # hard iron, T
+S = np.array([[1.05, 0.02, -0.01], [0.02, 0.97, 0.03], [-0.01, 0.03, 1.01]])   # soft iron
+
+
+@pytest.fixture(scope='module')
+def tumbling():
+    return simulate(SimConfig(duration=120.0, seed=3, max_rate=2.0))
+
+
+def distort(mag):
+    return mag @ np.linalg.inv(S).T + B                      # raw = S⁻¹ m + b
+
+
+def test_ellipsoid_recovers_hard_and_soft_iron(tumbling):
+    fit = fit_ellipsoid(distort(tumbling.mag))
+    norm = np.linalg.norm(tumbling.mag[0])
+    assert np.linalg.norm(fit.offset - B) < 0.01 * norm                       # within 1%
+    A_true = S / np.cbrt(np.linalg.det(S))
+    assert np.abs(fit.matrix - A_true).max() < 0.02 * np.abs(A_true).max()   # within 2%
+    assert fit.rms_after < 0.2 * fit.rms_before
+    assert fit.coverage > 0.7
+
+
+def test_accelerometer_fit_with_known_radius():
+    rng = np.random.default_rng(2)
+    u = rng.normal(size=(400, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    bias = np.array([0.1, -0.2, 0.15])
+    scale = np.diag([1.02, 0.98, 1.01])
+    raw = (u * 9.80665) @ np.linalg.inv(scale).T + bias + rng.normal(scale=0.01, size=u.shape)
+    fit = fit_ellipsoid(raw, radius=9.80665)
+    assert np.abs(fit.offset - bias).max() < 0.01
+    assert np.abs(fit.matrix - scale).max() < 0.005
+
+
+def test_coverage_of_one_direction_is_small():
+    v = np.tile([1.0, 0.0, 0.0], (100, 1)) + 0.01 * np.random.default_rng(0).normal(size=(100, 3))
+    assert direction_coverage(v) < 0.1          # a few bins around one direction
+
+
+def test_rest_detection_and_gyro_bias(tumbling):
+    rest = rest_segments(tumbling.t, tumbling.gyr, tumbling.acc, gyro_threshold=0.05)
+    assert rest.any() and not rest[~tumbling.at_rest].any()
+    b, se = gyro_bias_at_rest(tumbling.gyr, rest)
+    assert np.abs(b - np.array(tumbling.config.gyro_bias)).max() < 4 * se.max() + 1e-4
+
+
+def test_allan_noise_density_within_10_percent():
+    rate, n_dens = 200.0, 0.004                  # rad/s/√Hz
+    rng = np.random.default_rng(4)
+    white = rng.normal(scale=n_dens * np.sqrt(rate), size=(int(rate * 1800), 3))
+    walk = np.cumsum(rng.normal(scale=1e-5 / np.sqrt(rate), size=white.shape), axis=0)
+    tau, adev = allan_deviation(white + walk, rate)
+    for k in range(3):
+        dens, inst = noise_from_allan(tau, adev[:, k])
+        assert abs(dens / n_dens - 1) < 0.10
+        assert 0 < inst < dens
+
+
+def test_online_hard_iron_and_calibration_parameters(tumbling):
+    raw = distort(tumbling.mag)
+    h = HardIronEstimator()
+    for m in raw:
+        h.update(m)
+    assert h.ready and np.linalg.norm(h.offset() - B) < 0.05 * np.linalg.norm(tumbling.mag[0])
+    # Without calibration the distorted field is rejected or misleads; with it, it works.
+    t = tumbling.t
+    plain = run_batch(EkfParams(), t, tumbling.gyr, tumbling.acc, t, raw)
+    calib = run_batch(EkfParams(mag_hard_iron=tuple(B), mag_soft_iron=tuple(S.reshape(-1))),
+                      t, tumbling.gyr, tumbling.acc, t, raw)
+
+    def rms(r):
+        e = np.degrees([quat_angle_between(a, b) for a, b in zip(r.q, tumbling.q_true)])
+        return np.sqrt(np.mean(e[t > 20] ** 2))
+    assert rms(calib) < 1.0 < rms(plain)
+
+
+def test_calibrate_writes_a_params_file_that_loads(tmp_path, capsys):
+    cfg = SimConfig(duration=90.0, seed=5, max_rate=2.0)
+    bag = write_sim_bag(tmp_path / 'cal', cfg)
+    rec = read_recording(bag)
+    assert len(rec.mag) == len(rec.t_imu)
+    out = tmp_path / 'cal.yaml'
+    assert cal_cli.main([str(bag), '--output', str(out), '--plot', str(tmp_path / 'c.png'),
+                         '--allan', str(tmp_path / 'a.png')]) == 0
+    text = capsys.readouterr()
+    assert 'residual RMS' in text.out and 'gyro bias at rest' in text.out
+    values = load_params_file(out)
+    assert np.allclose(values['gyro_bias_init'], cfg.gyro_bias, atol=1e-3)
+    assert np.linalg.norm(values['mag_hard_iron']) < 0.01 * 48e-6     # no hard iron simulated
+    assert (tmp_path / 'c.png').stat().st_size > 5000
+    assert (tmp_path / 'a.png').stat().st_size > 5000
+    raw = yaml.safe_load(out.read_text())
+    assert set(raw['/**']['ros__parameters']) >= {'gyro_bias_init', 'mag_hard_iron'}
+
+
+def test_tune_runs_within_budget_and_never_gets_worse(tmp_path, capsys):
+    folder = tmp_path / 'trials'
+    folder.mkdir()
+    for k in range(2):
+        bag = write_sim_bag(folder / f'sim{k}', SimConfig(duration=20.0, seed=20 + k))
+        (folder / f'sim{k}.json').write_text(json.dumps({'movement_intervals_ns': None}))
+        assert bag.exists()
+    out = tmp_path / 'tuned.yaml'
+    assert tune_cli.main([str(folder), '--budget', '15', '--mode', '9D', '--output', str(out),
+                          '--no-progress']) == 0
+    text = capsys.readouterr().out
+    start, _, end = text.split('on the tuning trials: ')[1].split('°')[0:3]
+    before = float(start)
+    after = float(text.split('→ ')[1].split('°')[0])
+    assert after <= before
+    assert load_params_file(out)
