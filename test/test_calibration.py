@@ -1,4 +1,4 @@
-"""Calibration on simulated data with known distortions and noise; calibrate and tune end to end."""
+"""Calibration on simulated data with known distortions; calibrate and tune end to end."""
 
 import json
 
