@@ -131,3 +131,26 @@ def test_tune_runs_within_budget_and_never_gets_worse(tmp_path, capsys):
     after = float(text.split('→ ')[1].split('°')[0])
     assert after <= before
     assert load_params_file(out)
+
+
+@pytest.mark.broad
+@pytest.mark.slow
+def test_calibrate_on_broad(broad_dir, tmp_path, capsys):
+    trial = broad_dir / '01_undisturbed_slow_rotation_A'
+    side = json.loads(trial.with_suffix('.json').read_text())
+    out = tmp_path / 'cal.yaml'
+    assert cal_cli.main([str(trial), '--output', str(out)]) == 0
+    text = capsys.readouterr()
+    values = load_params_file(out)
+    # The bias read off at rest is the sidecar's rest mean (BROAD's own check).
+    assert np.allclose(values['gyro_bias_init'], side['checks']['gyr_mean_rest_rad_s'],
+                       atol=5e-4)
+    assert 'mag_hard_iron' in values and 'directions covered' in text.out
+    # One pose at rest only: the accelerometer fit is refused with a warning.
+    assert 'accelerometer calibration skipped' in text.err
+    # An attached magnet for part of the trial: no single ellipsoid, no magnetometer fit.
+    out2 = tmp_path / 'cal32.yaml'
+    assert cal_cli.main([str(broad_dir / '32_disturbed_attached_magnet_1cm'),
+                         '--output', str(out2)]) == 0
+    assert 'do not lie on one ellipsoid' in capsys.readouterr().err
+    assert 'mag_hard_iron' not in load_params_file(out2)
