@@ -96,36 +96,45 @@ def find_sidecar(path: str | Path) -> Path | None:
     return None
 
 
-def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
-                   mag_topic: str = '/imu/mag',
-                   gt_topic: str = '/ground_truth/orientation') -> ImuRecording:
-    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays)."""
+def open_bag(path: str | Path):
+    """Open a bag with rosbags (MCAP or sqlite3); a :class:`BagError` says why it cannot be."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     p = bag_path(path)
-    ts = get_typestore(Stores.ROS2_JAZZY)
     try:
-        reader = AnyReader([p], default_typestore=ts)
+        reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_JAZZY))
         reader.open()
     except Exception as exc:  # rosbags raises several types for unreadable bags
         raise BagError(f'cannot open bag {p}: {exc}') from exc
+    return reader
+
+
+def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str):
+    """Return the ``(imu, mag or None, ground truth or None)`` connections, checking types."""
+    conns = {c.topic: c for c in reader.connections}
+    where = reader.paths[0]
+    if imu_topic not in conns:
+        raise BagError(f'bag {where} has no topic {imu_topic!r} (parameter imu_topic); '
+                       f'topics: {sorted(conns)}')
+    for topic, want in ((imu_topic, IMU_TYPE), (mag_topic, MAG_TYPE)):
+        if topic in conns and conns[topic].msgtype != want:
+            raise BagError(f'topic {topic!r} in {where} has type {conns[topic].msgtype}, '
+                           f'expected {want}')
+    gt = conns.get(gt_topic)
+    return conns[imu_topic], conns.get(mag_topic), (
+        gt if gt is not None and gt.msgtype in GT_TYPES else None)
+
+
+def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
+                   mag_topic: str = '/imu/mag',
+                   gt_topic: str = '/ground_truth/orientation') -> ImuRecording:
+    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays)."""
+    p = bag_path(path)
+    reader = open_bag(p)
     try:
-        conns = {c.topic: c for c in reader.connections}
-        if imu_topic not in conns:
-            raise BagError(f'bag {p} has no topic {imu_topic!r}; topics: {sorted(conns)}')
-        if conns[imu_topic].msgtype != IMU_TYPE:
-            raise BagError(f'topic {imu_topic!r} in {p} has type {conns[imu_topic].msgtype}, '
-                           f'expected {IMU_TYPE}')
-        if mag_topic in conns and conns[mag_topic].msgtype != MAG_TYPE:
-            raise BagError(f'topic {mag_topic!r} in {p} has type {conns[mag_topic].msgtype}, '
-                           f'expected {MAG_TYPE}')
-        wanted = [conns[imu_topic]]
-        if mag_topic in conns:
-            wanted.append(conns[mag_topic])
-        has_gt = gt_topic in conns and conns[gt_topic].msgtype in GT_TYPES
-        if has_gt:
-            wanted.append(conns[gt_topic])
+        c_imu, c_mag, c_gt = input_connections(reader, imu_topic, mag_topic, gt_topic)
+        wanted = [c for c in (c_imu, c_mag, c_gt) if c is not None]
         imu, mag, gt = [], [], []
         frame_id = ''
         for conn, _, raw in reader.messages(connections=wanted):

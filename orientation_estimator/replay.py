@@ -21,8 +21,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .bagio import (GT_TYPES, IMU_TYPE, MAG_TYPE, BagError, bag_path, find_sidecar,
-                    gt_quaternion)
+from .bagio import (IMU_TYPE, BagError, bag_path, find_sidecar, gt_quaternion,
+                    input_connections, open_bag)
 from .metrics import broad_metrics, inclination_within_2sigma
 from .params import ParameterError, load_params_file, parse_override, shipped_params_file
 from .pipeline import Pipeline
@@ -84,44 +84,22 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                output: str | Path | None = None, progress: bool = False,
                warn=None) -> ReplayResult:
     """Run the pipeline over a bag; write an MCAP output bag when ``output`` is given."""
-    from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     p = bag_path(path)
     pipe = Pipeline(values or {}, warn=warn)
     v = pipe.values
-    imu_topic = absolute_topic(v['imu_topic'])
-    mag_topic = absolute_topic(v['mag_topic'])
-    gt_topic = absolute_topic(v['ground_truth_topic'])
+    reader = open_bag(p)
     ts = get_typestore(Stores.ROS2_JAZZY)
-    try:
-        reader = AnyReader([p], default_typestore=ts)
-        reader.open()
-    except Exception as exc:  # rosbags raises several types for unreadable bags
-        raise BagError(f'cannot open bag {p}: {exc}') from exc
     res = ReplayResult()
     writer = None
     t0 = time.perf_counter()
     try:
-        conns = {c.topic: c for c in reader.connections}
-        if imu_topic not in conns:
-            raise BagError(f'bag {p} has no topic {imu_topic!r} (parameter imu_topic); '
-                           f'topics: {sorted(conns)}')
-        if conns[imu_topic].msgtype != IMU_TYPE:
-            raise BagError(f'topic {imu_topic!r} has type {conns[imu_topic].msgtype}, '
-                           f'expected {IMU_TYPE}')
-        wanted = [conns[imu_topic]]
-        if mag_topic in conns:
-            if conns[mag_topic].msgtype != MAG_TYPE:
-                raise BagError(f'topic {mag_topic!r} has type {conns[mag_topic].msgtype}, '
-                               f'expected {MAG_TYPE}')
-            wanted.append(conns[mag_topic])
-        gt_conn = conns.get(gt_topic)
-        if gt_conn is not None and gt_conn.msgtype in GT_TYPES:
-            wanted.append(gt_conn)
-        else:
-            gt_conn = None
+        c_imu, c_mag, gt_conn = input_connections(reader, absolute_topic(v['imu_topic']),
+                                                  absolute_topic(v['mag_topic']),
+                                                  absolute_topic(v['ground_truth_topic']))
+        wanted = [c for c in (c_imu, c_mag, gt_conn) if c is not None]
         total = sum(c.msgcount for c in wanted)
         if output is not None:
             out = Path(output)
@@ -135,7 +113,7 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                                            typestore=ts)
         bar = _Progress(total, progress)
         done = 0
-        imu_id = conns[imu_topic].id
+        imu_id = c_imu.id
         gt_id = gt_conn.id if gt_conn is not None else -1
         for conn, t_ns, raw in reader.messages(connections=wanted):
             done += 1

@@ -55,18 +55,24 @@ def isolated_ros(tmp_path_factory):
             os.environ[k] = v
 
 
-def test_live_node_equals_offline_replay(colcon_install, tmp_path):
-    env = install_env(colcon_install)
+def run_live(install, bag, timeout=60):
+    """Start the installed node the way `ros2 run` does, play ``bag`` into it, stop it."""
+    env = install_env(install)
     exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
-    params = colcon_install / 'share/orientation_estimator/config/orientation_estimator.yaml'
-    msgs = read_raw(SAMPLE)
+    params = install / 'share/orientation_estimator/config/orientation_estimator.yaml'
+    msgs = read_raw(bag)
     proc = start_node(exe, params, env)
     try:
-        live = play(msgs, window=50, timeout=60)
+        live = play(msgs, window=50, timeout=timeout)
     finally:
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=20)
+        out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0, out
+    return msgs, live, params, out
+
+
+def test_live_node_equals_offline_replay(colcon_install):
+    msgs, live, params, out = run_live(colcon_install, SAMPLE)
     n = sum(1 for t, _ in msgs if t == '/imu/data_raw')
     assert live.imu_sent == n and len(live.imu_out) == n and live.odom_out == n, out
     offline = replay_bag(SAMPLE, load_params_file(params))
@@ -274,17 +280,7 @@ def test_reset_service_and_burst(tmp_path):
 @pytest.mark.slow
 def test_whole_broad_trial_live(colcon_install, broad_dir):
     bag = broad_dir / '01_undisturbed_slow_rotation_A'
-    env = install_env(colcon_install)
-    exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
-    params = colcon_install / 'share/orientation_estimator/config/orientation_estimator.yaml'
-    msgs = read_raw(bag)
-    proc = start_node(exe, params, env)
-    try:
-        live = play(msgs, window=50, timeout=120)
-    finally:
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=30)
-    assert proc.returncode == 0, out
+    _, live, params, out = run_live(colcon_install, bag, timeout=120)
     assert len(live.imu_out) == live.imu_sent == 56940, out
     offline = replay_bag(bag, load_params_file(params))
     q_live = np.array([cdr.decode_imu_orientation(r)[1] for r in live.imu_out])
