@@ -33,7 +33,7 @@
     # child_frame_id of the odometry; empty = the IMU message frame_id [read-only]
     #   default ''
     child_frame: ''
-    # warn when IMU messages carry another frame_id; empty = any [read-only]
+    # IMU messages in another frame_id are dropped with a warning; empty = the first seen [read-only]
     #   default ''
     expected_frame_id: ''
     # input sensor_msgs/Imu topic [read-only]
