@@ -24,6 +24,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -32,6 +33,8 @@ from std_srvs.srv import Trigger
 
 from .params import BY_NAME, NODE_NAME, SCHEMA, ParameterError, validate
 from .pipeline import Pipeline
+
+_RCLError = _rclpy_impl.RCLError
 
 STALE_AFTER = 1.0
 """Seconds without IMU messages after which diagnostics report ERROR."""
@@ -253,6 +256,11 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _RCLError:
+        # Ctrl-C shuts the context down from rclpy's signal handler; an executor that was
+        # just building its wait set then raises this instead of ExternalShutdownException.
+        if node is None or node.context.ok():
+            raise
     except StartupError as exc:
         print(f'orientation_estimator_node: {exc}', file=sys.stderr)
         code = 1
