@@ -285,3 +285,44 @@ def test_whole_broad_trial_live(colcon_install, broad_dir):
     offline = replay_bag(bag, load_params_file(params))
     q_live = np.array([cdr.decode_imu_orientation(r)[1] for r in live.imu_out])
     assert np.array_equal(q_live, np.array(offline.q))
+
+
+def test_namespace_and_remapping_apply_to_every_topic(tmp_path):
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '-r', '__ns:=/robot', '-r',
+                                  'imu/data_raw:=driver/imu'])
+    try:
+        n = OrientationEstimatorNode(context=ctx)
+        assert n.sub_imu.topic_name == '/robot/driver/imu'
+        assert n.sub_mag.topic_name == '/robot/imu/mag'
+        assert n.pub_imu.topic_name == '/robot/imu/data'
+        assert n.pub_odom.topic_name == '/robot/odometry/imu'
+        assert n.resolve_service_name(n.srv_reset.srv_name) == '/robot/orientation_estimator/reset'
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_use_sim_time_drives_the_diagnostics_from_clock(tmp_path):
+    from rosgraph_msgs.msg import Clock
+    h = Harness(params_args(tmp_path, '    use_sim_time: true\n    diagnostics_period: 0.5\n'))
+    try:
+        assert h.node.get_parameter('use_sim_time').value is True
+        pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
+        h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
+        h.diag.clear()
+        h.wait(lambda: False, 1.0)                 # no /clock yet: the timer does not fire
+        assert not h.diag
+        for k in range(1, 30):                      # 0.1 s of simulated time per step
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(1_700_000_000 * 10 + k, 10)
+            c.clock.nanosec *= 100_000_000
+            pub_clock.publish(c)
+            h.wait(lambda: False, 0.02)
+        assert h.wait(lambda: len(h.diag) > 0, 2)
+        stamp = h.diag[-1].header.stamp
+        assert 1_700_000_000 <= stamp.sec <= 1_700_000_003          # simulated, not wall time
+        h.send(good_stream(200)[:200])                # the filter runs on header stamps
+        assert h.wait(lambda: len(h.out) >= 100, 5)
+    finally:
+        h.close()
