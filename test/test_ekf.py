@@ -210,3 +210,32 @@ def test_parameter_validation_names_the_key():
         EkfParams.from_dict({'gyro_noise_density': -1.0})
     with pytest.raises(ValueError, match='tesla'):
         EkfParams.from_dict({'mag_reference_norm': 45.0})
+
+
+# The same poses in NED (world x north, y east, z down), worked out by hand from where the
+# body axes point: level (x east, y north, z up) has columns (0,1,0), (1,0,0), (0,0,-1): a
+# half turn about the north-east diagonal; yawed 90° (x north, y west, z up) is a half turn
+# about north; upside down (x east, y south, z down) is +90° about down.
+NED_POSES = {
+    'level': (0.0, S, S, 0.0),
+    'yawed_90': (0.0, 1.0, 0.0, 0.0),
+    'upside_down': (S, 0.0, 0.0, S),
+}
+
+
+@pytest.mark.parametrize('pose', sorted(NED_POSES))
+def test_stationary_poses_ned_through_the_pipeline(pose):
+    from bagtools import imu_raw, mag_raw
+    from orientation_estimator import cdr
+    from orientation_estimator.pipeline import Pipeline
+    q_enu = np.array(POSES[pose])
+    t, gyr, acc, (_, mag) = stationary(q_enu, n=1500)
+    p = Pipeline({'world_frame': 'ned'})
+    out = None
+    for k in range(len(t)):
+        ns = 1_700_000_000_000_000_000 + int(t[k] * 1e9)
+        out = p.on_imu(imu_raw(ns, 'imu', gyr[k], acc[k])) or out
+        p.on_mag(mag_raw(ns, 'imu', mag[k]))
+    _, q, cov = cdr.decode_imu_orientation(out[0])
+    assert math.degrees(quat_angle_between(q, NED_POSES[pose])) < 0.05
+    assert cov[0] > 0

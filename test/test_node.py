@@ -326,3 +326,18 @@ def test_use_sim_time_drives_the_diagnostics_from_clock(tmp_path):
         assert h.wait(lambda: len(h.out) >= 100, 5)
     finally:
         h.close()
+
+
+def test_publish_tf_is_optional(tmp_path, capfd):
+    h = Harness(params_args(tmp_path, '    publish_tf: true\n'))
+    try:
+        try:
+            import tf2_ros  # noqa: F401
+            assert h.node._tf is not None
+        except ImportError:
+            assert h.node._tf is None              # guarded: a warning, and the node runs
+            assert 'tf2_ros is not importable' in capfd.readouterr().err
+        h.send(good_stream(50))
+        assert h.wait(lambda: len(h.out) >= 50, 5)
+    finally:
+        h.close()
