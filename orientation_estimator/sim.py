@@ -40,6 +40,7 @@ class SimConfig:
     mag_noise: float = 0.3e-6         # T
     mag_field: tuple[float, float, float] = tuple(EARTH_FIELD_ENU)   # T, ENU
     q0: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    translation: float = 0.0          # m, largest displacement per axis and motion segment
     seed: int = 0
 
 
@@ -55,6 +56,9 @@ class SimRecording:
     omega_true: Array
     at_rest: Array
     config: SimConfig = field(default_factory=SimConfig)
+    p_true: Array = field(default_factory=lambda: np.zeros((0, 3)))      # m, world
+    v_true: Array = field(default_factory=lambda: np.zeros((0, 3)))      # m/s, world
+    a_true: Array = field(default_factory=lambda: np.zeros((0, 3)))      # m/s², world
 
 
 def body_rate(t: Array, cfg: SimConfig, rng: np.random.Generator) -> tuple[Array, Array]:
@@ -78,6 +82,41 @@ def body_rate(t: Array, cfg: SimConfig, rng: np.random.Generator) -> tuple[Array
     return w * env[:, None], rest
 
 
+def translation(t: Array, rest: Array, amplitude: float, rng: np.random.Generator
+                ) -> tuple[Array, Array, Array]:
+    r"""Return world position, velocity and acceleration (N, 3) moving only outside ``rest``.
+
+    Each motion segment of length L moves every axis by
+    :math:`A (s - \sin(2\pi m s)/(2\pi m))`, ``s = (t - t_0)/L``: velocity and acceleration
+    are zero at both ends, so the body is really still during the rests.
+    """
+    n = len(t)
+    p, v, a = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    offset = np.zeros(3)
+    k = 0
+    while k < n:
+        if rest[k]:
+            p[k] = offset
+            k += 1
+            continue
+        j = k
+        while j < n and not rest[j]:
+            j += 1
+        t0 = t[k - 1] if k > 0 else t[k]
+        L = max(t[j - 1] - t0, 1e-6)
+        s = (t[k:j] - t0) / L
+        A = rng.uniform(-amplitude, amplitude, size=3)
+        m = rng.integers(1, 4, size=3)
+        for ax in range(3):
+            w = 2 * math.pi * m[ax]
+            p[k:j, ax] = offset[ax] + A[ax] * (s - np.sin(w * s) / w)
+            v[k:j, ax] = A[ax] / L * (1 - np.cos(w * s))
+            a[k:j, ax] = A[ax] / L ** 2 * w * np.sin(w * s)
+        offset = offset + A
+        k = j
+    return p, v, a
+
+
 def simulate(cfg: SimConfig | None = None) -> SimRecording:
     """Simulate gyroscope, accelerometer and magnetometer samples of a rotating body."""
     cfg = cfg or SimConfig()
@@ -92,11 +131,15 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
         q[k] = quat_zoh_step(q[k - 1], w[k - 1], dt)
     up = np.array([0.0, 0.0, GRAVITY])
     m_w = np.asarray(cfg.mag_field)
+    if cfg.translation > 0:
+        p, v, a_w = translation(t, rest, cfg.translation, rng)
+    else:
+        p = v = a_w = np.zeros((n, 3))
     acc = np.empty((n, 3))
     mag = np.empty((n, 3))
     for k in range(n):
         R = quat_to_matrix(q[k])
-        acc[k] = R.T @ up
+        acc[k] = R.T @ (a_w[k] + up)          # y_acc = R_wb^T (a_w - g_w)
         mag[k] = R.T @ m_w
     # The gyroscope sample k is the mean rate over [t_k - dt, t_k] (what the ZOH step used).
     gyr = np.vstack((w[:1], w[:-1])) + np.asarray(cfg.gyro_bias)
@@ -104,4 +147,4 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     acc += np.asarray(cfg.acc_bias) + rng.normal(scale=cfg.acc_noise, size=acc.shape)
     mag += rng.normal(scale=cfg.mag_noise, size=mag.shape)
     return SimRecording(t=t, gyr=gyr, acc=acc, mag=mag, q_true=q, omega_true=w, at_rest=rest,
-                        config=cfg)
+                        config=cfg, p_true=p, v_true=v, a_true=a_w)
