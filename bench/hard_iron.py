@@ -1,6 +1,6 @@
 """Online hard-iron refinement on BROAD's magnet trials: with and without, 9D total RMSE.
 
-    .venv/bin/python bench/hard_iron.py [--broad ../shared/broad]
+Run as ``.venv/bin/python bench/hard_iron.py [--broad ../shared/broad]``.
 """
 
 from __future__ import annotations
