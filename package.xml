@@ -22,6 +22,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags has no rosdep key: install it with pip (`pip install rosbags`); see README. -->
   <!-- Optional, used only when importable: tf2_ros (TF broadcast), launch_ros (launch file). -->
   <exec_depend>launch_ros</exec_depend>
@@ -29,6 +30,7 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-flake8-quotes</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
