@@ -2,8 +2,8 @@
 
 Used by the demo, the live tests and ``bench/node_perf.py``. Messages are published as the bag's
 raw CDR bytes, in bag order. With ``window`` set, at most that many IMU messages are in flight
-(published but not yet answered on ``imu/data``), so a best-effort queue never overflows and no
-message is lost however fast the bag is played.
+(published but not yet answered on both ``imu/data`` and ``odometry/imu``), so no queue
+overflows and no message is lost however fast the bag is played.
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ def play(messages: Sequence[tuple[str, bytes]], window: int | None = 50,
             if topic == IMU_TOPIC:
                 if window is not None:
                     deadline = time.monotonic() + timeout
-                    while res.imu_sent - len(res.imu_out) >= window:
+                    while res.imu_sent - min(len(res.imu_out), res.odom_out) >= window:
                         ex.spin_once(timeout_sec=0.01)
                         if time.monotonic() > deadline:
                             raise TimeoutError('the node stopped answering')
@@ -154,8 +154,9 @@ def play(messages: Sequence[tuple[str, bytes]], window: int | None = 50,
         last = -1
         while time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
-            if len(res.imu_out) != last:
-                last, quiet_since = len(res.imu_out), time.monotonic()
+            count = len(res.imu_out) + res.odom_out
+            if count != last:
+                last, quiet_since = count, time.monotonic()
             if len(res.imu_out) >= res.imu_sent and res.odom_out >= res.imu_sent:
                 break
             if time.monotonic() - quiet_since > 3.0:
