@@ -173,6 +173,30 @@ class EkfParams:
             raise ValueError(f"parameter 'mag_reference_dip' must be in [-π/2, π/2] rad, got {d}")
 
 
+@dataclass(frozen=True)
+class EkfCoefficients:
+    """Quantities derived once from :class:`EkfParams` for the hot path (squared densities)."""
+
+    gyro_var: float            # (rad/s)²/Hz
+    scale_var: float           # s
+    bias_var: float            # (rad/s²)²/Hz
+    acc_var_g2: float          # 1/Hz: acc noise density² / g²
+    inv_gravity: float         # s²/m
+    mag_var: float             # T²/Hz
+    heading_gate2: float       # rad²
+    rest_var: float            # (rad/s)²/Hz
+
+    @classmethod
+    def of(cls, p: EkfParams) -> 'EkfCoefficients':
+        """Derive the coefficients of ``p``."""
+        return cls(gyro_var=p.gyro_noise_density ** 2, scale_var=p.gyro_scale_noise ** 2,
+                   bias_var=p.gyro_bias_random_walk ** 2,
+                   acc_var_g2=(p.acc_noise_density / p.gravity) ** 2,
+                   inv_gravity=1.0 / p.gravity, mag_var=p.mag_noise_density ** 2,
+                   heading_gate2=p.mag_heading_gate ** 2,
+                   rest_var=p.rest_bias_noise_density ** 2)
+
+
 @dataclass
 class EkfState:
     """Everything that evolves; ``get_state``/``set_state`` round-trip it (e.g. for tests)."""
@@ -274,8 +298,9 @@ class OrientationEKF:
         self.state.P = self._initial_covariance()
 
     def _calibration(self) -> None:
-        """Derive what the hot path needs from the calibration parameters."""
+        """Derive what the hot path needs from the parameters (coefficients, calibration)."""
         p = self.params
+        self.coef = EkfCoefficients.of(p)
         eye = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         self._acc_cal = (p.acc_offset, p.acc_matrix) if (
             any(p.acc_offset) or p.acc_matrix != eye) else None
@@ -435,9 +460,9 @@ class OrientationEKF:
         m22 = g20 * c20 + g21 * c21 + g22 * c22
         # Gyro white noise, plus rate-proportional noise for scale-factor and misalignment
         # errors (so fast rotations are honestly less certain).
-        qg = (p.gyro_noise_density * p.gyro_noise_density
-              + p.gyro_scale_noise * p.gyro_scale_noise * nw * nw) * dt
-        qb = p.gyro_bias_random_walk * p.gyro_bias_random_walk * dt
+        co = self.coef
+        qg = (co.gyro_var + co.scale_var * nw * nw) * dt
+        qb = co.bias_var * dt
         a00 += 2 * m00 + qg
         a01 += m01 + m10
         a02 += m02 + m20
@@ -472,11 +497,12 @@ class OrientationEKF:
         else:
             # Horizontal specific force in the world, over g: ≈ the tilt error for small errors
             # and linear in the acceleration, so that linear accelerations average out.
-            ux = (r00 * ax + r01 * ay + r02 * az) / p.gravity
-            uy = (r10 * ax + r11 * ay + r12 * az) / p.gravity
+            ig = co.inv_gravity
+            ux = (r00 * ax + r01 * ay + r02 * az) * ig
+            uy = (r10 * ax + r11 * ay + r12 * az) * ig
             if s.status != Status.RUNNING:
                 # Large errors while aligning: the exact rotation taking u onto +z.
-                uz = (r20 * ax + r21 * ay + r22 * az) / p.gravity
+                uz = (r20 * ax + r21 * ay + r22 * az) * ig
                 sh = math.sqrt(ux * ux + uy * uy)
                 scale = math.atan2(sh, uz) / sh if sh > 1e-9 else 1.0
                 ux, uy = ux * scale, uy * scale
@@ -494,7 +520,7 @@ class OrientationEKF:
                 lp[2] += al * (lp[0] - lp[2])
                 lp[3] += al * (lp[1] - lp[3])
                 z0, z1 = lp[2], lp[3]
-            ra = p.acc_noise_density * p.acc_noise_density / (dt * p.gravity * p.gravity)
+            ra = co.acc_var_g2 / dt
             s00, s01, s11 = a00 + ra, a01, a11 + ra
             det = s00 * s11 - s01 * s01
             i00, i01, i11 = s11 / det, -s01 / det, s00 / det
@@ -619,7 +645,7 @@ class OrientationEKF:
         # Heading error: the world z rotation taking the horizontal field onto north (+y).
         z = math.atan2(wx, wy)
         dt_m = self._mag_interval(t)
-        r = p.mag_noise_density * p.mag_noise_density / (dt_m * hn * hn)
+        r = self.coef.mag_var / (dt_m * hn * hn)
         P = s.P
         h = [P[2], P[7], P[11], P[12], P[13], P[14]]     # row 2 of P (packed)
         sv = h[2] + r
@@ -632,7 +658,7 @@ class OrientationEKF:
             # opens, so that a heading that really drifted can be corrected.
             zl = s.mag_z_lp + dt_m / (MAG_GATE_TAU + dt_m) * (z - s.mag_z_lp)
             s.mag_z_lp = zl
-            if (zl * zl > max(p.mag_heading_gate ** 2, 9.0 * h[2])
+            if (zl * zl > max(self.coef.heading_gate2, 9.0 * h[2])
                     and t - s.t_mag_fused < p.mag_gate_timeout):
                 s.counters[Reject.MAG_GATE] += 1
                 return False
@@ -752,8 +778,8 @@ class OrientationEKF:
 
         ``gx, gy, gz`` is the mean rate (rad/s) over the last ``dt`` seconds.
         """
-        s, p = self.state, self.params
-        r = p.rest_bias_noise_density * p.rest_bias_noise_density / dt
+        s = self.state
+        r = self.coef.rest_var / dt
         P = s.P
         q0, q1, q2, q3 = s.q
         for j, g in ((3, gx), (4, gy), (5, gz)):
