@@ -3,10 +3,11 @@
     .venv/bin/python bench/nees.py [--runs 50] [--seconds 30] [--model orientation|rigid_body]
         [--plot nees.png]
 
-Each run simulates a new trajectory and new noise (the seed changes) with the filter's own
-noise model matching the simulation, and records the attitude NEES ``δθᵀ P⁻¹ δθ`` (3 dof) at
-every step once aligned. Averaged over R runs, R·NEES follows χ²(3R): the script prints the
-share of time steps whose average lies inside the two-sided 95 % band, and plots it over time.
+Each run simulates a new trajectory, new noise and new biases drawn from the filter's priors,
+with the filter's own noise model matching the simulation, and records the attitude NEES
+``δθᵀ P⁻¹ δθ`` (3 dof) at every step once aligned. Averaged over R runs, R·NEES follows
+χ²(3R): the script prints the share of time steps whose average lies inside the two-sided
+95 % band, and plots it over time.
 """
 
 from __future__ import annotations
@@ -74,8 +75,14 @@ def main() -> int:
     a = ap.parse_args()
     fn = run_orientation if a.model == 'orientation' else run_rigid_body
     runs = []
+    rng = np.random.default_rng(7)
     for k in range(a.runs):
+        # Biases drawn from the filters' priors (gyro 0.01 rad/s, accelerometer 0.1 m/s² per
+        # axis), so that the initial errors are what the initial covariance claims.
         cfg = SimConfig(duration=a.seconds, seed=1000 + k,
+                        gyro_bias=tuple(rng.normal(scale=0.01, size=3)),
+                        acc_bias=tuple(rng.normal(scale=0.1, size=3))
+                        if a.model == 'rigid_body' else (0.0, 0.0, 0.0),
                         translation=1.0 if a.model == 'rigid_body' else 0.0)
         runs.append(fn(cfg))
     nees = np.vstack(runs)
