@@ -24,7 +24,7 @@ import numpy as np
 
 from .bagio import BagError, ImuRecording, read_recording
 from .core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gyro_bias_at_rest,
-                               noise_from_allan, rest_segments)
+                               noise_from_allan, rest_segments, true_runs)
 from .params import _yaml_value
 
 MIN_COVERAGE = 0.5
@@ -84,19 +84,11 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print) -> dict[s
 
 def longest_rest(rec: ImuRecording) -> slice | None:
     """Return the longest stand-still segment as a slice, or None."""
-    rest = rest_segments(rec.t_imu, rec.gyr, rec.acc)
-    best, k = None, 0
-    while k < len(rest):
-        if rest[k]:
-            j = k
-            while j < len(rest) and rest[j]:
-                j += 1
-            if best is None or j - k > best.stop - best.start:
-                best = slice(k, j)
-            k = j
-        else:
-            k += 1
-    return best
+    runs = true_runs(rest_segments(rec.t_imu, rec.gyr, rec.acc))
+    if not runs:
+        return None
+    a, b = max(runs, key=lambda r: r[1] - r[0])
+    return slice(a, b)
 
 
 def noise_identification(rec: ImuRecording) -> dict[str, Any]:

@@ -260,8 +260,7 @@ class Pipeline:
         else:
             ocov = (-1.0, c01, c02, c01, c11, c12, c02, c12, c22)
         dt = s.dt
-        gn = v['gyro_noise_density']
-        gv = gn * gn / dt
+        gv = self.ekf.coef.gyro_var / dt
         gcov = (gv + P[15], P[16], P[17], P[16], gv + P[18], P[19], P[17], P[19], gv + P[20])
         w = s.omega
         imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, (w[0], w[1], w[2]), gcov,

@@ -80,7 +80,7 @@ class AdditiveQuaternionEKF:
         self.t = t
         rs = self._rest
         rs.state.b = list(self.x[4:])
-        rs._rest_detection(dt, *gyr, *acc)
+        rs.detect_rest(dt, *gyr, *acc)
         w = gyr - self.x[4:]
         half = 0.5 * dt * np.linalg.norm(w)
         sinc = math.sin(half) / half if half > 1e-8 else 1.0

@@ -133,19 +133,18 @@ def rest_segments(t: ArrayLike, gyr: ArrayLike, acc: ArrayLike, gyro_threshold: 
              & (np.linalg.norm(acc - am, axis=1) < acc_threshold))
     # Keep runs of at least min_duration.
     out = np.zeros_like(still)
-    k = 0
     m = int(round(min_duration / dt))
-    while k < len(still):
-        if still[k]:
-            j = k
-            while j < len(still) and still[j]:
-                j += 1
-            if j - k >= m:
-                out[k:j] = True
-            k = j
-        else:
-            k += 1
+    for a, b in true_runs(still):
+        if b - a >= m:
+            out[a:b] = True
     return out
+
+
+def true_runs(mask: ArrayLike) -> list[tuple[int, int]]:
+    """Return the ``(start, stop)`` index pairs of the runs of True in a boolean mask."""
+    m = np.concatenate(([False], np.asarray(mask, dtype=bool), [False]))
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
 
 
 def gyro_bias_at_rest(gyr: ArrayLike, rest: ArrayLike) -> tuple[Array, Array]:

@@ -412,7 +412,7 @@ class OrientationEKF:
             self._realign(t, (gx, gy, gz), (ax, ay, az))
             return True
         s.t = t
-        self._rest_detection(dt, gx, gy, gz, ax, ay, az)
+        self.detect_rest(dt, gx, gy, gz, ax, ay, az)
         b0, b1, b2 = s.b
         wx, wy, wz = gx - b0, gy - b1, gz - b2
         s.omega = [wx, wy, wz]
@@ -749,8 +749,12 @@ class OrientationEKF:
         s.acc_lp = list(acc)
         s.gyr_lp = list(gyr)
 
-    def _rest_detection(self, dt: float, gx: float, gy: float, gz: float,
-                        ax: float, ay: float, az: float) -> None:
+    def detect_rest(self, dt: float, gx: float, gy: float, gz: float,
+                    ax: float, ay: float, az: float) -> None:
+        """Advance the stand-still detector by one sample (rad/s, m/s²; shared by all filters).
+
+        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds.
+        """
         s, p = self.state, self.params
         s.dt = dt
         alpha = dt / (p.rest_filter_tau + dt)

@@ -155,7 +155,7 @@ class RigidBodyEKF:
         self.t = t
         rs = self._rest
         rs.state.b = list(self.bg)
-        rs._rest_detection(dt, *gyr, *acc)
+        rs.detect_rest(dt, *gyr, *acc)
         self.predict(dt)
         p = self.p
         R = quat_to_matrix(self.q)
