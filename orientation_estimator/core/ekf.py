@@ -13,7 +13,9 @@ Measurements, all in the world frame so that their Jacobians are constant select
 * accelerometer → the tilt error ``(δθ_x, δθ_y)``: the rotation taking the measured specific
   force, rotated into the world, onto the vertical (slide sensor model with ``a = 0``);
 * magnetometer → the heading error ``δθ_z``: the angle between the horizontal part of the
-  rotated field and magnetic north (heading only, so a disturbed field cannot tilt the estimate);
+  rotated field and magnetic north. Through the dip a tilt error moves that angle too, so ``H``
+  has tilt entries, but the tilt gain is held at zero (a Schmidt update: heading only, so a
+  disturbed field cannot tilt the estimate, and the covariance stays consistent);
 * at rest, the gyroscope → the bias ``δb`` (slide "Stand-still detection").
 
 Noise parameters are densities, so the behaviour does not depend on the sample rate. The
@@ -647,8 +649,15 @@ class OrientationEKF:
         dt_m = self._mag_interval(t)
         r = self.coef.mag_var / (dt_m * hn * hn)
         P = s.P
-        h = [P[2], P[7], P[11], P[12], P[13], P[14]]     # row 2 of P (packed)
-        sv = h[2] + r
+        # H = [jx, jy, 1, 0, 0, 0]: through the dip, a tilt error moves the horizontal field
+        # too (tilt along the field's horizontal direction n: jx, jy = -tan(dip) n).
+        tn = -wz / (hn * hn)
+        jx, jy = tn * wx, tn * wy
+        h = [jx * P[0] + jy * P[1] + P[2], jx * P[1] + jy * P[6] + P[7],
+             jx * P[2] + jy * P[7] + P[11], jx * P[3] + jy * P[8] + P[12],
+             jx * P[4] + jy * P[9] + P[13], jx * P[5] + jy * P[10] + P[14]]   # P H^T
+        hph = jx * h[0] + jy * h[1] + h[2]
+        sv = hph + r
         nis = z * z / sv
         if p.mag_heading_gate > 0 and s.status == Status.RUNNING:
             # The gate looks at the heading innovation low-passed over about a second: a
@@ -658,16 +667,21 @@ class OrientationEKF:
             # opens, so that a heading that really drifted can be corrected.
             zl = s.mag_z_lp + dt_m / (MAG_GATE_TAU + dt_m) * (z - s.mag_z_lp)
             s.mag_z_lp = zl
-            if (zl * zl > max(self.coef.heading_gate2, 9.0 * h[2])
+            if (zl * zl > max(self.coef.heading_gate2, 9.0 * hph)
                     and t - s.t_mag_fused < p.mag_gate_timeout):
                 s.counters[Reject.MAG_GATE] += 1
                 return False
         else:
             s.mag_z_lp = 0.0
+        # Schmidt ("consider") update: the tilt is not corrected by the magnetometer (heading
+        # only), yet its uncertainty is counted in S. With a zero tilt gain, the Joseph form
+        # reduces to the optimal update everywhere but the tilt block, which stays unchanged.
         k = [x / sv for x in h]
-        s.P = _sym_update(P, k, h)
-        d = [x * z for x in k]
-        s.q = list(_inject(q0, q1, q2, q3, d[0], d[1], d[2]))
+        Pn = list(_sym_update(P, k, h))
+        Pn[0], Pn[1], Pn[6] = P[0], P[1], P[6]
+        s.P = tuple(Pn)
+        d = [0.0, 0.0, k[2] * z, k[3] * z, k[4] * z, k[5] * z]
+        s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d[2]))
         b = s.b
         s.b = [b[0] + d[3], b[1] + d[4], b[2] + d[5]]
         s.mag_rejected = False

@@ -1,7 +1,9 @@
 # Regression thresholds for test/test_broad_regression.py: total RMSE (deg) over the
 # movement phases with the shipped defaults, as measured by bench/accuracy.py when these
 # were set, plus a margin of 0.25 deg per trial; the means must not exceed the mean limits.
-# Measured means when set: 9D 1.814, 6D 2.193 (VQF real-time: 2.363, 2.244).
+# Measured means when set: 9D 1.814, 6D 2.193 (VQF real-time: 2.363, 2.244). The magnetometer's
+# tilt Jacobian (Schmidt update, for consistent covariances) then moved 9D to 1.820 and trial 21
+# 9D from 3.88 to 4.23 (its limit raised to 4.48).
 mean_total_9d_max: 1.90
 mean_total_6d_max: 2.25
 per_trial_total_max:
@@ -14,7 +16,7 @@ per_trial_total_max:
   12_undisturbed_slow_translation_C: {9D: 1.57, 6D: 1.59}
   14_undisturbed_slow_translation_with_breaks_B: {9D: 0.99, 6D: 0.83}
   16_undisturbed_fast_translation_B: {9D: 1.12, 6D: 0.91}
-  21_undisturbed_fast_combined: {9D: 4.13, 6D: 4.02}
+  21_undisturbed_fast_combined: {9D: 4.48, 6D: 4.02}
   24_disturbed_tapping_A: {9D: 1.45, 6D: 1.21}
   26_disturbed_phone_vibration_A: {9D: 1.78, 6D: 1.31}
   28_disturbed_stationary_magnet_A: {9D: 2.12, 6D: 3.94}
