@@ -384,35 +384,11 @@ class OrientationEKF:
         sample was used. A non-finite value or a time that does not increase rejects the sample
         (counted in ``state.counters``) and leaves the state unchanged.
         """
-        s = self.state
-        gx, gy, gz = float(gyr[0]), float(gyr[1]), float(gyr[2])
-        if acc is None:
-            if s.status == Status.UNINITIALISED:
-                return False
-            ax = ay = az = 0.0
-        else:
-            ax, ay, az = float(acc[0]), float(acc[1]), float(acc[2])
-            if self._acc_cal is not None:
-                ax, ay, az = _apply(self._acc_cal, ax, ay, az)
-        if not math.isfinite(gx + gy + gz + ax + ay + az + t):
-            s.counters[Reject.NON_FINITE] += 1
-            return False
-        an2 = ax * ax + ay * ay + az * az
-        if s.status == Status.UNINITIALISED:
-            if an2 < 1e-6:
-                s.counters[Reject.ZERO_VECTOR] += 1
-                return False
-            self._initialise(t, (gx, gy, gz), (ax, ay, az))
-            return True
-        dt = t - s.t
-        if not dt > 0.0:
-            s.counters[Reject.TIME_NOT_INCREASING] += 1
-            return False
-        p = self.params
-        if dt > p.max_dt:
-            s.counters[Reject.GAP] += 1
-            self._realign(t, (gx, gy, gz), (ax, ay, az))
-            return True
+        r = self._accept_imu(t, gyr, acc)
+        if r.__class__ is bool:
+            return r
+        dt, gx, gy, gz, ax, ay, az, an2 = r
+        s, p = self.state, self.params
         s.t = t
         self.detect_rest(dt, gx, gy, gz, ax, ay, az)
         b0, b1, b2 = s.b
@@ -485,43 +461,11 @@ class OrientationEKF:
         b11 += qb
         b22 += qb
 
-        # Accelerometer → tilt. Rotate the specific force into the world and normalise.
-        s.acc_rejected = False
-        an = math.sqrt(an2)
-        if acc is None:
-            s.acc_rejected = True
-        elif an < 1e-3:
-            s.counters[Reject.ZERO_VECTOR] += 1
-            s.acc_rejected = True
-        elif abs(an - p.gravity) > p.acc_norm_tolerance:
-            s.counters[Reject.ACC_NORM] += 1
-            s.acc_rejected = True
-        else:
-            # Horizontal specific force in the world, over g: ≈ the tilt error for small errors
-            # and linear in the acceleration, so that linear accelerations average out.
-            ig = co.inv_gravity
-            ux = (r00 * ax + r01 * ay + r02 * az) * ig
-            uy = (r10 * ax + r11 * ay + r12 * az) * ig
-            if s.status != Status.RUNNING:
-                # Large errors while aligning: the exact rotation taking u onto +z.
-                uz = (r20 * ax + r21 * ay + r22 * az) * ig
-                sh = math.sqrt(ux * ux + uy * uy)
-                scale = math.atan2(sh, uz) / sh if sh > 1e-9 else 1.0
-                ux, uy = ux * scale, uy * scale
-            z0, z1 = uy, -ux                           # rotation vector taking u onto +z
-            lowpass = p.acc_lowpass_tau > 0.0 and s.status == Status.RUNNING
-            if lowpass:
-                lp = s.tilt_lp
-                if not s.tilt_lp_ok:            # start the filter at the current signal
-                    lp[0] = lp[2] = z0
-                    lp[1] = lp[3] = z1
-                    s.tilt_lp_ok = True
-                al = dt / (p.acc_lowpass_tau + dt)
-                lp[0] += al * (z0 - lp[0])
-                lp[1] += al * (z1 - lp[1])
-                lp[2] += al * (lp[0] - lp[2])
-                lp[3] += al * (lp[1] - lp[3])
-                z0, z1 = lp[2], lp[3]
+        # Accelerometer → tilt (the world-frame tilt error, see _tilt_innovation).
+        zt = self._tilt_innovation(dt, acc is None, an2, ax, ay, az,
+                                   r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        if zt is not None:
+            z0, z1, lowpass = zt
             ra = co.acc_var_g2 / dt
             s00, s01, s11 = a00 + ra, a01, a11 + ra
             det = s00 * s11 - s01 * s01
@@ -648,15 +592,10 @@ class OrientationEKF:
         z = math.atan2(wx, wy)
         dt_m = self._mag_interval(t)
         r = self.coef.mag_var / (dt_m * hn * hn)
-        P = s.P
-        # H = [jx, jy, 1, 0, 0, 0]: through the dip, a tilt error moves the horizontal field
+        # H = [jx, jy, 1, 0, ...]: through the dip, a tilt error moves the horizontal field
         # too (tilt along the field's horizontal direction n: jx, jy = -tan(dip) n).
         tn = -wz / (hn * hn)
-        jx, jy = tn * wx, tn * wy
-        h = [jx * P[0] + jy * P[1] + P[2], jx * P[1] + jy * P[6] + P[7],
-             jx * P[2] + jy * P[7] + P[11], jx * P[3] + jy * P[8] + P[12],
-             jx * P[4] + jy * P[9] + P[13], jx * P[5] + jy * P[10] + P[14]]   # P H^T
-        hph = jx * h[0] + jy * h[1] + h[2]
+        hph = self._heading_prior(tn * wx, tn * wy)
         sv = hph + r
         nis = z * z / sv
         if p.mag_heading_gate > 0 and s.status == Status.RUNNING:
@@ -673,20 +612,10 @@ class OrientationEKF:
                 return False
         else:
             s.mag_z_lp = 0.0
-        # Schmidt ("consider") update: the tilt is not corrected by the magnetometer (heading
-        # only), yet its uncertainty is counted in S. With a zero tilt gain, the Joseph form
-        # reduces to the optimal update everywhere but the tilt block, which stays unchanged.
-        k = [x / sv for x in h]
-        Pn = list(_sym_update(P, k, h))
-        Pn[0], Pn[1], Pn[6] = P[0], P[1], P[6]
-        s.P = tuple(Pn)
-        d = [0.0, 0.0, k[2] * z, k[3] * z, k[4] * z, k[5] * z]
-        s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d[2]))
-        b = s.b
-        s.b = [b[0] + d[3], b[1] + d[4], b[2] + d[5]]
+        d2 = self._heading_fuse(z, sv)
         s.mag_rejected = False
         s.t_mag_fused = t
-        s.mag_z_lp -= d[2]
+        s.mag_z_lp -= d2
         s.mag_nis_sum += nis
         s.mag_updates += 1
         if s.status != Status.RUNNING:
@@ -694,6 +623,34 @@ class OrientationEKF:
         return True
 
     # -- helpers -------------------------------------------------------------------------------
+
+    def _heading_prior(self, jx: float, jy: float) -> float:
+        """Return ``H P Hᵀ`` for the heading row ``H = [jx, jy, 1, 0, 0, 0]`` (rad²)."""
+        P = self.state.P
+        h = [jx * P[0] + jy * P[1] + P[2], jx * P[1] + jy * P[6] + P[7],
+             jx * P[2] + jy * P[7] + P[11], jx * P[3] + jy * P[8] + P[12],
+             jx * P[4] + jy * P[9] + P[13], jx * P[5] + jy * P[10] + P[14]]   # P H^T
+        self._h = h
+        return jx * h[0] + jy * h[1] + h[2]
+
+    def _heading_fuse(self, z: float, sv: float) -> float:
+        """Fuse the heading innovation ``z`` (rad, variance ``sv``); return the correction.
+
+        A Schmidt ("consider") update: the tilt is not corrected by the magnetometer (heading
+        only), yet its uncertainty is counted in ``sv``. With a zero tilt gain the Joseph form
+        reduces to the optimal update everywhere but the tilt block, which stays unchanged.
+        """
+        s, h, P = self.state, self._h, self.state.P
+        k = [x / sv for x in h]
+        Pn = list(_sym_update(P, k, h))
+        Pn[0], Pn[1], Pn[6] = P[0], P[1], P[6]
+        s.P = tuple(Pn)
+        d2 = k[2] * z
+        q0, q1, q2, q3 = s.q
+        s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d2))
+        b = s.b
+        s.b = [b[0] + k[3] * z, b[1] + k[4] * z, b[2] + k[5] * z]
+        return d2
 
     def _mag_interval(self, t: float) -> float:
         """Return the time since the previous magnetometer sample (the IMU's dt if unknown)."""
@@ -762,6 +719,91 @@ class OrientationEKF:
         s.status = Status.ALIGNING
         s.acc_lp = list(acc)
         s.gyr_lp = list(gyr)
+
+    def _tilt_innovation(self, dt: float, missing: bool, an2: float, ax: float, ay: float,
+                         az: float, r00: float, r01: float, r02: float, r10: float, r11: float,
+                         r12: float, r20: float, r21: float, r22: float
+                         ) -> tuple[float, float, bool] | None:
+        """Return the tilt innovation ``(z0, z1, low-passed)`` (rad, world x/y) or None.
+
+        The specific force rotated into the world by ``R_wb`` (rows ``r..``) over g: its
+        horizontal part is the tilt error for small errors, linear in the acceleration so that
+        linear accelerations average out (and the 2nd-order low-pass removes the rest). None
+        (counted) when the sample is missing, zero or fails the norm test.
+        """
+        s, p = self.state, self.params
+        s.acc_rejected = True
+        an = math.sqrt(an2)
+        if missing:
+            return None
+        if an < 1e-3:
+            s.counters[Reject.ZERO_VECTOR] += 1
+            return None
+        if abs(an - p.gravity) > p.acc_norm_tolerance:
+            s.counters[Reject.ACC_NORM] += 1
+            return None
+        s.acc_rejected = False
+        ig = self.coef.inv_gravity
+        ux = (r00 * ax + r01 * ay + r02 * az) * ig
+        uy = (r10 * ax + r11 * ay + r12 * az) * ig
+        if s.status != Status.RUNNING:
+            # Large errors while aligning: the exact rotation taking u onto +z.
+            uz = (r20 * ax + r21 * ay + r22 * az) * ig
+            sh = math.sqrt(ux * ux + uy * uy)
+            scale = math.atan2(sh, uz) / sh if sh > 1e-9 else 1.0
+            ux, uy = ux * scale, uy * scale
+        z0, z1 = uy, -ux                           # rotation vector taking u onto +z
+        lowpass = p.acc_lowpass_tau > 0.0 and s.status == Status.RUNNING
+        if lowpass:
+            lp = s.tilt_lp
+            if not s.tilt_lp_ok:            # start the filter at the current signal
+                lp[0] = lp[2] = z0
+                lp[1] = lp[3] = z1
+                s.tilt_lp_ok = True
+            al = dt / (p.acc_lowpass_tau + dt)
+            lp[0] += al * (z0 - lp[0])
+            lp[1] += al * (z1 - lp[1])
+            lp[2] += al * (lp[0] - lp[2])
+            lp[3] += al * (lp[1] - lp[3])
+            z0, z1 = lp[2], lp[3]
+        return z0, z1, lowpass
+
+    def _accept_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None
+                    ) -> tuple[float, ...] | bool:
+        """Apply the checks every model shares to one IMU sample (calibration, NaN, time).
+
+        Returns ``(dt, gx, gy, gz, ax, ay, az, |acc|²)`` to go on with, or the bool that
+        :meth:`update_imu` returns (the first sample aligns, a gap re-aligns).
+        """
+        s = self.state
+        gx, gy, gz = float(gyr[0]), float(gyr[1]), float(gyr[2])
+        if acc is None:
+            if s.status == Status.UNINITIALISED:
+                return False
+            ax = ay = az = 0.0
+        else:
+            ax, ay, az = float(acc[0]), float(acc[1]), float(acc[2])
+            if self._acc_cal is not None:
+                ax, ay, az = _apply(self._acc_cal, ax, ay, az)
+        if not math.isfinite(gx + gy + gz + ax + ay + az + t):
+            s.counters[Reject.NON_FINITE] += 1
+            return False
+        an2 = ax * ax + ay * ay + az * az
+        if s.status == Status.UNINITIALISED:
+            if an2 < 1e-6:
+                s.counters[Reject.ZERO_VECTOR] += 1
+                return False
+            self._initialise(t, (gx, gy, gz), (ax, ay, az))
+            return True
+        dt = t - s.t
+        if not dt > 0.0:
+            s.counters[Reject.TIME_NOT_INCREASING] += 1
+            return False
+        if dt > self.params.max_dt:
+            s.counters[Reject.GAP] += 1
+            self._realign(t, (gx, gy, gz), (ax, ay, az))
+            return True
+        return dt, gx, gy, gz, ax, ay, az, an2
 
     def detect_rest(self, dt: float, gx: float, gy: float, gz: float,
                     ax: float, ay: float, az: float) -> None:
