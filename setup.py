@@ -30,6 +30,7 @@ setup(
             'calibrate = orientation_estimator.calibrate:main',
             'orientation_estimator_node = orientation_estimator.node:main',
             'replay = orientation_estimator.replay:main',
+            'simulate = orientation_estimator.simulate:main',
             'tune = orientation_estimator.tune:main',
         ],
     },

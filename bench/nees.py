@@ -1,13 +1,14 @@
-"""Consistency: Monte Carlo NEES of the attitude error, against its 95 % chi-square band.
+"""Consistency: Monte Carlo NEES of every model against its 95 % chi-square band.
 
-    .venv/bin/python bench/nees.py [--runs 50] [--seconds 30] [--model orientation|rigid_body]
-        [--plot nees.png]
+    .venv/bin/python bench/nees.py [--runs 50] [--seconds 30]
+        [--model orientation orientation_rate rigid_body] [--plot nees.png]
 
-Each run simulates a new trajectory, new noise and new biases drawn from the filter's priors,
-with the filter's own noise model matching the simulation, and records the attitude NEES
-``δθᵀ P⁻¹ δθ`` (3 dof) at every step once aligned. Averaged over R runs, R·NEES follows
-χ²(3R): the script prints the share of time steps whose average lies inside the two-sided
-95 % band, and plots it over time.
+Each run simulates a new trajectory (rotations, translations and rests), new noise and new
+biases drawn from the filters' priors, and runs the model with its noise parameters matching
+the simulation (white noise only). At every step once aligned it records the attitude NEES
+``δθᵀ P⁻¹ δθ`` (3 dof) and, for ``rigid_body``, the NEES of position and velocity (6 dof).
+Averaged over R runs, R·NEES follows χ²(R·dof): the script prints the share of time steps whose
+average lies inside the two-sided 95 % band, and plots the averages over time.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +24,12 @@ from scipy.stats import chi2
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orientation_estimator.core.ekf import EkfParams, run_batch  # noqa: E402
-from orientation_estimator.core.rigid_body import RigidBodyEKF, RigidBodyParams  # noqa: E402
+from orientation_estimator.core.ekf import EkfParams, MODELS, make_filter  # noqa: E402
 from orientation_estimator.metrics import error_quaternion  # noqa: E402
 from orientation_estimator.sim import SimConfig, simulate  # noqa: E402
+
+GYRO_BIAS_STD = 0.01      # rad/s, the filters' default prior
+ACC_BIAS_STD = 0.1        # m/s², rigid_body's default prior
 
 
 def attitude_error(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
@@ -35,82 +39,118 @@ def attitude_error(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
     return 2.0 * e[:, 1:]
 
 
-def run_orientation(cfg: SimConfig) -> np.ndarray:
-    rec = simulate(cfg)
+def matched_params(model: str, cfg: SimConfig) -> EkfParams:
+    """Return the model's parameters with the simulation's noise (per-sample std → density)."""
     rate = cfg.rate
-    # The filter's noise model matching the simulation (white noise only, no unmodelled terms).
-    p = EkfParams(gyro_noise_density=cfg.gyro_noise / np.sqrt(rate), gyro_scale_noise=0.0,
-                  gyro_bias_random_walk=1e-7, acc_noise_density=cfg.acc_noise / np.sqrt(rate),
-                  acc_lowpass_tau=0.0, mag_noise_density=cfg.mag_noise / np.sqrt(rate),
-                  mag_heading_gate=0.0, rest_bias_noise_density=cfg.gyro_noise / np.sqrt(rate))
-    r = run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
-    d = attitude_error(r.q, rec.q_true)
-    nees = np.einsum('ni,nij,nj->n', d, np.linalg.inv(r.cov), d)
-    nees[r.status != 2] = np.nan
-    return nees
+    return EkfParams(model=model, gyro_noise_density=cfg.gyro_noise / np.sqrt(rate),
+                     gyro_scale_noise=0.0, gyro_bias_random_walk=1e-7,
+                     acc_noise_density=cfg.acc_noise / np.sqrt(rate), acc_lowpass_tau=0.0,
+                     mag_noise_density=cfg.mag_noise / np.sqrt(rate), mag_heading_gate=0.0,
+                     rest_bias_noise_density=cfg.gyro_noise / np.sqrt(rate),
+                     acc_bias_init_std=ACC_BIAS_STD, gyro_bias_init_std=GYRO_BIAS_STD)
 
 
-def run_rigid_body(cfg: SimConfig) -> np.ndarray:
+def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, float]:
+    """Return the attitude NEES, the position/velocity NEES (NaN unless rigid_body), µs/sample."""
     rec = simulate(cfg)
-    rate = cfg.rate
-    f = RigidBodyEKF(RigidBodyParams(gyro_noise_density=cfg.gyro_noise / np.sqrt(rate),
-                                     acc_noise_density=cfg.acc_noise / np.sqrt(rate),
-                                     mag_noise_density=cfg.mag_noise / np.sqrt(rate)))
-    out = np.full(len(rec.t), np.nan)
-    for k in range(len(rec.t)):
-        f.update_imu(rec.t[k], rec.gyr[k], rec.acc[k])
-        f.update_mag(rec.t[k], rec.mag[k])
-        if f.status == 2:
-            d = attitude_error(f.q[None], rec.q_true[k][None])[0]
-            out[k] = d @ np.linalg.solve(f.P[9:12, 9:12], d)
-    return out
+    f = make_filter(matched_params(model, cfg))
+    n = len(rec.t)
+    att = np.full(n, np.nan)
+    nav = np.full(n, np.nan)
+    nav_idx = [9, 10, 11, 12, 13, 14]
+    t0 = time.perf_counter()
+    gyr, acc, mag, tl = rec.gyr.tolist(), rec.acc.tolist(), rec.mag.tolist(), rec.t.tolist()
+    qs = np.empty((n, 4))
+    covs = np.empty((n, 3, 3))
+    status = np.empty(n)
+    navs = []
+    for k in range(n):
+        f.update_imu(tl[k], gyr[k], acc[k])
+        s = f.state
+        qs[k] = s.q
+        P = s.P
+        covs[k] = ((P[0], P[1], P[2]), (P[1], P[6], P[7]), (P[2], P[7], P[11]))
+        status[k] = s.status
+        if model == 'rigid_body':
+            navs.append((s.x[0:6], s.P_full[np.ix_(nav_idx, nav_idx)]))
+        f.update_mag(tl[k], mag[k])
+    cost = (time.perf_counter() - t0) / n * 1e6
+    d = attitude_error(qs, rec.q_true)
+    att = np.einsum('ni,nij,nj->n', d, np.linalg.inv(covs), d)
+    att[status != 2] = np.nan
+    if model == 'rigid_body':
+        x = np.array([a for a, _ in navs])
+        P = np.array([b for _, b in navs])
+        e = np.hstack((x[:, :3] - (rec.p_true - rec.p_true[0]), x[:, 3:6] - rec.v_true))
+        nav = np.einsum('ni,nij,nj->n', e, np.linalg.inv(P), e)
+        nav[status != 2] = np.nan
+    return att, nav, cost
+
+
+def band_share(nees: np.ndarray, dof: int) -> tuple[float, float, tuple[float, float], np.ndarray]:
+    """Return the mean, the share inside the band, the band and the run-averaged NEES."""
+    runs = nees.shape[0]
+    ok = np.all(np.isfinite(nees), axis=0)          # steps where every run is aligned
+    mean = np.full(nees.shape[1], np.nan)
+    mean[ok] = nees[:, ok].mean(axis=0)
+    lo, hi = chi2.ppf([0.025, 0.975], dof * runs) / runs
+    inside = float(np.mean((mean[ok] >= lo) & (mean[ok] <= hi)))
+    return float(np.mean(mean[ok])), inside, (float(lo), float(hi)), mean
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--runs', type=int, default=50)
     ap.add_argument('--seconds', type=float, default=30.0)
-    ap.add_argument('--model', choices=('orientation', 'rigid_body'), default='orientation')
-    ap.add_argument('--plot', help='PNG of the run-averaged NEES and its band')
+    ap.add_argument('--model', nargs='+', choices=MODELS, default=list(MODELS))
+    ap.add_argument('--plot', help='PNG of the run-averaged NEES and the bands')
     a = ap.parse_args()
-    fn = run_orientation if a.model == 'orientation' else run_rigid_body
-    runs = []
-    rng = np.random.default_rng(7)
-    for k in range(a.runs):
-        # Biases drawn from the filters' priors (gyro 0.01 rad/s, accelerometer 0.1 m/s² per
-        # axis), so that the initial errors are what the initial covariance claims.
-        cfg = SimConfig(duration=a.seconds, seed=1000 + k,
-                        gyro_bias=tuple(rng.normal(scale=0.01, size=3)),
-                        acc_bias=tuple(rng.normal(scale=0.1, size=3))
-                        if a.model == 'rigid_body' else (0.0, 0.0, 0.0),
-                        translation=1.0 if a.model == 'rigid_body' else 0.0)
-        runs.append(fn(cfg))
-    nees = np.vstack(runs)
-    ok = np.all(np.isfinite(nees), axis=0)          # steps where every run is aligned
-    mean = np.full(nees.shape[1], np.nan)
-    mean[ok] = nees[:, ok].mean(axis=0)
-    lo, hi = chi2.ppf([0.025, 0.975], 3 * a.runs) / a.runs
-    inside = float(np.mean((mean[ok] >= lo) & (mean[ok] <= hi)))
-    print(f'{a.model}: {a.runs} runs of {a.seconds:.0f} s; mean attitude NEES '
-          f'{np.mean(mean[ok]):.2f} (3 expected); inside the 95 % band [{lo:.2f}, {hi:.2f}] '
-          f'at {100 * inside:.1f} % '
-          'of the time steps')
+    results, curves = [], []
+    for model in a.model:
+        att, navs, costs = [], [], []
+        rng = np.random.default_rng(7)
+        for k in range(a.runs):
+            # Biases drawn from the filters' priors, so that the initial errors are what the
+            # initial covariance claims. The body translates (≤ 1 m per motion segment) only
+            # for rigid_body: the other models take the accelerometer for gravity alone.
+            nav = model == 'rigid_body'
+            cfg = SimConfig(duration=a.seconds, seed=1000 + k, translation=1.0 if nav else 0.0,
+                            gyro_bias=tuple(rng.normal(scale=GYRO_BIAS_STD, size=3)),
+                            acc_bias=tuple(rng.normal(scale=ACC_BIAS_STD, size=3))
+                            if nav else (0.0, 0.0, 0.0))
+            x, y, c = run(model, cfg)
+            att.append(x)
+            navs.append(y)
+            costs.append(c)
+        rows = [('attitude', 3, np.vstack(att))]
+        if model == 'rigid_body':
+            rows.append(('position+velocity', 6, np.vstack(navs)))
+        for what, dof, arr in rows:
+            mean, inside, (lo, hi), curve = band_share(arr, dof)
+            print(f'{model:16s} {what:18s} {a.runs} runs × {a.seconds:.0f} s: mean NEES '
+                  f'{mean:.2f} ({dof} expected), inside the 95 % band [{lo:.2f}, {hi:.2f}] at '
+                  f'{100 * inside:.1f} % of the steps')
+            results.append({'model': model, 'states': what, 'dof': dof, 'runs': a.runs,
+                            'mean_nees': mean, 'band': [lo, hi], 'inside_share': inside,
+                            'us_per_sample': float(np.median(costs))})
+            curves.append((f'{model} {what}', curve / dof, lo / dof, hi / dof))
     if a.plot:
         import matplotlib
         matplotlib.use('Agg')
         import matplotlib.pyplot as plt
-        t = np.arange(nees.shape[1]) / 200.0
-        plt.figure(figsize=(10, 4))
-        plt.plot(t, mean, lw=0.6, label='run-averaged NEES')
-        plt.axhline(lo, color='k', ls='--', lw=0.8)
-        plt.axhline(hi, color='k', ls='--', lw=0.8, label='95 % band')
-        plt.xlabel('time (s)')
-        plt.ylabel('NEES (3 dof)')
-        plt.legend()
-        plt.tight_layout()
-        plt.savefig(a.plot, dpi=90)
-    print(json.dumps({'model': a.model, 'runs': a.runs, 'mean_nees': float(np.mean(mean[ok])),
-                      'band': [float(lo), float(hi)], 'inside_share': inside}))
+        fig, axes = plt.subplots(len(curves), 1, figsize=(10, 2.2 * len(curves)), sharex=True,
+                                 squeeze=False)
+        for ax, (name, c, lo, hi) in zip(axes[:, 0], curves):
+            t = np.arange(len(c)) / SimConfig().rate
+            ax.plot(t, c, lw=0.6)
+            ax.axhline(lo, color='k', ls='--', lw=0.8)
+            ax.axhline(hi, color='k', ls='--', lw=0.8)
+            ax.set_ylabel('NEES / dof')
+            ax.set_title(name, fontsize=9)
+        axes[-1, 0].set_xlabel('time (s)')
+        fig.tight_layout()
+        fig.savefig(a.plot, dpi=90)
+    print(json.dumps(results))
     return 0
 
 

@@ -9,9 +9,13 @@
 # * Quaternions in messages are (x, y, z, w); the accelerometer reads +9.81 m/s² up at rest.
 # * The published orientation covariance is that of the attitude error about the world x, y, z
 #   axes (rad²); orientation_covariance[0] = -1 until the filter has aligned.
-# * Odometry: header.frame_id = fixed_frame, child_frame_id = child_frame (or the IMU frame);
-#   position and linear velocity are not estimated by the `orientation` model and carry a
-#   variance of 1e6.
+# * Odometry: header.frame_id = fixed_frame, child_frame_id = child_frame (or the IMU frame).
+#   Only model: rigid_body estimates position (relative to the start, in fixed_frame) and
+#   linear velocity (in child_frame, as REP-105 twists are), with covariances from the filter;
+#   the other models publish them as 0 with a variance of 1e6.
+# * model (read-only): orientation (q, gyro bias; the gyroscope as input; the default),
+#   orientation_rate (q, body rate, gyro bias; the gyroscope as a measurement), rigid_body
+#   (the slides' 22 states: p, v, a, q, rate, acc and gyro biases; stand-still updates).
 # * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
 #
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
@@ -21,8 +25,8 @@
 
 /**:
   ros__parameters:
-    # estimator model [read-only]
-    #   default orientation, one of orientation
+    # estimator model (see the header above) [read-only]
+    #   default orientation, one of orientation | orientation_rate | rigid_body
     model: orientation
     # convention of the published orientation (REP-103 enu, or ned) [read-only]
     #   default enu, one of enu | ned
@@ -144,6 +148,33 @@
     # a gap between IMU samples longer than this re-aligns, s
     #   default 0.5, range [0.001, 60]
     max_dt: 0.5
+    # orientation_rate, rigid_body: white angular acceleration driving the rate, rad/s²/√Hz
+    #   default 30.0, range [0.001, 10000]
+    angular_acc_noise_density: 30.0
+    # orientation_rate, rigid_body: std of the zero-rate update at rest, rad/s
+    #   default 0.002, range [1e-06, 1]
+    rest_rate_std: 0.002
+    # orientation_rate, rigid_body: stand-still pseudo-measurements (zero rate; rigid_body also zero velocity and acceleration)
+    #   default true
+    rest_updates: true
+    # rigid_body: white jerk driving the linear acceleration, m/s³/√Hz
+    #   default 2.0, range [0.0001, 10000]
+    jerk_noise_density: 2.0
+    # rigid_body: the linear acceleration decays toward 0 with this time constant (Singer model), s; 0 = random walk (the slides)
+    #   default 0.5, range [0, 3600]
+    acc_time_constant: 0.5
+    # rigid_body: with acc_time_constant > 0, the velocity is stationary with this time constant (bounded motion: hand-held, arms; 0 for vehicles), s; 0 = off
+    #   default 0.0, range [0, 3600]
+    velocity_time_constant: 0.0
+    # rigid_body: accelerometer bias drift, m/s³/√Hz
+    #   default 0.0001, range [1e-09, 1]
+    acc_bias_random_walk: 0.0001
+    # rigid_body: prior std of each accelerometer-bias axis, m/s²
+    #   default 0.1, range [1e-06, 10]
+    acc_bias_init_std: 0.1
+    # rigid_body: std of the zero-velocity update at rest, m/s (and of zero acceleration, m/s²)
+    #   default 0.01, range [1e-06, 10]
+    rest_velocity_std: 0.01
     # initial gyro bias estimate, rad/s (x, y, z)
     #   default [0.0, 0.0, 0.0], range [-1, 1]
     gyro_bias_init: [0.0, 0.0, 0.0]

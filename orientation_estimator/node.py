@@ -185,13 +185,14 @@ class OrientationEstimatorNode(Node):
     def _broadcast_tf(self) -> None:
         from geometry_msgs.msg import TransformStamped
         pl = self.pipeline
-        s = pl.ekf.state
         t = TransformStamped()
         ns = pl.last_imu_ns or 0
         t.header.stamp.sec, t.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         t.header.frame_id = pl.values['fixed_frame']
         t.child_frame_id = pl.values['child_frame'] or (pl.frame_id or '')
-        w, x, y, z = s.q
+        (px, py, pz), (w, x, y, z) = pl.last_pose            # as published (ENU or NED)
+        t.transform.translation.x, t.transform.translation.y = px, py
+        t.transform.translation.z = pz
         t.transform.rotation.w, t.transform.rotation.x = w, x
         t.transform.rotation.y, t.transform.rotation.z = y, z
         self._tf.sendTransform(t)

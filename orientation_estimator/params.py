@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .core.ekf import EkfParams
+from .core.ekf import MODELS, EkfParams
 
 NODE_NAME = 'orientation_estimator'
 _DEG = math.pi / 180.0
@@ -44,7 +44,8 @@ def _p(name: str, default: Any, description: str, low: float | None = None,
 _E = EkfParams()
 SCHEMA: tuple[Param, ...] = (
     # Structural: frames, topics, model (read-only in the node).
-    _p('model', 'orientation', 'estimator model', choices=('orientation',), read_only=True),
+    _p('model', _E.model, 'estimator model (see the header above)',
+       choices=MODELS, read_only=True),
     _p('world_frame', 'enu', 'convention of the published orientation (REP-103 enu, or ned)',
        choices=('enu', 'ned'), read_only=True),
     _p('fixed_frame', 'odom', 'frame_id of the odometry header and the TF parent',
@@ -123,6 +124,30 @@ SCHEMA: tuple[Param, ...] = (
        '9D: ... and the heading std is below, rad', 1e-4, 2 * math.pi),
     _p('max_dt', _E.max_dt, 'a gap between IMU samples longer than this re-aligns, s',
        1e-3, 60.0),
+    # orientation_rate and rigid_body only (ignored by the orientation model).
+    _p('angular_acc_noise_density', _E.angular_acc_noise_density,
+       'orientation_rate, rigid_body: white angular acceleration driving the rate, '
+       'rad/s²/√Hz', 1e-3, 1e4),
+    _p('rest_rate_std', _E.rest_rate_std,
+       'orientation_rate, rigid_body: std of the zero-rate update at rest, rad/s', 1e-6, 1.0),
+    _p('rest_updates', _E.rest_updates,
+       'orientation_rate, rigid_body: stand-still pseudo-measurements (zero rate; rigid_body '
+       'also zero velocity and acceleration)'),
+    _p('jerk_noise_density', _E.jerk_noise_density,
+       'rigid_body: white jerk driving the linear acceleration, m/s³/√Hz', 1e-4, 1e4),
+    _p('acc_time_constant', _E.acc_time_constant,
+       'rigid_body: the linear acceleration decays toward 0 with this time constant (Singer '
+       'model), s; 0 = random walk (the slides)', 0.0, 3600.0),
+    _p('velocity_time_constant', _E.velocity_time_constant,
+       'rigid_body: with acc_time_constant > 0, the velocity is stationary with this time '
+       'constant (bounded motion: hand-held, arms; 0 for vehicles), s; 0 = off', 0.0, 3600.0),
+    _p('acc_bias_random_walk', _E.acc_bias_random_walk,
+       'rigid_body: accelerometer bias drift, m/s³/√Hz', 1e-9, 1.0),
+    _p('acc_bias_init_std', _E.acc_bias_init_std,
+       'rigid_body: prior std of each accelerometer-bias axis, m/s²', 1e-6, 10.0),
+    _p('rest_velocity_std', _E.rest_velocity_std,
+       'rigid_body: std of the zero-velocity update at rest, m/s (and of zero acceleration, '
+       'm/s²)', 1e-6, 10.0),
     # Calibration (written by `calibrate`): corrected = matrix @ (raw - offset), row-major.
     _p('gyro_bias_init', list(_E.gyro_bias_init), 'initial gyro bias estimate, rad/s (x, y, z)',
        -1.0, 1.0),
@@ -286,9 +311,13 @@ YAML_HEADER = """\
 # * Quaternions in messages are (x, y, z, w); the accelerometer reads +9.81 m/s² up at rest.
 # * The published orientation covariance is that of the attitude error about the world x, y, z
 #   axes (rad²); orientation_covariance[0] = -1 until the filter has aligned.
-# * Odometry: header.frame_id = fixed_frame, child_frame_id = child_frame (or the IMU frame);
-#   position and linear velocity are not estimated by the `orientation` model and carry a
-#   variance of 1e6.
+# * Odometry: header.frame_id = fixed_frame, child_frame_id = child_frame (or the IMU frame).
+#   Only model: rigid_body estimates position (relative to the start, in fixed_frame) and
+#   linear velocity (in child_frame, as REP-105 twists are), with covariances from the filter;
+#   the other models publish them as 0 with a variance of 1e6.
+# * model (read-only): orientation (q, gyro bias; the gyroscope as input; the default),
+#   orientation_rate (q, body rate, gyro bias; the gyroscope as a measurement), rigid_body
+#   (the slides' 22 states: p, v, a, q, rate, acc and gyro biases; stand-still updates).
 # * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
 #
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them

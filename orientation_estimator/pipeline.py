@@ -14,8 +14,11 @@ import time
 from collections import Counter
 from typing import Any, Callable, Mapping
 
+import numpy as np
+
 from . import cdr
-from .core.ekf import OrientationEKF, Reject, Status
+from .core.ekf import Reject, Status, make_filter
+from .core.quaternion import quat_to_matrix
 from .params import defaults, ekf_params, validate
 
 WARN_PERIOD = 5.0
@@ -32,6 +35,9 @@ MAX_PENDING_MAG = 64
 
 UNKNOWN_VARIANCE = 1e6
 """Variance published for quantities the model does not estimate (position, velocity)."""
+
+_C_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+"""Maps ENU world vectors to NED."""
 
 _S = math.sqrt(0.5)
 _Q_NED_ENU = (0.0, _S, _S, 0.0)   # rotates ENU world vectors into NED
@@ -50,7 +56,8 @@ class Pipeline:
     def __init__(self, values: Mapping[str, Any] | None = None,
                  warn: Callable[[str], None] | None = None) -> None:
         self.values = {**defaults(), **validate(values or {})}
-        self.ekf = OrientationEKF(ekf_params(self.values))
+        self.ekf = make_filter(ekf_params(self.values))
+        self.model = self.values['model']
         self.ned = self.values['world_frame'] == 'ned'
         self._warn_cb = warn
         self._warned: dict[str, float] = {}
@@ -67,6 +74,8 @@ class Pipeline:
         self.last_mag_ns: int | None = None
         self.frame_id: str | None = self.values['expected_frame_id'] or None
         self.mag_pending: list[tuple[int, tuple[float, float, float]]] = []
+        self.last_pose: tuple[tuple[float, ...], tuple[float, ...]] = (
+            (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.imu_in = 0
         self.imu_out = 0
         self.mag_in = 0
@@ -259,29 +268,67 @@ class Pipeline:
             ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
         else:
             ocov = (-1.0, c01, c02, c01, c11, c12, c02, c12, c22)
-        dt = s.dt
-        gv = self.ekf.coef.gyro_var / dt
-        gcov = (gv + P[15], P[16], P[17], P[16], gv + P[18], P[19], P[17], P[19], gv + P[20])
         w = s.omega
+        if self.model == 'orientation':
+            # The published rate is gyro - bias: gyro noise plus the bias covariance.
+            gv = self.ekf.coef.gyro_var / s.dt
+            gcov = (gv + P[15], P[16], P[17], P[16], gv + P[18], P[19], P[17], P[19],
+                    gv + P[20])
+        else:
+            gcov = tuple(s.P_full[3:6, 3:6].ravel().tolist())      # the rate state
         imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, (w[0], w[1], w[2]), gcov,
                              m.acc, m.acc_cov)
-        u = UNKNOWN_VARIANCE
-        pose_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
-                    0.0, u, 0.0, 0.0, 0.0, 0.0,
-                    0.0, 0.0, u, 0.0, 0.0, 0.0,
-                    0.0, 0.0, 0.0, c00, c01, c02,
-                    0.0, 0.0, 0.0, c01, c11, c12,
-                    0.0, 0.0, 0.0, c02, c12, c22)
-        twist_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
-                     0.0, u, 0.0, 0.0, 0.0, 0.0,
-                     0.0, 0.0, u, 0.0, 0.0, 0.0,
-                     0.0, 0.0, 0.0, gcov[0], gcov[1], gcov[2],
-                     0.0, 0.0, 0.0, gcov[3], gcov[4], gcov[5],
-                     0.0, 0.0, 0.0, gcov[6], gcov[7], gcov[8])
+        if self.model == 'rigid_body':
+            position, pose_cov, velocity, twist_cov = self._navigation()
+        else:
+            u = UNKNOWN_VARIANCE
+            position = velocity = (0.0, 0.0, 0.0)
+            pose_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
+                        0.0, u, 0.0, 0.0, 0.0, 0.0,
+                        0.0, 0.0, u, 0.0, 0.0, 0.0,
+                        0.0, 0.0, 0.0, c00, c01, c02,
+                        0.0, 0.0, 0.0, c01, c11, c12,
+                        0.0, 0.0, 0.0, c02, c12, c22)
+            twist_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
+                         0.0, u, 0.0, 0.0, 0.0, 0.0,
+                         0.0, 0.0, u, 0.0, 0.0, 0.0,
+                         0.0, 0.0, 0.0, gcov[0], gcov[1], gcov[2],
+                         0.0, 0.0, 0.0, gcov[3], gcov[4], gcov[5],
+                         0.0, 0.0, 0.0, gcov[6], gcov[7], gcov[8])
+        self.last_pose = (position, q)
         odom = cdr.encode_odometry(m.stamp_ns, v['fixed_frame'], v['child_frame'] or m.frame_id,
-                                   (0.0, 0.0, 0.0), q, pose_cov, (0.0, 0.0, 0.0),
-                                   (w[0], w[1], w[2]), twist_cov)
+                                   position, q, pose_cov, velocity, (w[0], w[1], w[2]),
+                                   twist_cov)
         return imu, odom
+
+    def _navigation(self) -> tuple[tuple[float, ...], ...]:
+        """Return rigid_body's position, pose covariance, body velocity and twist covariance.
+
+        REP-105 / nav_msgs: the pose (position and orientation) is in ``fixed_frame`` (world
+        axes, NED if configured), the twist in the child (IMU) frame: ``v_b = R_wbᵀ v_w``.
+        Covariances are the filter's, rotated alike, cross terms included.
+        """
+        s = self.ekf.state
+        P = s.P_full
+        x = s.x
+        R = quat_to_matrix(s.q)                                # body → ENU
+        # Pose error [δp, δθ] and twist error [δv_b, δω] as linear maps of the error state.
+        idx_pose = [9, 10, 11, 0, 1, 2]
+        Pp = P[np.ix_(idx_pose, idx_pose)]
+        p_w = np.array(x[0:3])
+        if self.ned:
+            C = _C_NED_ENU
+            T = np.zeros((6, 6))
+            T[:3, :3] = T[3:, 3:] = C
+            Pp = T @ Pp @ T.T
+            p_w = C @ p_w
+        J = np.zeros((6, 21))
+        J[:3, 12:15] = R.T
+        J[3:, 3:6] = np.eye(3)
+        Pt = J @ P @ J.T
+        v_b = R.T @ np.array(x[3:6])
+        return (tuple(p_w.tolist()), tuple(Pp.ravel().tolist()), tuple(v_b.tolist()),
+                tuple(Pt.ravel().tolist()))
 
     # -- diagnostics ---------------------------------------------------------------------------
 
@@ -298,6 +345,13 @@ class Pipeline:
             'mag_nis_mean': s.mag_nis_sum / s.mag_updates if s.mag_updates else float('nan'),
             'mag_reference_norm': s.mag_ref_norm, 'mag_reference_dip': s.mag_ref_dip,
         }
+        out['model'] = self.model
+        if self.model == 'rigid_body':
+            x = s.x
+            out.update({'acc_bias_x': x[9], 'acc_bias_y': x[10], 'acc_bias_z': x[11],
+                        'speed': math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2),
+                        'position_std': math.sqrt(max(0.0, float(
+                            s.P_full[9, 9] + s.P_full[10, 10] + s.P_full[11, 11])))})
         for r in Reject:
             out['filter_' + r.name.lower()] = s.counters[r]
         for k, n in sorted(self.counts.items()):

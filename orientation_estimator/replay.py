@@ -28,6 +28,8 @@ from .params import ParameterError, load_params_file, parse_override, shipped_pa
 from .pipeline import Pipeline
 
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
+GT_POSITION_TOPIC = '/ground_truth/odometry'
+"""Ground-truth odometry (as ``simulate`` writes it): scores rigid_body's position."""
 
 
 def absolute_topic(name: str) -> str:
@@ -53,6 +55,9 @@ class ReplayResult:
     gt_q: list[tuple[float, float, float, float]] = field(default_factory=list)
     metrics: dict[str, float] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
+    position: list[tuple[float, float, float]] = field(default_factory=list)    # rigid_body
+    gt_pos_ns: list[int] = field(default_factory=list)
+    gt_pos: list[tuple[float, float, float]] = field(default_factory=list)
 
 
 class _Progress:
@@ -99,7 +104,11 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
         c_imu, c_mag, gt_conn = input_connections(reader, absolute_topic(v['imu_topic']),
                                                   absolute_topic(v['mag_topic']),
                                                   absolute_topic(v['ground_truth_topic']))
-        wanted = [c for c in (c_imu, c_mag, gt_conn) if c is not None]
+        pos_conn = None
+        if v['model'] == 'rigid_body':
+            pos_conn = next((c for c in reader.connections if c.topic == GT_POSITION_TOPIC
+                             and c.msgtype == ODOM_TYPE), None)
+        wanted = [c for c in (c_imu, c_mag, gt_conn, pos_conn) if c is not None]
         total = sum(c.msgcount for c in wanted)
         if output is not None:
             out = Path(output)
@@ -115,6 +124,8 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
         done = 0
         imu_id = c_imu.id
         gt_id = gt_conn.id if gt_conn is not None else -1
+        pos_id = pos_conn.id if pos_conn is not None else -1
+        nav = v['model'] == 'rigid_body'
         for conn, t_ns, raw in reader.messages(connections=wanted):
             done += 1
             if conn.id == imu_id:
@@ -126,6 +137,8 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                     P = s.P
                     res.cov_xy.append((P[0], P[1], P[6]))
                     res.aligned.append(pipe.ekf.aligned)
+                    if nav:
+                        res.position.append(pipe.last_pose[0])
                     if writer is not None:
                         writer.write(c_imu, t_ns, out_msgs[0])
                         writer.write(c_odom, t_ns, out_msgs[1])
@@ -134,6 +147,12 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                 st = msg.header.stamp
                 res.gt_ns.append(st.sec * 1_000_000_000 + st.nanosec)
                 res.gt_q.append(gt_quaternion(msg, conn.msgtype))
+            elif conn.id == pos_id:
+                msg = reader.deserialize(raw, conn.msgtype)
+                st = msg.header.stamp
+                res.gt_pos_ns.append(st.sec * 1_000_000_000 + st.nanosec)
+                pp = msg.pose.pose.position
+                res.gt_pos.append((pp.x, pp.y, pp.z))
             else:
                 pipe.on_mag(raw)
             if done % 2000 == 0:
@@ -151,7 +170,29 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
     res.summary = pipe.summary()
     if res.gt_ns and res.stamps_ns:
         res.metrics = score(res, find_sidecar(p), use_mag=v['use_mag'])
+    if res.gt_pos and res.position:
+        res.metrics.update(position_errors(res))
     return res
+
+
+def position_errors(res: ReplayResult) -> dict[str, float]:
+    """Return rigid_body's position error (m) against ``/ground_truth/odometry``.
+
+    The estimate starts at 0, so the ground truth is taken relative to its value at the
+    first estimated sample; the metrics are the RMS over all samples and the final error.
+    """
+    st = np.array(res.stamps_ns, dtype=np.int64)
+    gns = np.array(res.gt_pos_ns, dtype=np.int64)
+    idx = np.searchsorted(gns, st)
+    ok = (idx < len(gns)) & (gns[np.clip(idx, 0, len(gns) - 1)] == st)
+    if not ok.any():
+        return {}
+    est = np.array(res.position)[ok]
+    gt = np.array(res.gt_pos)[idx[ok]]
+    gt = gt - gt[0]
+    err = np.linalg.norm(est - gt, axis=1)
+    return {'position_rms_m': float(np.sqrt(np.mean(err ** 2))),
+            'position_final_m': float(err[-1])}
 
 
 def score(res: ReplayResult, sidecar: Path | None, use_mag: bool) -> dict[str, float]:
@@ -297,6 +338,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'total {m["total"]:.2f}°, heading {m["heading"]:.2f}°, '
                   f'inclination {m["inclination"]:.2f}°; tilt error inside 2σ: '
                   f'{100 * m["inclination_within_2sigma"]:.1f}%')
+        if 'position_rms_m' in res.metrics:
+            m = res.metrics
+            print(f'position error: RMS {m["position_rms_m"]:.2f} m, final '
+                  f'{m["position_final_m"]:.2f} m')
         if args.output:
             print(f'wrote {args.output}')
     if args.plot:

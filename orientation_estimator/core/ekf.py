@@ -37,6 +37,10 @@ from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 
+MODELS = ('orientation', 'orientation_rate', 'rigid_body')
+"""The selectable models (parameter ``model``): :class:`OrientationEKF`,
+:class:`~.rate.OrientationRateEKF`, :class:`~.rigid_body.RigidBodyEKF`."""
+
 # Error-state layout (named once; used by the YAML comments and the docs too).
 THETA = slice(0, 3)
 GYRO_BIAS = slice(3, 6)
@@ -71,12 +75,14 @@ class Reject(enum.IntEnum):
     MAG_GATE = 8
     MAG_BEFORE_ALIGNED = 9
     MAG_HOLD = 10
+    NUMERICAL = 11
 
 
 @dataclass
 class EkfParams:
     """Tunable and structural parameters; every field has its unit (see the YAML for ranges)."""
 
+    model: str = 'orientation'                 # 'orientation' | 'orientation_rate' | 'rigid_body'
     use_mag: bool = True
     gyro_noise_density: float = 0.004          # rad/s/√Hz, gyroscope white noise
     gyro_bias_random_walk: float = 1.4e-5      # rad/s²/√Hz, bias drift
@@ -106,6 +112,16 @@ class EkfParams:
     aligned_tilt_std: float = 3.0 * _DEG       # rad, ALIGNING → RUNNING below this tilt std
     aligned_heading_std: float = 10.0 * _DEG   # rad, ... and this heading std (9D only)
     max_dt: float = 0.5                        # s, a longer gap re-aligns
+    # orientation_rate and rigid_body only (the process noise of their extra states).
+    angular_acc_noise_density: float = 30.0    # rad/s²/√Hz, white angular acceleration
+    jerk_noise_density: float = 2.0            # m/s³/√Hz, white jerk (rigid_body)
+    acc_time_constant: float = 0.5             # s, a decays toward 0 (Singer); 0 = random walk
+    velocity_time_constant: float = 0.0        # s, v decays toward 0 (damping); 0 = off
+    acc_bias_random_walk: float = 1e-4         # m/s³/√Hz, accelerometer bias drift
+    acc_bias_init_std: float = 0.1             # m/s², prior std of each acc-bias axis
+    rest_rate_std: float = 0.002               # rad/s, zero-rate pseudo-measurement at rest
+    rest_velocity_std: float = 0.01            # m/s, zero-velocity pseudo-measurement at rest
+    rest_updates: bool = True                  # the stand-still pseudo-measurements
     # Calibration (from `calibrate`): corrected = matrix @ (raw - offset); matrices row-major.
     gyro_bias_init: tuple[float, ...] = (0.0, 0.0, 0.0)                   # rad/s
     acc_offset: tuple[float, ...] = (0.0, 0.0, 0.0)                       # m/s²
@@ -131,7 +147,10 @@ class EkfParams:
                                     f'numbers, got {value!r}')
                 setattr(out, key, tuple(float(v) for v in value))
                 continue
-            if isinstance(default, bool):
+            if isinstance(default, str):
+                if not isinstance(value, str):
+                    raise TypeError(f'parameter {key!r} must be a string, got {value!r}')
+            elif isinstance(default, bool):
                 if not isinstance(value, bool):
                     raise TypeError(f'parameter {key!r} must be a bool, got {value!r}')
             elif isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -147,7 +166,9 @@ class EkfParams:
                     'mag_norm_tolerance', 'mag_dip_tolerance', 'mag_reference_time',
                     'rest_gyro_threshold', 'rest_acc_threshold', 'rest_filter_tau',
                     'rest_bias_noise_density', 'init_tilt_std', 'init_heading_std',
-                    'aligned_tilt_std', 'aligned_heading_std', 'max_dt')
+                    'aligned_tilt_std', 'aligned_heading_std', 'max_dt',
+                    'angular_acc_noise_density', 'jerk_noise_density', 'acc_bias_random_walk',
+                    'acc_bias_init_std', 'rest_rate_std', 'rest_velocity_std')
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -155,10 +176,14 @@ class EkfParams:
         for name in ('acc_gate_chi2', 'mag_reference_norm', 'rest_min_duration',
                      'gyro_scale_noise',
                      'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout',
-                     'mag_disturbance_hold'):
+                     'mag_disturbance_hold', 'acc_time_constant',
+                     'velocity_time_constant'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'parameter {name!r} must be finite and >= 0, got {v!r}')
+        if self.model not in MODELS:
+            raise ValueError(f"parameter 'model' must be one of {list(MODELS)}, "
+                             f'got {self.model!r}')
         if not (0.0 < self.gravity < 100.0):
             raise ValueError(f"parameter 'gravity' must be in (0, 100) m/s², got {self.gravity}")
         if self.mag_reference_norm > 1e-3:
@@ -229,6 +254,8 @@ class EkfState:
     mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     mag_ref_ok: bool = False
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
+    x: list[float] = field(default_factory=list)      # further nominal states (other models)
+    P_full: Any = None                                # their n×n covariance (numpy)
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
     mag_nis_sum: float = 0.0
@@ -503,12 +530,7 @@ class OrientationEKF:
                 q0, q1, q2, q3 = _inject(q0, q1, q2, q3, d0, d1, d2)
                 s.b = [b0 + u3 * z0 + v3 * z1, b1 + u4 * z0 + v4 * z1, b2 + u5 * z0 + v5 * z1]
                 if lowpass:
-                    # The filtered tilt error is corrected too (it is in the same world frame).
-                    lp = s.tilt_lp
-                    lp[0] -= d0
-                    lp[1] -= d1
-                    lp[2] -= d0
-                    lp[3] -= d1
+                    self._tilt_lowpass_correct(d0, d1)
 
         s.P = (a00, a01, a02, c00, c01, c02, a11, a12, c10, c11, c12, a22, c20, c21, c22,
                b00, b01, b02, b11, b12, b22)
@@ -768,6 +790,14 @@ class OrientationEKF:
             z0, z1 = lp[2], lp[3]
         return z0, z1, lowpass
 
+    def _tilt_lowpass_correct(self, d0: float, d1: float) -> None:
+        """Correct the filtered tilt error by the applied correction (same world frame)."""
+        lp = self.state.tilt_lp
+        lp[0] -= d0
+        lp[1] -= d1
+        lp[2] -= d0
+        lp[3] -= d1
+
     def _accept_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None
                     ) -> tuple[float, ...] | bool:
         """Apply the checks every model shares to one IMU sample (calibration, NaN, time).
@@ -891,6 +921,18 @@ def _inject(q0: float, q1: float, q2: float, q3: float,
     return r0 * n, r1 * n, r2 * n, r3 * n
 
 
+def make_filter(params: EkfParams | None = None) -> OrientationEKF:
+    """Return the filter of ``params.model`` (see :data:`MODELS`); all share this API."""
+    p = params if params is not None else EkfParams()
+    if p.model == 'orientation_rate':
+        from .rate import OrientationRateEKF
+        return OrientationRateEKF(p)
+    if p.model == 'rigid_body':
+        from .rigid_body import RigidBodyEKF
+        return RigidBodyEKF(p)
+    return OrientationEKF(p)
+
+
 @dataclass
 class BatchResult:
     """Per-IMU-sample outputs of :func:`run_batch` (N samples)."""
@@ -917,7 +959,7 @@ def run_batch(params: EkfParams, t_imu: ArrayLike, gyr: ArrayLike, acc: ArrayLik
     same sequence of :meth:`OrientationEKF.update_imu` / :meth:`~OrientationEKF.update_mag`
     calls as the node and ``replay`` make, whatever order the messages arrive in.
     """
-    f = ekf if ekf is not None else OrientationEKF(params)
+    f = ekf if ekf is not None else make_filter(params)
     t_imu = np.asarray(t_imu, dtype=float)
     gyr_l = np.asarray(gyr, dtype=float).tolist()
     acc_l = np.asarray(acc, dtype=float).tolist()

@@ -1,211 +1,247 @@
-r"""The slides' 22-state rigid-body model as an error-state EKF (work in progress, issue 5).
+r"""The slides' 22-state rigid-body model as an error-state EKF (model ``rigid_body``).
 
-Nominal state ``p, v, a`` (world, m, m/s, m/s²), ``q_wb``, ``ω`` (body, rad/s), ``b_acc``,
-``b_gyro``: the 22 states of slide "Rigid body kinematics", with ``q`` handled multiplicatively,
-so the error state has 21 entries (:data:`ERR`). Prediction: the exact ZOH of the triple
-integrator and the closed-form quaternion step with ω held; noise: jerk on ``a``, angular
-acceleration on ``ω``, random walks on the biases (the slides' noise structure). Every IMU sample
-is a measurement: ``y_gyro = ω + b_gyro``, ``y_acc = R_wb^T (a - g_w) + b_acc``; the
-magnetometer corrects heading as in :mod:`.ekf`. At rest (the same detector as :mod:`.ekf`)
-zero-velocity, zero-rate and zero-acceleration pseudo-measurements bound the dead-reckoning
-drift (slide "Stand-still detection").
+Nominal state (slide "Rigid body kinematics"): position ``p``, velocity ``v``, acceleration
+``a`` (world, m, m/s, m/s²), ``q_wb``, body rate ``ω`` (rad/s), accelerometer bias ``b_acc``
+(m/s²) and gyroscope bias ``b_g`` (rad/s): 22 states, ``q`` handled multiplicatively, so the
+error state has 21 entries, ordered so that the rotational part matches
+:mod:`.rate` (:data:`THETA`, :data:`OMEGA`, :data:`GYRO_BIAS`, then :data:`POSITION`,
+:data:`VELOCITY`, :data:`ACCELERATION`, :data:`ACC_BIAS`).
 
-Error-state convention: ``q_true = Exp(δθ_w) ⊗ q``, so over one step
-``δθ' = δθ + T R_wb δω``. Not yet selectable in the node; the Python API is complete.
+Prediction: the ZOH of the triple integrator ``p, v, a`` driven by white jerk (exact; with
+``acc_time_constant`` τ > 0 the acceleration also decays, ``a ← e^{-T/τ} a``, first order in
+T/τ: a Singer model, which keeps the tilt observable during long motions; τ = 0 is the slides'
+random walk); the rotation as in :mod:`.rate` (ZOH step with ω held, angular acceleration
+noise through the chain rule); random-walk biases. The slides' 22-state model writes
+``q̇ = −½ S(ω) q``, which integrates backwards in this package's convention (see
+:mod:`.conventions`): here ``q̇ = ½ S(ω) q``.
+
+Measurements (slide "Sensor model for kinematic model"), every IMU sample:
+``y_gyro = ω + b_g + e``, ``y_acc = R_wbᵀ (a − g_w) + b_acc + e``, and the heading from the
+magnetometer as in :mod:`.ekf`. At rest (the stand-still detector of :mod:`.ekf`) the
+pseudo-measurements ``v = 0``, ``ω = 0`` and ``a = 0`` (slide "Stand-still detection") bound the
+dead-reckoning drift and read the biases off; ``rest_updates: false`` turns them off.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_continuous_lyapunov
 
-from .conventions import GRAVITY
-from .ekf import EkfParams, OrientationEKF, Status
-from .quaternion import quat_mul, quat_to_matrix, skew
+from .discretize import van_loan
+from .ekf import EkfParams, Status
+from .error_state import THETA, ErrorStateEKF, rotation_rows, zoh_step
 
-Array = NDArray[np.float64]
+OMEGA = slice(3, 6)
+GYRO_BIAS = slice(6, 9)
+POSITION = slice(9, 12)
+VELOCITY = slice(12, 15)
+ACCELERATION = slice(15, 18)
+ACC_BIAS = slice(18, 21)
+ERROR_STATES = 21
+"""Error-state size: δθ_w, δω, δb_g, δp, δv, δa, δb_acc (3 each)."""
 
-P_, V_, A_, TH, W_, BA, BG = (slice(3 * k, 3 * k + 3) for k in range(7))
-ERR = 21
-"""Error-state size: δp, δv, δa, δθ_w, δω, δb_acc, δb_gyro (3 each)."""
+INIT_VELOCITY_STD = 1.0
+"""m/s: prior std of the velocity (the start need not be at rest)."""
 
-
-@dataclass
-class RigidBodyParams:
-    """Noise densities (per axis) and priors of the rigid-body model, SI units."""
-
-    jerk_density: float = 10.0           # m/s³/√Hz, drives a
-    angular_acc_density: float = 20.0    # rad/s²/√Hz, drives ω
-    acc_bias_walk: float = 1e-4          # m/s²/√s
-    gyro_bias_walk: float = 1e-5         # rad/s/√s
-    gyro_noise_density: float = 0.004    # rad/s/√Hz, the gyroscope as a measurement
-    acc_noise_density: float = 0.05      # m/s²/√Hz, the accelerometer as a measurement
-    mag_noise_density: float = 2e-6      # T/√Hz, heading only
-    zupt: bool = True                    # stand-still pseudo-measurements
-    zupt_std: float = 0.01               # m/s, rad/s, m/s²: their standard deviation
-    init_velocity_std: float = 0.1       # m/s
-    init_acc_std: float = 1.0            # m/s²
-    init_tilt_std: float = 0.5           # rad
-    init_heading_std: float = math.pi    # rad
-    acc_bias_init_std: float = 0.1       # m/s²
-    gyro_bias_init_std: float = 0.01     # rad/s
-    gravity: float = GRAVITY             # m/s²
-    use_mag: bool = True
+_I3 = np.eye(3)
 
 
-class RigidBodyEKF:
-    """Feed :meth:`update_imu` and :meth:`update_mag`; read pose, velocity and covariances."""
+def translation_discrete(T: float, tau_a: float, tau_v: float, jerk_density: float
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    r"""Return ``F`` and ``Q`` (3×3, one axis of ``p, v, a``) of one step of ``T`` seconds.
 
-    def __init__(self, params: RigidBodyParams | None = None) -> None:
-        self.p = params or RigidBodyParams()
-        self.x_p, self.x_v, self.x_a = np.zeros(3), np.zeros(3), np.zeros(3)
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.w, self.ba, self.bg = np.zeros(3), np.zeros(3), np.zeros(3)
-        self.P = np.zeros((ERR, ERR))
-        self.t = math.nan
-        self.status = Status.UNINITIALISED
-        self.g_w = np.array([0.0, 0.0, -self.p.gravity])
-        # The stand-still detector of the orientation filter (same thresholds).
-        self._rest = OrientationEKF(EkfParams(use_mag=False))
+    :math:`\dot p = v,\ \dot v = a,\ \dot a = -a/\tau_a - v/(\tau_a\tau_v) + w` with white
+    jerk ``w`` (density ``jerk_density``, m/s³/√Hz), discretised exactly (ZOH of the linear
+    part, Van Loan for ``Q``). ``tau_a = tau_v = 0`` is the slides' triple integrator; ``tau_a``
+    alone makes ``a`` a Gauss-Markov (Singer) process; with ``tau_v`` too the velocity is
+    stationary, so that the acceleration averages to zero and the tilt stays observable from
+    the accelerometer during long motions without stand-stills.
+    """
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    if tau_a > 0:
+        A[2, 2] = -1.0 / tau_a
+        if tau_v > 0:
+            A[2, 1] = -1.0 / (tau_a * tau_v)
+    return van_loan(A, np.array([[0.0], [0.0], [1.0]]), np.array([[jerk_density ** 2]]), T)
+
+
+class RigidBodyEKF(ErrorStateEKF):
+    """Position, velocity, acceleration, orientation, rate and both biases; same API."""
+
+    N = ERROR_STATES
+    W = OMEGA
+    BG = GYRO_BIAS
+
+    def __init__(self, params: EkfParams | None = None) -> None:
+        self._F = np.eye(ERROR_STATES)
+        self._dt_cached = math.nan
+        H = np.zeros((15, ERROR_STATES))
+        H[0:3, OMEGA] = _I3                 # gyroscope
+        H[0:3, GYRO_BIAS] = _I3
+        H[3:6, ACC_BIAS] = _I3              # accelerometer (θ and a blocks set per sample)
+        H[6:9, VELOCITY] = _I3              # at rest: v = 0, ω = 0, a = 0
+        H[9:12, OMEGA] = _I3
+        H[12:15, ACCELERATION] = _I3
+        self._H = {(a, b): H[[0, 1, 2] + ([3, 4, 5] if a else []) + (list(range(6, 15)) if b
+                                                                     else [])]
+                   for a in (False, True) for b in (False, True)}
         self.zupts = 0
+        super().__init__(params)
 
-    def _init(self, t: float, gyr: Array, acc: Array) -> None:
-        self._rest.update_imu(t, gyr, acc)
-        self.q = self._rest.quaternion()
-        p = self.p
-        d = np.zeros(ERR)
-        d[P_] = 1e-6
-        d[V_] = p.init_velocity_std ** 2
-        d[A_] = p.init_acc_std ** 2
-        d[TH] = (p.init_tilt_std ** 2, p.init_tilt_std ** 2, p.init_heading_std ** 2)
-        d[W_] = 0.1 ** 2
-        d[BA] = p.acc_bias_init_std ** 2
-        d[BG] = p.gyro_bias_init_std ** 2
-        self.P = np.diag(d)
-        self.w = np.asarray(gyr, float).copy()
-        self.t, self.status = t, Status.ALIGNING
+    def set_params(self, params: EkfParams) -> None:
+        """Apply new parameters (see :meth:`.OrientationEKF.set_params`)."""
+        super().set_params(params)
+        self._dt_cached = math.nan
 
-    def _correct(self, dx: Array) -> None:
-        self.x_p += dx[P_]
-        self.x_v += dx[V_]
-        self.x_a += dx[A_]
-        h = 0.5 * dx[TH]
-        self.q = quat_mul(np.array([1.0, h[0], h[1], h[2]]), self.q)
-        self.q /= np.linalg.norm(self.q)
-        self.w += dx[W_]
-        self.ba += dx[BA]
-        self.bg += dx[BG]
+    def _discretise(self, dt: float) -> None:
+        """Set the parts of ``F`` and ``Q`` that depend on ``dt`` only (cached per ``dt``)."""
+        p = self.params
+        F3, Q3 = translation_discrete(dt, p.acc_time_constant, p.velocity_time_constant,
+                                      p.jerk_noise_density)
+        self._F[9:18, 9:18] = np.kron(F3, _I3)
+        self._F3 = F3.ravel().tolist()
+        Q = np.zeros((ERROR_STATES, ERROR_STATES))
+        Q[9:18, 9:18] = np.kron(Q3, _I3)
+        # Angular acceleration v (density σ) through G = [T² R; T I] (see :mod:`.rate`):
+        # Q_θθ = σ²T³ I, Q_θω = σ²T² R, Q_ωω = σ²T I.
+        sa = p.angular_acc_noise_density ** 2
+        d = np.zeros(ERROR_STATES)
+        d[THETA] = sa * dt ** 3
+        d[OMEGA] = sa * dt
+        d[GYRO_BIAS] = self.coef.bias_var * dt
+        d[ACC_BIAS] = p.acc_bias_random_walk ** 2 * dt
+        Q += np.diag(d)
+        self._Q = Q
+        self._q_theta_omega = sa * dt * dt
+        self._dt_cached = dt
 
-    def _update(self, H: Array, z: Array, r: Array) -> None:
-        PHt = self.P @ H.T
-        S = H @ PHt + np.diag(r)
-        K = np.linalg.solve(S, PHt.T).T
-        self._correct(K @ z)
-        IKH = np.eye(ERR) - K @ H
-        self.P = IKH @ self.P @ IKH.T + (K * r) @ K.T
+    def _initial_nominal(self) -> list[float]:
+        return [0.0] * 12                          # p, v, a, b_acc
 
-    def predict(self, dt: float) -> None:
-        """Advance the state and covariance by ``dt`` seconds."""
-        p = self.p
-        self.x_p += self.x_v * dt + 0.5 * dt * dt * self.x_a
-        self.x_v += self.x_a * dt
-        ang = np.linalg.norm(self.w) * dt
-        axis = self.w / np.linalg.norm(self.w) if ang > 1e-12 else np.zeros(3)
-        dq = np.concatenate(([math.cos(ang / 2)], math.sin(ang / 2) * axis))
-        self.q = quat_mul(self.q, dq)
-        self.q /= np.linalg.norm(self.q)
-        R = quat_to_matrix(self.q)
-        I3 = np.eye(3)
-        F = np.eye(ERR)
-        F[P_, V_] = dt * I3
-        F[P_, A_] = 0.5 * dt * dt * I3
-        F[V_, A_] = dt * I3
-        F[TH, W_] = dt * R
-        Q = np.zeros((ERR, ERR))
-        qj = p.jerk_density ** 2
-        T2, T3, T4, T5 = dt ** 2, dt ** 3, dt ** 4, dt ** 5
-        blocks = ((P_, P_, T5 / 20), (P_, V_, T4 / 8), (P_, A_, T3 / 6), (V_, V_, T3 / 3),
-                  (V_, A_, T2 / 2), (A_, A_, dt))
-        for a, b, c in blocks:
-            Q[a, b] = qj * c * I3
-            Q[b, a] = qj * c * I3
-        qw = p.angular_acc_density ** 2
-        Q[W_, W_] = qw * dt * I3
-        Q[TH, TH] = qw * T3 / 3 * I3
-        Q[TH, W_] = qw * T2 / 2 * R
-        Q[W_, TH] = Q[TH, W_].T
-        Q[BA, BA] = p.acc_bias_walk ** 2 * dt * I3
-        Q[BG, BG] = p.gyro_bias_walk ** 2 * dt * I3
-        self.P = F @ self.P @ F.T + Q
+    def _initial_full(self, keep: np.ndarray | None = None) -> np.ndarray:
+        p = self.params
+        d = np.zeros(ERROR_STATES)
+        d[THETA] = (p.init_tilt_std ** 2, p.init_tilt_std ** 2, p.init_heading_std ** 2)
+        d[OMEGA] = p.gyro_noise_density ** 2 * 100.0
+        d[GYRO_BIAS] = p.gyro_bias_init_std ** 2
+        d[POSITION] = 1e-6
+        d[VELOCITY] = INIT_VELOCITY_STD ** 2
+        tau = p.acc_time_constant
+        d[ACCELERATION] = (p.jerk_noise_density ** 2 * tau / 2 if tau > 0 else 1.0)
+        if tau > 0 and p.velocity_time_constant > 0:
+            # Stationary velocity and acceleration: their variance solves A P + P Aᵀ + G Gᵀ q = 0.
+            A = np.array([[0.0, 1.0], [-1.0 / (tau * p.velocity_time_constant), -1.0 / tau]])
+            Ps = solve_continuous_lyapunov(A, -np.diag([0.0, p.jerk_noise_density ** 2]))
+            d[VELOCITY], d[ACCELERATION] = Ps[0, 0], Ps[1, 1]
+        d[ACC_BIAS] = p.acc_bias_init_std ** 2
+        P = np.diag(d)
+        if keep is not None:
+            for sl in (GYRO_BIAS, ACC_BIAS, POSITION):
+                P[sl, sl] = keep[sl, sl]
+        return P
 
-    def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike) -> bool:
-        """Predict to ``t`` (s) and fuse one gyroscope (rad/s) and accelerometer (m/s²) sample."""
-        gyr, acc = np.asarray(gyr, float), np.asarray(acc, float)
-        if not (np.all(np.isfinite(gyr)) and np.all(np.isfinite(acc)) and math.isfinite(t)):
-            return False
-        if self.status == Status.UNINITIALISED:
-            self._init(t, gyr, acc)
-            return True
-        dt = t - self.t
-        if not dt > 0:
-            return False
-        self.t = t
-        rs = self._rest
-        rs.state.b = list(self.bg)
-        rs.detect_rest(dt, *gyr, *acc)
-        self.predict(dt)
-        p = self.p
-        R = quat_to_matrix(self.q)
-        u = self.x_a - self.g_w
-        H = np.zeros((6, ERR))
-        H[0:3, W_] = np.eye(3)
-        H[0:3, BG] = np.eye(3)
-        H[3:6, TH] = R.T @ skew(u)
-        H[3:6, A_] = R.T
-        H[3:6, BA] = np.eye(3)
-        z = np.concatenate((gyr - (self.w + self.bg), acc - (R.T @ u + self.ba)))
-        r = np.concatenate((np.full(3, p.gyro_noise_density ** 2 / dt),
-                            np.full(3, p.acc_noise_density ** 2 / dt)))
-        self._update(H, z, r)
-        if p.zupt and rs.state.at_rest:
-            H = np.zeros((9, ERR))
-            H[0:3, V_] = np.eye(3)
-            H[3:6, W_] = np.eye(3)
-            H[6:9, A_] = np.eye(3)
-            z = -np.concatenate((self.x_v, self.w, self.x_a))
-            self._update(H, z, np.full(9, p.zupt_std ** 2))
+    def _correct(self, dx: list[float]) -> None:
+        super()._correct(dx)
+        x = self.state.x
+        for i in range(12):
+            x[i] += dx[9 + i]
+
+    # -- the filter ----------------------------------------------------------------------------
+
+    def update_imu(self, t, gyr, acc) -> bool:
+        """Process one IMU sample (see :meth:`.OrientationEKF.update_imu`)."""
+        r = self._accept_imu(t, gyr, acc)
+        if r.__class__ is bool:
+            return r
+        dt, gx, gy, gz, ax, ay, az, an2 = r
+        s, p, co = self.state, self.params, self.coef
+        s.t = t
+        self.detect_rest(dt, gx, gy, gz, ax, ay, az)
+
+        # Prediction of the nominal state.
+        x = s.x
+        F = self._F
+        if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
+            self._discretise(dt)
+        f = self._F3
+        for i in range(3):
+            pi, vi, ai = x[i], x[3 + i], x[6 + i]
+            x[i] = f[0] * pi + f[1] * vi + f[2] * ai
+            x[3 + i] = f[3] * pi + f[4] * vi + f[5] * ai
+            x[6 + i] = f[6] * pi + f[7] * vi + f[8] * ai
+        wx, wy, wz = s.omega
+        q0, q1, q2, q3 = zoh_step(s.q, wx, wy, wz, dt)
+        s.q = [q0, q1, q2, q3]
+        Rw = rotation_rows(q0, q1, q2, q3)
+        R = np.array(Rw).reshape(3, 3)
+
+        # Covariance: F P Fᵀ + Q; Q's only R-dependent block is the angle/rate coupling.
+        F[THETA, OMEGA] = dt * R
+        P = F @ s.P_full @ F.T
+        P += self._Q
+        cR = self._q_theta_omega * R
+        P[THETA, OMEGA] += cR
+        P[OMEGA, THETA] += cR.T
+        s.P_full = P
+
+        # Measurements: gyroscope and accelerometer; at rest zero velocity, rate, acceleration.
+        use_acc = acc is not None
+        rest = s.at_rest and p.rest_updates
+        H = self._H[(use_acc, rest)]
+        b0, b1, b2 = s.b
+        nw2 = wx * wx + wy * wy + wz * wz
+        rg = (co.gyro_var + co.scale_var * nw2) / dt
+        z = [gx - wx - b0, gy - wy - b1, gz - wz - b2]
+        rv = [rg, rg, rg]
+        s.acc_rejected = not use_acc
+        if use_acc:
+            ux, uy, uz = x[6], x[7], x[8] + p.gravity          # u = a - g_w
+            # Predicted specific force R^T u + b_acc; H: ∂/∂δθ = R^T [u]×, ∂/∂δa = R^T.
+            fx = Rw[0] * ux + Rw[3] * uy + Rw[6] * uz + x[9]
+            fy = Rw[1] * ux + Rw[4] * uy + Rw[7] * uz + x[10]
+            fz = Rw[2] * ux + Rw[5] * uy + Rw[8] * uz + x[11]
+            Ux = np.array(((0.0, -uz, uy), (uz, 0.0, -ux), (-uy, ux, 0.0)))
+            H[3:6, THETA] = R.T @ Ux
+            H[3:6, ACCELERATION] = R.T
+            z += [ax - fx, ay - fy, az - fz]
+            ra = co.acc_var_g2 * p.gravity * p.gravity / dt
+            rv += [ra, ra, ra]
+            s.acc_updates += 1
+        if rest:
+            rw, rvel = p.rest_rate_std ** 2, p.rest_velocity_std ** 2
+            z += [-x[3], -x[4], -x[5], -wx, -wy, -wz, -x[6], -x[7], -x[8]]
+            rv += [rvel] * 3 + [rw] * 3 + [rvel] * 3     # a = 0: std rest_velocity_std per s
             self.zupts += 1
-        if self.status == Status.ALIGNING and np.all(np.diag(self.P)[9:11] < (3 * math.pi
-                                                                              / 180) ** 2):
-            self.status = Status.RUNNING
+        self._update(H, np.array(z), np.array(rv))
+        self._sync()
+        if s.status != Status.RUNNING:
+            self._update_status()
         return True
 
-    def update_mag(self, t: float, mag: ArrayLike) -> bool:
-        """Fuse one magnetometer sample (T) as a heading measurement."""
-        if not self.p.use_mag or self.status == Status.UNINITIALISED:
-            return False
-        m = quat_to_matrix(self.q) @ np.asarray(mag, float)
-        h = math.hypot(m[0], m[1])
-        if h < 1e-9 or not np.all(np.isfinite(m)):
-            return False
-        H = np.zeros((1, ERR))
-        H[0, 11] = 1.0
-        dt = self._rest.state.dt
-        self._update(H, np.array([math.atan2(m[0], m[1])]),
-                     np.array([self.p.mag_noise_density ** 2 / (dt * h * h)]))
-        return True
+    # -- outputs -------------------------------------------------------------------------------
 
-    def quaternion(self) -> Array:
-        """Return ``q_wb`` ``[w, x, y, z]``."""
-        return self.q.copy()
+    def position(self) -> np.ndarray:
+        """Return where the body is (m, world frame), relative to where the filter started."""
+        return np.array(self.state.x[0:3])
 
-    def position(self) -> Array:
-        """Return where the body is (m, world), relative to the start."""
-        return self.x_p.copy()
+    def velocity(self) -> np.ndarray:
+        """Return how fast the body moves (m/s, world frame)."""
+        return np.array(self.state.x[3:6])
 
-    def velocity(self) -> Array:
-        """Return how fast the body moves (m/s, world)."""
-        return self.x_v.copy()
+    def acceleration(self) -> np.ndarray:
+        """Return the estimated linear acceleration (m/s², world frame, gravity removed)."""
+        return np.array(self.state.x[6:9])
+
+    def acc_bias(self) -> np.ndarray:
+        """Return the accelerometer-bias estimate (m/s², body frame)."""
+        return np.array(self.state.x[9:12])
+
+    def position_covariance(self) -> np.ndarray:
+        """Return the 3×3 position covariance (m², world axes)."""
+        return self.state.P_full[POSITION, POSITION].copy()
+
+    def velocity_covariance(self) -> np.ndarray:
+        """Return the 3×3 velocity covariance ((m/s)², world axes)."""
+        return self.state.P_full[VELOCITY, VELOCITY].copy()

@@ -1,0 +1,184 @@
+r"""Shared machinery of the models with more states than ``[δθ_w, δb_g]`` (numpy covariance).
+
+:class:`ErrorStateEKF` extends :class:`~.ekf.OrientationEKF` with an ``n × n`` error-state
+covariance (``state.P_full``) and further nominal states (``state.x``, ``state.omega``), and keeps
+everything else of it: the input checks and calibration, the stand-still detector, the
+magnetometer's reference learning, norm/dip tests, gate and Schmidt heading update, the tilt
+innovation, alignment and status. After every change ``state.P`` holds the ``[δθ_w, δb_g]``
+block packed as in :mod:`.ekf`, so diagnostics and outputs read every model alike.
+
+Every error state starts with ``δθ_w`` (:data:`THETA`); ``q_true = Exp(δθ_w) ⊗ q`` as in
+:mod:`.conventions`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scipy.linalg.lapack import dposv as _dposv
+
+from .ekf import THETA, EkfParams, OrientationEKF, Reject, _inject
+
+Array = NDArray[np.float64]
+
+__all__ = ['THETA', 'ErrorStateEKF', 'zoh_step', 'rotation_rows']
+
+
+def zoh_step(q: list[float], wx: float, wy: float, wz: float,
+             dt: float) -> tuple[float, float, float, float]:
+    r"""Return the closed-form ZOH step :math:`q \otimes \mathrm{Exp}(\omega\,dt)` (normalised).
+
+    Slide "Sampled form of quaternion dynamics"; ``ω`` (rad/s, body) held over ``dt`` (s).
+    """
+    q0, q1, q2, q3 = q
+    nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+    half = 0.5 * dt * nw
+    if half > 1e-8:
+        c = math.cos(half)
+        k = math.sin(half) / nw
+    else:
+        c = 1.0 - 0.5 * half * half
+        k = 0.5 * dt
+    rx, ry, rz = k * wx, k * wy, k * wz
+    r0 = q0 * c - q1 * rx - q2 * ry - q3 * rz
+    r1 = q0 * rx + q1 * c + q2 * rz - q3 * ry
+    r2 = q0 * ry - q1 * rz + q2 * c + q3 * rx
+    r3 = q0 * rz + q1 * ry - q2 * rx + q3 * c
+    n = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+    return r0 * n, r1 * n, r2 * n, r3 * n
+
+
+def rotation_rows(q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
+    """Return ``R_wb`` of a unit quaternion, row-major (9 floats)."""
+    return (q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3),
+            2 * (q1 * q3 + q0 * q2), 2 * (q1 * q2 + q0 * q3),
+            q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
+            2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
+            q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+
+
+class ErrorStateEKF(OrientationEKF):
+    """Base of :class:`~.rate.OrientationRateEKF` and :class:`~.rigid_body.RigidBodyEKF`.
+
+    Subclasses set ``N`` (error-state size), ``W`` (slice of ``δω``), ``BG`` (slice of
+    ``δb_g``), and implement :meth:`update_imu`, :meth:`_initial_full` and :meth:`_correct`.
+    """
+
+    N = 9
+    W = slice(3, 6)
+    BG = slice(6, 9)
+
+    def __init__(self, params: EkfParams | None = None) -> None:
+        b = self.BG.start
+        idx = [0, 1, 2, b, b + 1, b + 2]
+        self._pk = (np.array([idx[i] for i in range(6) for j in range(i, 6)]),
+                    np.array([idx[j] for i in range(6) for j in range(i, 6)]))
+        self._eye = np.eye(self.N)
+        super().__init__(params)
+
+    # -- state handling ------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything but the parameters: the next IMU sample re-aligns."""
+        super().reset()
+        s = self.state
+        s.x = self._initial_nominal()
+        s.P_full = self._initial_full()
+        self._sync()
+
+    def _initial_nominal(self) -> list[float]:
+        return []
+
+    def _initial_full(self, keep: Array | None = None) -> Array:
+        """Return the prior covariance; ``keep`` (an old one) keeps its bias variances."""
+        raise NotImplementedError
+
+    def _sync(self) -> None:
+        """Copy the ``[δθ_w, δb_g]`` block of ``P_full`` into the packed ``state.P``."""
+        self.state.P = tuple(self.state.P_full[self._pk].tolist())
+
+    def full_covariance(self) -> Array:
+        """Return the whole error-state covariance (``N × N``, SI units)."""
+        return self.state.P_full.copy()
+
+    def rate_covariance(self) -> Array:
+        """Return the covariance of the body-rate estimate, (rad/s)²."""
+        return self.state.P_full[self.W, self.W].copy()
+
+    def _initialise(self, t: float, gyr: tuple[float, float, float],
+                    acc: tuple[float, float, float]) -> None:
+        super()._initialise(t, gyr, acc)
+        s = self.state
+        s.x = self._initial_nominal()
+        s.P_full = self._initial_full()
+        self._sync()
+
+    def _realign(self, t: float, gyr: tuple[float, float, float],
+                 acc: tuple[float, float, float]) -> None:
+        """After a gap: keep the nominal state and the biases' variances, widen the rest."""
+        super()._realign(t, gyr, acc)
+        s = self.state
+        s.P_full = self._initial_full(keep=s.P_full)
+        s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
+        self._sync()
+
+    # -- updates -------------------------------------------------------------------------------
+
+    def _correct(self, dx: list[float]) -> None:
+        """Add the error-state correction ``dx`` (length ``N``) to the nominal state."""
+        s = self.state
+        q0, q1, q2, q3 = s.q
+        s.q = list(_inject(q0, q1, q2, q3, dx[0], dx[1], dx[2]))
+        w, b = self.W.start, self.BG.start
+        o = s.omega
+        s.omega = [o[0] + dx[w], o[1] + dx[w + 1], o[2] + dx[w + 2]]
+        bb = s.b
+        s.b = [bb[0] + dx[b], bb[1] + dx[b + 1], bb[2] + dx[b + 2]]
+
+    def _update(self, H: Array, z: Array, r: Array) -> list[float] | None:
+        """Fuse ``z = H δx + e``, ``e ~ N(0, diag(r))``; return the applied correction.
+
+        ``S`` is solved by Cholesky (LAPACK ``dposv``); a non-positive-definite ``S`` (which
+        only a corrupted covariance can produce) skips the update and is counted.
+        """
+        s = self.state
+        P = s.P_full
+        PHt = P @ H.T
+        S = H @ PHt
+        S.flat[::len(r) + 1] += r
+        _, KT, info = _dposv(S, PHt.T)             # KT = S⁻¹ H P = Kᵀ
+        if info != 0:
+            s.counters[Reject.NUMERICAL] += 1
+            return None
+        P -= PHt @ KT
+        P += P.T
+        P *= 0.5
+        dx = (z @ KT).tolist()
+        self._correct(dx)
+        return dx
+
+    def _heading_prior(self, jx: float, jy: float) -> float:
+        P = self.state.P_full
+        h = P[:, :3] @ np.array([jx, jy, 1.0])
+        self._hf = h
+        return float(jx * h[0] + jy * h[1] + h[2])
+
+    def _heading_fuse(self, z: float, sv: float) -> float:
+        s = self.state
+        P = s.P_full
+        h = self._hf
+        k = h / sv
+        tilt = P[:2, :2].copy()
+        P -= np.outer(k, h)
+        P[:2, :2] = tilt                 # Schmidt update: the tilt is not corrected
+        dx = (k * z).tolist()
+        dx[0] = dx[1] = 0.0
+        self._correct(dx)
+        self._sync()
+        return dx[2]
+
+    def _bias_readoff(self, dt: float, gx: float, gy: float, gz: float) -> None:
+        """Not used: these models read the bias off through their zero-rate updates."""

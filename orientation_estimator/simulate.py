@@ -1,0 +1,189 @@
+"""``simulate``: write a simulated IMU recording as a rosbag2 bag with its ground truth.
+
+    ros2 run orientation_estimator simulate OUT [--duration 60] [--rate 200] [--translation 1]
+        [--rest-every 10] [--rest-length 3] [--gyro-bias X Y Z] [--acc-bias X Y Z] ...
+
+Topics: ``/imu/data_raw`` (``sensor_msgs/Imu``, frame ``imu_link``), ``/imu/mag``
+(``sensor_msgs/MagneticField``, tesla, at ``--mag-rate``), ``/ground_truth/orientation``
+(``geometry_msgs/QuaternionStamped``, ENU) and ``/ground_truth/odometry`` (``nav_msgs/Odometry``:
+pose in ``odom``, ENU; twist in ``imu_link``). Beside the bag, ``OUT.json`` holds the movement
+intervals (BROAD's sidecar format), so that ``replay`` and the benchmarks score it like BROAD.
+The sensor models, noise and biases are those of :mod:`orientation_estimator.sim`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .core.quaternion import quat_to_matrix
+from .sim import SimConfig, SimRecording, simulate
+
+T0_NS = 1_700_000_000_000_000_000
+"""Stamp of the first sample (ns): a plausible wall-clock time, never zero."""
+
+
+def _intervals(t: np.ndarray, mask: np.ndarray, t0_ns: int) -> list[list[int]]:
+    """Return the closed ``[start, end]`` stamps (ns) of the runs of True in ``mask``."""
+    out, k, n = [], 0, len(mask)
+    while k < n:
+        if not mask[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < n and mask[j + 1]:
+            j += 1
+        out.append([t0_ns + int(round(t[k] * 1e9)), t0_ns + int(round(t[j] * 1e9))])
+        k = j + 1
+    return out
+
+
+def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None,
+              storage: str = 'mcap', frame_id: str = 'imu_link', world_frame: str = 'odom',
+              t0_ns: int = T0_NS) -> Path:
+    """Write ``rec`` as a bag at ``path`` (a new directory) and its sidecar ``path.json``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    path = Path(path)
+    if path.exists():
+        raise FileExistsError(f'{path} exists; remove it or choose another name')
+    cfg = rec.config
+    n = len(rec.t)
+    every = max(1, int(round(cfg.rate / mag_rate))) if mag_rate else 1
+    z9 = np.zeros(9)
+    zero36 = np.zeros(36)
+    p = rec.p_true if len(rec.p_true) == n else np.zeros((n, 3))
+    v = rec.v_true if len(rec.v_true) == n else np.zeros((n, 3))
+
+    def header(ns: int, frame: str):
+        sec, nsec = divmod(ns, 1_000_000_000)
+        return T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id=frame)
+
+    def vec(x):
+        return T['geometry_msgs/msg/Vector3'](x=float(x[0]), y=float(x[1]), z=float(x[2]))
+
+    def quat(q):
+        return T['geometry_msgs/msg/Quaternion'](x=float(q[1]), y=float(q[2]), z=float(q[3]),
+                                                 w=float(q[0]))
+
+    ocov = z9.copy()
+    ocov[0] = -1.0                                  # REP-145: orientation not provided
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        ci = w.add_connection('/imu/data_raw', 'sensor_msgs/msg/Imu', typestore=ts)
+        cm = w.add_connection('/imu/mag', 'sensor_msgs/msg/MagneticField', typestore=ts)
+        cq = w.add_connection('/ground_truth/orientation', 'geometry_msgs/msg/QuaternionStamped',
+                              typestore=ts)
+        co = w.add_connection('/ground_truth/odometry', 'nav_msgs/msg/Odometry', typestore=ts)
+        gv, av = cfg.gyro_noise ** 2, cfg.acc_noise ** 2
+        gcov = np.diag([gv, gv, gv]).ravel()
+        acov = np.diag([av, av, av]).ravel()
+        mv = cfg.mag_noise ** 2
+        mcov = np.diag([mv, mv, mv]).ravel()
+        for k in range(n):
+            ns = t0_ns + int(round(rec.t[k] * 1e9))
+            imu = T['sensor_msgs/msg/Imu'](
+                header=header(ns, frame_id), orientation=quat((0.0, 0.0, 0.0, 0.0)),
+                orientation_covariance=ocov, angular_velocity=vec(rec.gyr[k]),
+                angular_velocity_covariance=gcov, linear_acceleration=vec(rec.acc[k]),
+                linear_acceleration_covariance=acov)
+            w.write(ci, ns, bytes(ts.serialize_cdr(imu, 'sensor_msgs/msg/Imu')))
+            if k % every == 0:
+                mag = T['sensor_msgs/msg/MagneticField'](
+                    header=header(ns, frame_id), magnetic_field=vec(rec.mag[k]),
+                    magnetic_field_covariance=mcov)
+                w.write(cm, ns, bytes(ts.serialize_cdr(mag, 'sensor_msgs/msg/MagneticField')))
+            q = rec.q_true[k]
+            gt = T['geometry_msgs/msg/QuaternionStamped'](header=header(ns, world_frame),
+                                                          quaternion=quat(q))
+            w.write(cq, ns, bytes(ts.serialize_cdr(gt, 'geometry_msgs/msg/QuaternionStamped')))
+            v_b = quat_to_matrix(q).T @ v[k]           # REP-105: the twist in the child frame
+            odom = T['nav_msgs/msg/Odometry'](
+                header=header(ns, world_frame), child_frame_id=frame_id,
+                pose=T['geometry_msgs/msg/PoseWithCovariance'](
+                    pose=T['geometry_msgs/msg/Pose'](
+                        position=T['geometry_msgs/msg/Point'](
+                            x=float(p[k, 0]), y=float(p[k, 1]), z=float(p[k, 2])),
+                        orientation=quat(q)), covariance=zero36),
+                twist=T['geometry_msgs/msg/TwistWithCovariance'](
+                    twist=T['geometry_msgs/msg/Twist'](linear=vec(v_b),
+                                                       angular=vec(rec.omega_true[k])),
+                    covariance=zero36))
+            w.write(co, ns, bytes(ts.serialize_cdr(odom, 'nav_msgs/msg/Odometry')))
+    side = {
+        'trial': path.name,
+        'description': 'simulated by orientation_estimator simulate',
+        'sampling_rate': cfg.rate,
+        'config': dataclasses.asdict(cfg),
+        'movement_intervals_ns': _intervals(rec.t, ~rec.at_rest, t0_ns),
+        'message_counts': {'/imu/data_raw': n, '/imu/mag': (n + every - 1) // every,
+                           '/ground_truth/orientation': n, '/ground_truth/odometry': n},
+    }
+    path.with_name(path.name + '.json').write_text(json.dumps(side, indent=1) + '\n')
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``simulate`` command line."""
+    d = SimConfig()
+    ap = argparse.ArgumentParser(prog='simulate', description=__doc__.splitlines()[0])
+    ap.add_argument('output', help='bag directory to write (must not exist)')
+    ap.add_argument('--duration', type=float, default=d.duration, help='s')
+    ap.add_argument('--rate', type=float, default=d.rate, help='IMU rate, Hz')
+    ap.add_argument('--mag-rate', type=float, default=None,
+                    help='magnetometer rate, Hz (default: the IMU rate)')
+    ap.add_argument('--rest-every', type=float, default=d.rest_every,
+                    help='s between the starts of two rests (0 = no rests after the first)')
+    ap.add_argument('--rest-length', type=float, default=d.rest_length, help='s')
+    ap.add_argument('--first-rest', type=float, default=d.first_rest, help='s')
+    ap.add_argument('--max-rate', type=float, default=d.max_rate,
+                    help='amplitude of each body-rate axis, rad/s')
+    ap.add_argument('--translation', type=float, default=1.0,
+                    help='largest displacement per axis and motion segment, m (0 = rotation only)')
+    ap.add_argument('--gyro-bias', type=float, nargs=3, default=d.gyro_bias,
+                    metavar=('X', 'Y', 'Z'),
+                    help='rad/s')
+    ap.add_argument('--acc-bias', type=float, nargs=3, default=d.acc_bias,
+                    metavar=('X', 'Y', 'Z'),
+                    help='m/s²')
+    ap.add_argument('--gyro-noise', type=float, default=d.gyro_noise, help='per sample, rad/s')
+    ap.add_argument('--acc-noise', type=float, default=d.acc_noise, help='per sample, m/s²')
+    ap.add_argument('--mag-noise', type=float, default=d.mag_noise, help='per sample, T')
+    ap.add_argument('--seed', type=int, default=d.seed)
+    ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    ap.add_argument('--force', action='store_true', help='replace OUT if it exists')
+    a = ap.parse_args(argv)
+    for name in ('duration', 'rate'):
+        if not getattr(a, name) > 0:
+            ap.error(f'--{name} must be > 0')
+    if a.mag_rate is not None and not 0 < a.mag_rate <= a.rate:
+        ap.error('--mag-rate must be in (0, --rate]')
+    cfg = SimConfig(duration=a.duration, rate=a.rate, rest_every=a.rest_every,
+                    rest_length=a.rest_length, first_rest=a.first_rest, max_rate=a.max_rate,
+                    gyro_bias=tuple(a.gyro_bias), acc_bias=tuple(a.acc_bias),
+                    gyro_noise=a.gyro_noise, acc_noise=a.acc_noise, mag_noise=a.mag_noise,
+                    translation=a.translation, seed=a.seed)
+    out = Path(a.output)
+    if out.exists() and a.force:
+        shutil.rmtree(out)
+    try:
+        write_bag(out, simulate(cfg), mag_rate=a.mag_rate, storage=a.storage)
+    except FileExistsError as exc:
+        print(f'simulate: {exc} (or pass --force)', file=sys.stderr)
+        return 1
+    print(f'wrote {out} ({cfg.duration:.0f} s at {cfg.rate:g} Hz) and {out.name}.json')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
