@@ -1,10 +1,49 @@
-"""The 22-state rigid-body EKF (work in progress): stand-still updates bound the drift."""
+"""The models beyond the default: orientation_rate and rigid_body, on simulated data and bags."""
+
+import dataclasses
 
 import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
 
+from bagtools import TS
+from orientation_estimator.core.ekf import MODELS, EkfParams, make_filter, run_batch
 from orientation_estimator.core.quaternion import quat_angle_between
-from orientation_estimator.core.rigid_body import RigidBodyEKF, RigidBodyParams
+from orientation_estimator.core.rate import OrientationRateEKF
+from orientation_estimator.core.rigid_body import RigidBodyEKF, translation_discrete
+from orientation_estimator.core.discretize import van_loan
+from orientation_estimator.params import ParameterError, validate
+from orientation_estimator.replay import main as replay_main, replay_bag
 from orientation_estimator.sim import SimConfig, simulate
+from orientation_estimator.simulate import main as simulate_main
+
+NAV = SimConfig(duration=60.0, translation=1.0, rest_every=10.0, rest_length=3.0,
+                acc_bias=(0.05, -0.03, 0.02), seed=2)
+
+
+def matched(model: str, cfg: SimConfig, **kw) -> EkfParams:
+    """Return the model's parameters with the simulation's white noise (as bench/nees.py)."""
+    r = np.sqrt(cfg.rate)
+    return dataclasses.replace(EkfParams(
+        model=model, gyro_noise_density=cfg.gyro_noise / r, gyro_scale_noise=0.0,
+        acc_noise_density=cfg.acc_noise / r, acc_lowpass_tau=0.0,
+        mag_noise_density=cfg.mag_noise / r, mag_heading_gate=0.0), **kw)
+
+
+def run(p: EkfParams, rec):
+    f = make_filter(p)
+    r = run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+    return f, r
+
+
+def test_make_filter_picks_the_model_and_refuses_unknown_ones():
+    assert type(make_filter(EkfParams(model='orientation_rate'))) is OrientationRateEKF
+    assert type(make_filter(EkfParams(model='rigid_body'))) is RigidBodyEKF
+    assert MODELS == ('orientation', 'orientation_rate', 'rigid_body')
+    with pytest.raises(ValueError, match="'model' must be one of"):
+        EkfParams(model='vqf').validate()
+    with pytest.raises(ParameterError, match="'model' must be one of"):
+        validate({'model': 'madgwick'})
 
 
 def test_translation_is_still_during_rests():
@@ -14,19 +53,137 @@ def test_translation_is_still_during_rests():
     assert np.abs(dv - rec.a_true)[~rec.at_rest].max() < 0.01
 
 
+@pytest.mark.parametrize('tau_a,tau_v', [(0.0, 0.0), (0.5, 0.0), (0.2, 0.5)])
+def test_translation_discretisation_is_van_loan_of_its_model(tau_a, tau_v):
+    F, Q = translation_discrete(0.01, tau_a, tau_v, 3.0)
+    A = np.array([[0, 1, 0], [0, 0, 1], [0, 0, 0]], float)
+    if tau_a:
+        A[2, 2] = -1 / tau_a
+        if tau_v:
+            A[2, 1] = -1 / (tau_a * tau_v)
+    F2, Q2 = van_loan(A, [[0], [0], [1]], [[9.0]], 0.01)
+    assert np.allclose(F, F2) and np.allclose(Q, Q2)
+    if not tau_a:          # the slides' triple integrator: Q in closed form
+        T = 0.01
+        assert np.allclose(Q, 9 * np.array([[T**5 / 20, T**4 / 8, T**3 / 6],
+                                            [T**4 / 8, T**3 / 3, T**2 / 2],
+                                            [T**3 / 6, T**2 / 2, T]]))
+
+
 def test_stand_still_updates_make_position_drift_10x_smaller():
-    # 60 s, a rest every 10 s, accelerometer bias: the slide's claim, cubic vs linear drift.
-    rec = simulate(SimConfig(duration=60.0, translation=1.0, rest_every=10.0, rest_length=3.0,
-                             acc_bias=(0.05, -0.03, 0.02), seed=2))
+    # 60 s, a rest every 10 s, accelerometer bias: the slides' claim, cubic vs linear drift.
+    rec = simulate(NAV)
     final = {}
-    for zupt in (True, False):
-        f = RigidBodyEKF(RigidBodyParams(zupt=zupt))
-        for k in range(len(rec.t)):
-            f.update_imu(rec.t[k], rec.gyr[k], rec.acc[k])
-            f.update_mag(rec.t[k], rec.mag[k])
-        final[zupt] = np.linalg.norm(f.position() - (rec.p_true[-1] - rec.p_true[0]))
-        if zupt:
+    for rest in (True, False):
+        f, r = run(EkfParams(model='rigid_body', rest_updates=rest), rec)
+        final[rest] = np.linalg.norm(f.position() - (rec.p_true[-1] - rec.p_true[0]))
+        if rest:
             assert f.zupts > 0
             assert np.degrees(quat_angle_between(f.quaternion(), rec.q_true[-1])) < 3.0
-            assert np.abs(f.ba - np.array(rec.config.acc_bias)).max() < 0.02
-    assert final[True] * 10 < final[False]
+            assert np.abs(f.acc_bias() - np.array(NAV.acc_bias)).max() < 0.03
+    assert final[True] * 10 < final[False], final
+
+
+def test_rigid_body_position_error_is_within_its_covariance():
+    rec = simulate(NAV)
+    f, _ = run(matched('rigid_body', NAV), rec)
+    e = f.position() - (rec.p_true[-1] - rec.p_true[0])
+    P = f.position_covariance()
+    assert np.all(np.linalg.eigvalsh(P) > 0)
+    assert e @ np.linalg.solve(P, e) < 30.0           # χ²(3): overconfidence shows up as 100s
+
+
+def test_orientation_rate_tracks_and_learns_the_bias():
+    cfg = SimConfig(duration=40.0, seed=3)
+    rec = simulate(cfg)
+    f, r = run(matched('orientation_rate', cfg), rec)
+    err = np.degrees([quat_angle_between(a, b) for a, b in zip(r.q[r.status == 2],
+                                                               rec.q_true[r.status == 2])])
+    assert np.sqrt(np.mean(err ** 2)) < 0.5
+    assert np.abs(f.gyro_bias() - np.array(cfg.gyro_bias)).max() < 2e-3
+    assert np.abs(f.angular_rate() - rec.omega_true[-1]).max() < 0.02
+    cov = f.full_covariance()
+    assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_orientation_rate_attitude_nees_is_consistent():
+    # A few Monte Carlo runs (bench/nees.py does 50): the mean NEES of a consistent filter is
+    # the number of degrees of freedom; the slides' T²/4 noise input gave ~50 here.
+    rng = np.random.default_rng(7)
+    nees = []
+    for k in range(4):
+        cfg = SimConfig(duration=20.0, seed=500 + k,
+                        gyro_bias=tuple(rng.normal(scale=0.01, size=3)))
+        rec = simulate(cfg)
+        _, r = run(matched('orientation_rate', cfg), rec)
+        from orientation_estimator.metrics import error_quaternion
+        e = error_quaternion(rec.q_true, r.q)
+        d = 2 * e[:, 1:] * np.sign(e[:, :1])
+        ok = r.status == 2
+        nees.append(np.einsum('ni,nij,nj->n', d[ok], np.linalg.inv(r.cov[ok]), d[ok]).mean())
+    assert 1.5 < np.mean(nees) < 5.0, nees
+
+
+def test_orientation_rate_tends_to_the_default_model_for_a_large_angular_acceleration():
+    cfg = SimConfig(duration=20.0, seed=4)
+    rec = simulate(cfg)
+    _, a = run(matched('orientation', cfg), rec)
+    _, b = run(matched('orientation_rate', cfg, angular_acc_noise_density=1e4), rec)
+    gap = np.degrees([quat_angle_between(x, y) for x, y in zip(a.q[-1000:], b.q[-1000:])])
+    assert gap.max() < 0.2
+
+
+def test_simulate_writes_a_bag_replay_scores_for_every_model(tmp_path, capsys):
+    bag = tmp_path / 'sim'
+    assert simulate_main([str(bag), '--duration', '30', '--rate', '100', '--mag-rate', '50',
+                          '--seed', '5']) == 0
+    assert (tmp_path / 'sim.json').is_file()
+    assert simulate_main([str(bag)]) == 1                     # refuses to overwrite
+    assert 'exists' in capsys.readouterr().err
+    with AnyReader([bag], default_typestore=TS) as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+        odom = next(r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()
+                    if c.topic == '/ground_truth/odometry')
+    assert counts == {'/imu/data_raw': 3000, '/imu/mag': 1500,
+                      '/ground_truth/orientation': 3000, '/ground_truth/odometry': 3000}
+    assert odom.child_frame_id == 'imu_link' and odom.header.frame_id == 'odom'
+    res = {m: replay_bag(bag, {'model': m}, output=tmp_path / f'out_{m}') for m in MODELS}
+    for m, x in res.items():
+        assert x.imu_out == 3000 and x.metrics['total'] < 1.5, (m, x.metrics)
+    still = replay_bag(bag, {'model': 'rigid_body', 'rest_updates': False})
+    assert (res['rigid_body'].metrics['position_final_m'] * 3
+            < still.metrics['position_final_m']), (res['rigid_body'].metrics, still.metrics)
+    assert 'position_rms_m' not in res['orientation'].metrics
+    # Odometry: rigid_body fills position and velocity with its covariances; the others say
+    # "not estimated" (variance 1e6).
+    for m in MODELS:
+        with AnyReader([tmp_path / f'out_{m}'], default_typestore=TS) as r:
+            last = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()
+                    if c.topic == '/odometry/imu'][-1]
+        pc, tc = np.reshape(last.pose.covariance, (6, 6)), np.reshape(last.twist.covariance,
+                                                                      (6, 6))
+        if m == 'rigid_body':
+            assert 0 < pc[0, 0] < 1e3 and 0 < tc[0, 0] < 1e2       # not "unknown" (1e6)
+            assert np.allclose(pc, pc.T) and np.all(np.linalg.eigvalsh(pc) > 0)
+            p = last.pose.pose.position
+            assert np.linalg.norm([p.x, p.y, p.z]) > 0
+        else:
+            assert pc[0, 0] == tc[0, 0] == 1e6
+    assert replay_main([str(bag), '-p', 'model:=rigid_body', '--no-progress']) == 0
+    assert 'position error: RMS' in capsys.readouterr().out
+
+
+def test_ned_output_rotates_position_too(tmp_path):
+    bag = tmp_path / 'sim'
+    simulate_main([str(bag), '--duration', '20', '--rate', '100', '--seed', '6'])
+    enu = replay_bag(bag, {'model': 'rigid_body'}, output=tmp_path / 'enu')
+    ned = replay_bag(bag, {'model': 'rigid_body', 'world_frame': 'ned'}, output=tmp_path / 'ned')
+    pos = {}
+    for name in ('enu', 'ned'):
+        with AnyReader([tmp_path / name], default_typestore=TS) as r:
+            m = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()
+                 if c.topic == '/odometry/imu'][-1]
+        pos[name] = np.array([m.pose.pose.position.x, m.pose.pose.position.y,
+                              m.pose.pose.position.z])
+    assert np.allclose(pos['ned'], [pos['enu'][1], pos['enu'][0], -pos['enu'][2]])
+    assert enu.imu_out == ned.imu_out

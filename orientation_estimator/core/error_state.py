@@ -64,12 +64,15 @@ class ErrorStateEKF(OrientationEKF):
     """Base of :class:`~.rate.OrientationRateEKF` and :class:`~.rigid_body.RigidBodyEKF`.
 
     Subclasses set ``N`` (error-state size), ``W`` (slice of ``δω``), ``BG`` (slice of
-    ``δb_g``), and implement :meth:`update_imu`, :meth:`_initial_full` and :meth:`_correct`.
+    ``δb_g``), ``MAG_GAIN``, and implement :meth:`update_imu`, :meth:`_initial_full` and
+    :meth:`_correct`.
     """
 
     N = 9
     W = slice(3, 6)
     BG = slice(6, 9)
+    MAG_GAIN: tuple[int, ...] = tuple(range(2, 9))
+    """Error states the magnetometer corrects (the heading, rate and gyro bias)."""
 
     def __init__(self, params: EkfParams | None = None) -> None:
         b = self.BG.start
@@ -77,6 +80,10 @@ class ErrorStateEKF(OrientationEKF):
         self._pk = (np.array([idx[i] for i in range(6) for j in range(i, 6)]),
                     np.array([idx[j] for i in range(6) for j in range(i, 6)]))
         self._eye = np.eye(self.N)
+        m = np.zeros(self.N)
+        m[list(self.MAG_GAIN)] = 1.0
+        self._mag_mask = m
+        self._mag_joseph = m[:, None] + m[None, :] - m[:, None] * m[None, :]
         super().__init__(params)
 
     # -- state handling ------------------------------------------------------------------------
@@ -162,20 +169,24 @@ class ErrorStateEKF(OrientationEKF):
 
     def _heading_prior(self, jx: float, jy: float) -> float:
         P = self.state.P_full
-        h = P[:, :3] @ np.array([jx, jy, 1.0])
+        h = P[:, :3] @ np.array([jx, jy, 1.0])       # P Hᵀ with the tilt Jacobian
         self._hf = h
         return float(jx * h[0] + jy * h[1] + h[2])
 
     def _heading_fuse(self, z: float, sv: float) -> float:
+        """Fuse the heading innovation: a Schmidt update that corrects the states of ``MAG_GAIN``.
+
+        The others (at least the tilt, see :mod:`.ekf`) are "considered": their uncertainty is
+        in ``sv`` and their correlations are kept right, but the magnetometer does not move
+        them. The covariance is the Joseph form of that gain, which for a gain masked by
+        ``m`` is ``P_ij − (m_i + m_j − m_i m_j) h_i h_j / S``.
+        """
         s = self.state
         P = s.P_full
         h = self._hf
         k = h / sv
-        tilt = P[:2, :2].copy()
-        P -= np.outer(k, h)
-        P[:2, :2] = tilt                 # Schmidt update: the tilt is not corrected
-        dx = (k * z).tolist()
-        dx[0] = dx[1] = 0.0
+        P -= self._mag_joseph * np.outer(k, h)
+        dx = (self._mag_mask * (k * z)).tolist()
         self._correct(dx)
         self._sync()
         return dx[2]

@@ -73,6 +73,10 @@ class RigidBodyEKF(ErrorStateEKF):
     N = ERROR_STATES
     W = OMEGA
     BG = GYRO_BIAS
+    # The magnetometer corrects heading, rate and gyro bias only: letting it move the weakly
+    # held tilt / acceleration / acc-bias combination made the filter overconfident in
+    # simulation (attitude NEES 40–400 instead of 3–11).
+    MAG_GAIN = (2, 3, 4, 5, 6, 7, 8)
 
     def __init__(self, params: EkfParams | None = None) -> None:
         self._F = np.eye(ERROR_STATES)
@@ -204,6 +208,11 @@ class RigidBodyEKF(ErrorStateEKF):
             fz = Rw[2] * ux + Rw[5] * uy + Rw[8] * uz + x[11]
             Ux = np.array(((0.0, -uz, uy), (uz, 0.0, -ux), (-uy, ux, 0.0)))
             H[3:6, THETA] = R.T @ Ux
+            # No heading from the accelerometer: through the estimated world acceleration the
+            # full Jacobian would claim some, which the data do not hold (a classic EKF
+            # inconsistency; in simulation the attitude NEES was 100–900 with it, 0.1–2.5
+            # without, magnetometer off).
+            H[3:6, 2] = 0.0
             H[3:6, ACCELERATION] = R.T
             z += [ax - fx, ay - fy, az - fz]
             ra = co.acc_var_g2 * p.gravity * p.gravity / dt
@@ -231,7 +240,7 @@ class RigidBodyEKF(ErrorStateEKF):
         return np.array(self.state.x[3:6])
 
     def acceleration(self) -> np.ndarray:
-        """Return the estimated linear acceleration (m/s², world frame, gravity removed)."""
+        """Return the estimated specific force minus gravity: m/s², world frame."""
         return np.array(self.state.x[6:9])
 
     def acc_bias(self) -> np.ndarray:
