@@ -1,12 +1,13 @@
-"""Accuracy on BROAD: this estimator (shipped defaults) beside VQF and the ahrs package.
+"""Accuracy on BROAD: this estimator's models beside VQF and the ahrs package.
 
     .venv/bin/python bench/accuracy.py [--broad ../shared/broad] [--json out.json]
 
 Prints per-trial and mean total / heading / inclination RMSE (deg, movement phases) in 9D and
-6D (one heading offset removed), and the share of samples whose tilt error lies inside this
-estimator's 2σ ellipse; then the same numbers as JSON. Peers (``pip install -r
-bench/requirements.txt``): VQF real-time and offline (C++), ahrs' Madgwick (gain 0.033, 9D and
-6D) and EKF (9D), their outputs turned into body → ENU.
+6D (one heading offset removed) for each model (``--models``; ``rigid_body`` with
+``config/rigid_body_handheld.yaml`` on top, as BROAD is hand-held motion), and the share of
+samples whose tilt error lies inside each model's 2σ ellipse; then the same numbers as JSON.
+Peers (``pip install -r bench/requirements.txt``): VQF real-time and offline (C++), ahrs'
+Madgwick (gain 0.033, 9D and 6D) and EKF (9D), their outputs turned into body → ENU.
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.bagio import ImuRecording  # noqa: E402
 from orientation_estimator.broad import evaluate, mean_over_trials, ours  # noqa: E402
+from orientation_estimator.core.ekf import MODELS  # noqa: E402
 from orientation_estimator.params import load_params_file, shipped_params_file  # noqa: E402
+
+HANDHELD = Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_handheld.yaml'
 
 
 def vqf_rt(rec: ImuRecording, use_mag: bool):
@@ -77,13 +81,21 @@ def main() -> int:
                                            / 'broad'))
     ap.add_argument('--params-file', default=None, help='default: the shipped YAML')
     ap.add_argument('--peers', default=','.join(PEERS), help='comma-separated; empty: none')
+    ap.add_argument('--models', default=','.join(MODELS),
+                    help='comma-separated models of this package to run')
     ap.add_argument('--json', help='also write the JSON here')
     a = ap.parse_args()
     if not Path(a.broad).is_dir():
         print(f'no BROAD folder at {a.broad}', file=sys.stderr)
         return 2
     values = load_params_file(a.params_file or shipped_params_file())
-    results = {'orientation_estimator': evaluate(a.broad, ours(values))}
+    results = {}
+    for model in [m for m in a.models.split(',') if m]:
+        v = {**values, 'model': model}
+        if model == 'rigid_body':
+            v.update(load_params_file(HANDHELD))
+        results[f'oe_{model}'] = evaluate(a.broad, ours(v))
+    mine = list(results)
     for name in [p for p in a.peers.split(',') if p]:
         try:
             est, modes = PEERS[name]
@@ -103,15 +115,15 @@ def main() -> int:
         for key in ('total', 'heading', 'inclination'):
             print(f'{"mean " + key:44s}' + ''.join(
                 f'{mean_over_trials(results[n], mode, key):17.3f}' for n in names))
-        ours_res = results['orientation_estimator']
-        print(f'{"orientation_estimator: tilt error inside 2σ":44s}'
-              f'{100 * mean_over_trials(ours_res, mode, "within_2sigma"):17.1f} %')
+        for n in mine:
+            print(f'{n + ": tilt error inside 2σ":44s}'
+                  f'{100 * mean_over_trials(results[n], mode, "within_2sigma"):17.1f} %')
     summary = {n: {m: {k: mean_over_trials(r, m, k) for k in ('total', 'heading', 'inclination')}
                    for m in ('9D', '6D') if m in next(iter(r.values()))}
                for n, r in results.items()}
-    summary['orientation_estimator']['within_2sigma'] = {
-        m: mean_over_trials(results['orientation_estimator'], m, 'within_2sigma')
-        for m in ('9D', '6D')}
+    for n in mine:
+        summary[n]['within_2sigma'] = {m: mean_over_trials(results[n], m, 'within_2sigma')
+                                       for m in ('9D', '6D')}
     doc = {'summary': summary, 'per_trial': results}
     print('\n' + json.dumps(summary, indent=1))
     if a.json:

@@ -4,9 +4,10 @@
 
 Each estimator is driven one sample at a time from Python on the same data (the first N
 samples of the bag; default the bundled sample): this estimator's ``update_imu`` +
-``update_mag``, VQF's ``update`` (C++ core), ahrs' ``Madgwick.updateMARG``/``updateIMU`` and
-``EKF.update``. The best of three runs is reported in µs per sample. Then ``replay`` runs over
-the whole bag (bag read, filter, bag write) and its speed is reported as a multiple of real time.
+``update_mag`` for each model (``rigid_body`` with ``config/rigid_body_handheld.yaml``), VQF's
+``update`` (C++ core), ahrs' ``Madgwick.updateMARG``/``updateIMU`` and ``EKF.update``. The
+best of three runs is reported in µs per sample. Then ``replay`` runs over the whole bag (bag
+read, filter, bag write) and its speed is reported as a multiple of real time.
 """
 
 from __future__ import annotations
@@ -24,11 +25,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.bagio import read_recording  # noqa: E402
 from orientation_estimator.broad import relative_times  # noqa: E402
-from orientation_estimator.core.ekf import OrientationEKF  # noqa: E402
+from orientation_estimator.core.ekf import MODELS, make_filter  # noqa: E402
 from orientation_estimator.demo import SAMPLE  # noqa: E402
 from orientation_estimator.params import (ekf_params, load_params_file,  # noqa: E402
                                           shipped_params_file)
 from orientation_estimator.replay import replay_bag  # noqa: E402
+
+
+HANDHELD = Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_handheld.yaml'
 
 
 def best_of(fn, runs: int = 3) -> float:
@@ -42,7 +46,7 @@ def best_of(fn, runs: int = 3) -> float:
 
 def ours(t, gyr, acc, mag, use_mag, values):
     def run():
-        f = OrientationEKF(ekf_params({**values, 'use_mag': use_mag}))
+        f = make_filter(ekf_params({**values, 'use_mag': use_mag}))
         up_imu, up_mag = f.update_imu, f.update_mag
         if use_mag:
             for k in range(len(t)):
@@ -101,11 +105,14 @@ def main() -> int:
     gyr_a, acc_a = (np.ascontiguousarray(x[:n]) for x in (rec.gyr, rec.acc))
     mag_ut = np.ascontiguousarray(rec.mag[:n] * 1e6)
     values = load_params_file(shipped_params_file())
+    per_model = {m: {**values, 'model': m} for m in MODELS}
+    per_model['rigid_body'].update(load_params_file(HANDHELD))
     rows = {}
     for use_mag in (True, False):
         mode = '9D' if use_mag else '6D'
-        rows[f'orientation_estimator {mode}'] = best_of(
-            ours(t, gyr_l, acc_l, mag_l, use_mag, values)) / n * 1e6
+        for m in MODELS:
+            rows[f'orientation_estimator {m} {mode}'] = best_of(
+                ours(t, gyr_l, acc_l, mag_l, use_mag, per_model[m])) / n * 1e6
         for name, fn in (('vqf (C++)', lambda: vqf(dt, gyr_a, acc_a, mag_ut, use_mag)),
                          ('ahrs Madgwick', lambda: ahrs_run(dt, gyr_a, acc_a, mag_ut, use_mag,
                                                             'madgwick')),
@@ -120,7 +127,7 @@ def main() -> int:
                 print(f'skipping {name}: {exc}', file=sys.stderr)
     print(f'cost per IMU sample, per-sample API from Python, {n} samples of {a.bag}')
     for k, v in rows.items():
-        print(f'  {k:32s} {v:8.2f} µs')
+        print(f'  {k:45s} {v:8.2f} µs')
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         res = replay_bag(a.bag, values, output=Path(d) / 'out')

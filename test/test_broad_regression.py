@@ -31,6 +31,20 @@ def test_mean_total_rmse(results, mode, limit):
     assert m <= EXPECTED[limit], f'{mode} mean total RMSE {m:.3f}° > {EXPECTED[limit]}°'
 
 
+@pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])
+def test_other_models_within_half_a_degree_of_the_default(broad_dir, results, model):
+    # The target; rigid_body with its hand-held preset (BROAD is hand-held motion).
+    values = {**load_params_file(shipped_params_file()), 'model': model}
+    if model == 'rigid_body':
+        values.update(load_params_file(Path(__file__).parents[1] / 'config'
+                                       / 'rigid_body_handheld.yaml'))
+    other = evaluate(broad_dir, ours(values), modes=(True,))
+    m = mean_over_trials(other, '9D', 'total')
+    base = mean_over_trials(results, '9D', 'total')
+    assert m <= EXPECTED['mean_total_9d_max_' + model], f'{model}: {m:.3f}°'
+    assert m <= base + 0.5, f'{model} {m:.3f}° vs orientation {base:.3f}°'
+
+
 def test_per_trial_total_rmse(results):
     worse = {t: (mode, round(r[mode]['total'], 3), EXPECTED['per_trial_total_max'][t][mode])
              for t, r in results.items() for mode in ('9D', '6D')

@@ -341,3 +341,44 @@ def test_publish_tf_is_optional(tmp_path, capfd):
         assert h.wait(lambda: len(h.out) >= 50, 5)
     finally:
         h.close()
+
+
+@pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])
+def test_every_model_runs_live_and_equals_offline(tmp_path, model):
+    """The model parameter through the node: outputs bit-equal to the Pipeline offline."""
+    from bagtools import TS, write_sim_bag
+    from orientation_estimator.sim import SimConfig
+
+    bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=8.0, rate=100.0, translation=0.5,
+                                                    seed=3))
+    msgs = [('imu' if t == '/imu/data_raw' else 'mag', raw) for t, raw in read_raw(bag)]
+    h = Harness(params_args(tmp_path, f'    model: {model}\n    diagnostics_period: 0.2\n'))
+    odom = []
+    try:
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        from nav_msgs.msg import Odometry
+        h.peer.create_subscription(Odometry, '/odometry/imu', odom.append, qos, raw=True)
+        h.wait(lambda: h.peer.count_publishers('/odometry/imu') > 0, 5)
+        h.send(msgs)
+        n = sum(1 for t, _ in msgs if t == 'imu')
+        assert h.wait(lambda: len(odom) >= n and len(h.out) >= n, 10), (len(odom), n)
+        r = h.node.set_parameters([Parameter('model', value='orientation')])[0]
+        assert not r.successful and 'read-only' in r.reason
+    finally:
+        h.close()
+    pipe = Pipeline({'model': model, 'diagnostics_period': 0.2})
+    offline = []
+    for t, raw in msgs:
+        if t == 'imu':
+            o = pipe.on_imu(raw)
+            if o is not None:
+                offline.append(o[1])
+        else:
+            pipe.on_mag(raw)
+    assert [bytes(x) for x in odom] == offline          # the same bytes, to the last bit
+    last = TS.deserialize_cdr(bytes(odom[-1]), 'nav_msgs/msg/Odometry')
+    pc = np.reshape(last.pose.covariance, (6, 6))
+    if model == 'rigid_body':
+        assert 0 < pc[0, 0] < 1e3                        # position estimated
+    else:
+        assert pc[0, 0] == 1e6                           # not estimated

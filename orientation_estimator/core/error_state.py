@@ -80,6 +80,7 @@ class ErrorStateEKF(OrientationEKF):
         self._pk = (np.array([idx[i] for i in range(6) for j in range(i, 6)]),
                     np.array([idx[j] for i in range(6) for j in range(i, 6)]))
         self._eye = np.eye(self.N)
+        self._n_updates = 0
         m = np.zeros(self.N)
         m[list(self.MAG_GAIN)] = 1.0
         self._mag_mask = m
@@ -161,8 +162,10 @@ class ErrorStateEKF(OrientationEKF):
             s.counters[Reject.NUMERICAL] += 1
             return None
         P -= PHt @ KT
-        P += P.T
-        P *= 0.5
+        self._n_updates += 1
+        if self._n_updates % 64 == 0:          # rounding makes P drift from symmetry, slowly
+            P += P.T
+            P *= 0.5
         dx = (z @ KT).tolist()
         self._correct(dx)
         return dx

@@ -20,6 +20,8 @@ acceleration noise the model tends to :class:`~.ekf.OrientationEKF` (gyro as inp
 
 from __future__ import annotations
 
+import math
+
 
 import numpy as np
 
@@ -48,8 +50,28 @@ class OrientationRateEKF(ErrorStateEKF):
         self._rows = {(a, b): Hg[[0, 1, 2] + ([3, 4] if a else []) + ([5, 6, 7] if b else [])]
                       for a in (False, True) for b in (False, True)}
         self._F = np.eye(ERROR_STATES)
-        self._G = np.zeros((ERROR_STATES, 3))
+        self._dt_cached = math.nan
         super().__init__(params)
+
+    def _discretise(self, dt: float) -> None:
+        """Cache the process noise of a step of ``dt`` s (its R-free part and a factor).
+
+        Angular acceleration ``v`` (density σ) through ``G = [T² R; T I]``:
+        ``Q_θθ = σ²T³ I``, ``Q_θω = σ²T² R``, ``Q_ωω = σ²T I``; bias random walk on ``b_g``.
+        """
+        sa = self.params.angular_acc_noise_density ** 2
+        d = np.zeros(ERROR_STATES)
+        d[THETA] = sa * dt ** 3
+        d[OMEGA] = sa * dt
+        d[GYRO_BIAS] = self.coef.bias_var * dt
+        self._q_diag = d
+        self._q_theta_omega = sa * dt * dt
+        self._dt_cached = dt
+
+    def set_params(self, params) -> None:
+        """Apply new parameters (see :meth:`.OrientationEKF.set_params`)."""
+        super().set_params(params)
+        self._dt_cached = math.nan
 
     def _initial_full(self, keep=None) -> np.ndarray:
         p = self.params
@@ -78,16 +100,15 @@ class OrientationRateEKF(ErrorStateEKF):
         s.q = [q0, q1, q2, q3]
         Rw = rotation_rows(q0, q1, q2, q3)
         R = np.array(Rw).reshape(3, 3)
-        F, G = self._F, self._G
+        F = self._F
+        if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
+            self._discretise(dt)
         F[THETA, OMEGA] = dt * R
-        G[THETA] = dt * dt * R          # the mean-rate gyroscope: T², not the slides' T²/2
-        G[3, 0] = G[4, 1] = G[5, 2] = dt
         P = F @ s.P_full @ F.T
-        P += (p.angular_acc_noise_density ** 2 / dt) * (G @ G.T)
-        qb = co.bias_var * dt
-        P[6, 6] += qb
-        P[7, 7] += qb
-        P[8, 8] += qb
+        P.flat[::ERROR_STATES + 1] += self._q_diag
+        cR = self._q_theta_omega * R
+        P[THETA, OMEGA] += cR
+        P[OMEGA, THETA] += cR.T
         s.P_full = P
 
         # Measurements: gyroscope, tilt, zero rate at rest, in one update.

@@ -6,6 +6,10 @@
 # 9D from 3.88 to 4.23 (its limit raised to 4.48).
 mean_total_9d_max: 1.90
 mean_total_6d_max: 2.25
+# The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
+# config/rigid_body_handheld.yaml) 1.718; limits +0.1.
+mean_total_9d_max_orientation_rate: 1.88
+mean_total_9d_max_rigid_body: 1.82
 per_trial_total_max:
   01_undisturbed_slow_rotation_A: {9D: 2.11, 6D: 5.08}
   03_undisturbed_slow_rotation_C: {9D: 2.22, 6D: 1.59}
