@@ -17,7 +17,7 @@ Convention used everywhere in the code
 * The EKF's attitude error is a rotation vector in the *world* frame:
   ``q_true = Exp(delta_theta_w) ⊗ q_est`` (a left, or global, perturbation).
 * ROS messages order quaternions ``(x, y, z, w)``; the reordering happens only in
-  :mod:`orientation_estimator.conversions`.
+  :mod:`orientation_estimator.cdr` (the message encoders and decoders).
 
 Slide formula → code
 --------------------
@@ -33,7 +33,7 @@ Slide formula → code
   integrates the rotation backwards; for the earth-to-body quaternion ``q_bw`` the correct rate
   is ``q̇_bw = -½ [0, ω_b] ⊗ q_bw``, a *left* product, which is not ``-½ S(ω) q_bw`` either. We
   therefore read the minus sign as the slide's earth-to-body wording and use ``+½ S(ω) q_wb``
-  in every model. ``test/test_conventions_broad.py`` integrates BROAD's gyroscope with both
+  in every model. ``test/test_conventions_real.py`` integrates BROAD's gyroscope with both
   signs from the ground-truth start and shows that only ``+`` follows the ground truth.
 * Sensor models (slide "Sensor model for kinematic model"): the slide's ``R(q)`` there maps
   world to body, i.e. ``R(q) = R_wb^T``:
@@ -48,6 +48,16 @@ Slide formula → code
 * Double-integrated quaternion: the extracted ``G(t)`` is garbled; integrating
   ``ω(t+τ) = ω(t) + τ w`` through ``q̇ = ½ S̄(q) ω`` gives ``G = [T²/4 S̄(q); T I₃]``, which is
   what :func:`~orientation_estimator.core.models.double_integrated_quaternion_discrete` returns.
+  That ``G`` holds for a gyroscope sampling the rate at the end of the step. The filter
+  :mod:`.rate` (model ``orientation_rate``) is fed MEMS samples, which are the mean rate over
+  the step (what turned ``q``): there the rate change moves the attitude by ``T²``, i.e.
+  ``G = [T²/2 S̄(q); T I₃]``, written for the rotation-vector error as ``[T² R_wb; T I₃]``.
+  With the slides' factor the Monte Carlo attitude NEES was 53 (3 expected), with this one 2.9.
+* Error states: every filter perturbs ``q`` multiplicatively (``δθ_w`` first); the additive
+  form of the slides (``q`` in R⁴ with projection or a virtual measurement) is
+  :mod:`.additive`, kept for the comparison. The 22-state model's error state has 21 entries
+  (:mod:`.rigid_body`), ordered ``δθ, δω, δb_g, δp, δv, δa, δb_acc`` so that its rotational part
+  matches :mod:`.rate`; the index layout below is the slides' nominal 22-state order.
 """
 
 # Index layout of the 22-state rigid-body model (slide "Rigid body kinematics").

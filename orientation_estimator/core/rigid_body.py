@@ -73,10 +73,11 @@ class RigidBodyEKF(ErrorStateEKF):
     N = ERROR_STATES
     W = OMEGA
     BG = GYRO_BIAS
-    # The magnetometer corrects heading, rate and gyro bias only: letting it move the weakly
-    # held tilt / acceleration / acc-bias combination made the filter overconfident in
-    # simulation (attitude NEES 40–400 instead of 3–11).
-    MAG_GAIN = (2, 3, 4, 5, 6, 7, 8)
+    # The magnetometer corrects the heading only (a Schmidt update that considers the rest):
+    # letting it move the weakly held tilt / acceleration / acc-bias combination made the
+    # filter overconfident in simulation (6 runs, mean attitude NEES 40–400), letting it move
+    # rate and gyro bias too still 3–11; heading only 2.6–14 (3 expected).
+    MAG_GAIN = (2,)
 
     def __init__(self, params: EkfParams | None = None) -> None:
         self._F = np.eye(ERROR_STATES)
