@@ -85,6 +85,7 @@ class ErrorStateEKF(OrientationEKF):
         m[list(self.MAG_GAIN)] = 1.0
         self._mag_mask = m
         self._mag_joseph = m[:, None] + m[None, :] - m[:, None] * m[None, :]
+        self._heading_only = tuple(self.MAG_GAIN) == (2,)
         super().__init__(params)
 
     # -- state handling ------------------------------------------------------------------------
@@ -187,6 +188,16 @@ class ErrorStateEKF(OrientationEKF):
         s = self.state
         P = s.P_full
         h = self._hf
+        if self._heading_only:
+            # Only row and column 2 change (m = e_2), and only the heading is corrected.
+            row = P[2] - h * (h[2] / sv)
+            P[2, :] = row
+            P[:, 2] = row
+            d2 = float(h[2] / sv * z)
+            q0, q1, q2, q3 = s.q
+            s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d2))
+            self._sync()
+            return d2
         k = h / sv
         P -= self._mag_joseph * np.outer(k, h)
         dx = (self._mag_mask * (k * z)).tolist()
