@@ -23,7 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -254,7 +254,11 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = OrientationEstimatorNode()
-        rclpy.spin(node)
+        # An executor of our own: rclpy.spin() takes the global one, which is None when
+        # Ctrl-C shut the context down between here and there (seen once in CI).
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _RCLError:

@@ -275,7 +275,7 @@ class Pipeline:
             gcov = (gv + P[15], P[16], P[17], P[16], gv + P[18], P[19], P[17], P[19],
                     gv + P[20])
         else:
-            gcov = tuple(s.P_full[3:6, 3:6].ravel().tolist())      # the rate state
+            gcov = self.ekf.rate_covariance_flat()                  # the rate state
         imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, (w[0], w[1], w[2]), gcov,
                              m.acc, m.acc_cov)
         if self.model == 'rigid_body':

@@ -117,6 +117,10 @@ class ErrorStateEKF(OrientationEKF):
         """Return the covariance of the body-rate estimate, (rad/s)²."""
         return self.state.P_full[self.W, self.W].copy()
 
+    def rate_covariance_flat(self) -> tuple[float, ...]:
+        """Return :meth:`rate_covariance` row-major as 9 floats (for the messages)."""
+        return tuple(self.state.P_full[self.W, self.W].ravel().tolist())
+
     def _initialise(self, t: float, gyr: tuple[float, float, float],
                     acc: tuple[float, float, float]) -> None:
         super()._initialise(t, gyr, acc)

@@ -7,30 +7,54 @@ acceleration is white noise ``v`` (density ``angular_acc_noise_density``). No cl
 the discretised model exists (ω changes within the step), so, as the slides do, ``q`` takes the
 ZOH step with ``ω`` held and the noise enters through the chain rule:
 
-:math:`q_{k+1} = q_k \otimes \mathrm{Exp}(T\omega_k),\ \omega_{k+1} = \omega_k + T v_k`, with
-the slides' ``G = [T²/4 S̄(q); T I]`` written for the rotation-vector error:
-:math:`\delta\theta_{k+1} = \delta\theta_k + T R_{wb}\,\delta\omega_k + \tfrac{T^2}{2} R_{wb} v_k`.
+:math:`q_{k+1} = q_k \otimes \mathrm{Exp}(T\omega_k),\ \omega_{k+1} = \omega_k + T v_k,\
+\delta\theta_{k+1} = \delta\theta_k + T R_{wb}\,\delta\omega_k + T^2 R_{wb} v_k`.
 
-Measurements: the gyroscope ``y = ω + b_g + e`` (``gyro_noise_density``, plus
-``gyro_scale_noise`` times the rate), the tilt from the accelerometer and the heading from the
-magnetometer as in :mod:`.ekf`, and at rest the zero-rate pseudo-measurement ``ω = 0``
-(``rest_rate_std``), through which the gyroscope reads the bias off. With a large angular
-acceleration noise the model tends to :class:`~.ekf.OrientationEKF` (gyro as input).
+The slides' ``G = [T²/4 S̄(q); T I]`` would put ``T²/2`` where ``T²`` stands: it models a
+gyroscope sampling the rate at the end of the step, while a MEMS gyroscope delivers the mean
+rate over the step, which is what turned ``q`` (see :mod:`.conventions`).
+
+Measurements, fused one scalar at a time (equivalent to the stacked update, as the noises are
+independent and the Jacobians constant): the gyroscope ``y = ω + b_g + e``
+(``gyro_noise_density``, plus ``gyro_scale_noise`` times the rate), the tilt from the
+accelerometer and the heading from the magnetometer as in :mod:`.ekf`, and at rest the
+zero-rate pseudo-measurement ``ω = 0`` (``rest_rate_std``), through which the gyroscope reads
+the bias off. With a large angular acceleration noise the model tends to
+:class:`~.ekf.OrientationEKF` (gyro as input).
+
+The 9×9 covariance is 45 Python floats (``state.P_full``, the packed upper triangle) updated by
+straight-line code from :mod:`.codegen`; :meth:`OrientationRateEKF.full_covariance` returns it
+as an array.
 """
 
 from __future__ import annotations
 
 import math
-
+from operator import itemgetter
 
 import numpy as np
 
-from .ekf import Reject, Status
+from .codegen import gen_heading, gen_predict, gen_update, packed_index
+from .ekf import EkfParams, Reject, Status, _inject
 from .error_state import THETA, ErrorStateEKF, rotation_rows, zoh_step
 
 OMEGA = slice(3, 6)
 GYRO_BIAS = slice(6, 9)
 ERROR_STATES = 9
+
+_IDX = packed_index(ERROR_STATES)
+_predict = gen_predict(ERROR_STATES, (0, 1, 2), (3, 4, 5))
+_gyro = [gen_update(ERROR_STATES, (3 + j, 6 + j)) for j in range(3)]     # ω_j + b_j
+_tilt = [gen_update(ERROR_STATES, (j,)) for j in range(2)]               # δθ_x, δθ_y
+_still = [gen_update(ERROR_STATES, (3 + j,)) for j in range(3)]          # ω_j = 0
+_heading_prior, _heading_fuse = gen_heading(ERROR_STATES, consider=(0, 1))
+_pick_21 = itemgetter(*[_IDX[a][b] for i, a in enumerate((0, 1, 2, 6, 7, 8))
+                        for b in (0, 1, 2, 6, 7, 8)[i:]])                # [δθ, δb_g] block
+_pick_w = itemgetter(*[_IDX[3 + i][3 + j] for i in range(3) for j in range(3)])
+
+
+def _pack(P: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(P[i, j]) for i in range(ERROR_STATES) for j in range(i, ERROR_STATES))
 
 
 class OrientationRateEKF(ErrorStateEKF):
@@ -40,40 +64,29 @@ class OrientationRateEKF(ErrorStateEKF):
     W = OMEGA
     BG = GYRO_BIAS
 
-    def __init__(self, params=None) -> None:
-        # Rows: gyroscope (3), tilt (2), zero rate (3); H for each combination, built once.
-        Hg = np.zeros((8, ERROR_STATES))
-        Hg[0:3, OMEGA] = np.eye(3)
-        Hg[0:3, GYRO_BIAS] = np.eye(3)
-        Hg[3, 0] = Hg[4, 1] = 1.0
-        Hg[5:8, OMEGA] = np.eye(3)
-        self._rows = {(a, b): Hg[[0, 1, 2] + ([3, 4] if a else []) + ([5, 6, 7] if b else [])]
-                      for a in (False, True) for b in (False, True)}
-        self._F = np.eye(ERROR_STATES)
+    def __init__(self, params: EkfParams | None = None) -> None:
         self._dt_cached = math.nan
         super().__init__(params)
 
     def _discretise(self, dt: float) -> None:
-        """Cache the process noise of a step of ``dt`` s (its R-free part and a factor).
+        """Cache the process noise of a step of ``dt`` s.
 
         Angular acceleration ``v`` (density σ) through ``G = [T² R; T I]``:
-        ``Q_θθ = σ²T³ I``, ``Q_θω = σ²T² R``, ``Q_ωω = σ²T I``; bias random walk on ``b_g``.
+        ``Q_θθ = σ²T³ I``, ``Q_θω = σ²T² R`` (= σ²T · ``T R``), ``Q_ωω = σ²T I``; bias random
+        walk on ``b_g``.
         """
         sa = self.params.angular_acc_noise_density ** 2
-        d = np.zeros(ERROR_STATES)
-        d[THETA] = sa * dt ** 3
-        d[OMEGA] = sa * dt
-        d[GYRO_BIAS] = self.coef.bias_var * dt
-        self._q_diag = d
-        self._q_theta_omega = sa * dt * dt
+        qb = self.coef.bias_var * dt
+        self._q_diag = (sa * dt ** 3,) * 3 + (sa * dt,) * 3 + (qb,) * 3
+        self._q_c = sa * dt
         self._dt_cached = dt
 
-    def set_params(self, params) -> None:
+    def set_params(self, params: EkfParams) -> None:
         """Apply new parameters (see :meth:`.OrientationEKF.set_params`)."""
         super().set_params(params)
         self._dt_cached = math.nan
 
-    def _initial_full(self, keep=None) -> np.ndarray:
+    def _initial_full(self, keep=None) -> tuple[float, ...]:
         p = self.params
         d = np.zeros(ERROR_STATES)
         d[THETA] = (p.init_tilt_std ** 2, p.init_tilt_std ** 2, p.init_heading_std ** 2)
@@ -81,8 +94,44 @@ class OrientationRateEKF(ErrorStateEKF):
         d[GYRO_BIAS] = p.gyro_bias_init_std ** 2
         P = np.diag(d)
         if keep is not None:
-            P[GYRO_BIAS, GYRO_BIAS] = keep[GYRO_BIAS, GYRO_BIAS]
-        return P
+            P[GYRO_BIAS, GYRO_BIAS] = self._unpack(keep)[GYRO_BIAS, GYRO_BIAS]
+        return _pack(P)
+
+    @staticmethod
+    def _unpack(P: tuple[float, ...]) -> np.ndarray:
+        return np.array([[P[_IDX[i][j]] for j in range(ERROR_STATES)]
+                         for i in range(ERROR_STATES)])
+
+    def _sync(self) -> None:
+        self.state.P = _pick_21(self.state.P_full)
+
+    def full_covariance(self) -> np.ndarray:
+        """Return the whole error-state covariance (9 × 9: δθ_w, δω, δb_g)."""
+        return self._unpack(self.state.P_full)
+
+    def rate_covariance(self) -> np.ndarray:
+        """Return the covariance of the body-rate estimate, (rad/s)²."""
+        return np.array(_pick_w(self.state.P_full)).reshape(3, 3)
+
+    def rate_covariance_flat(self) -> tuple[float, ...]:
+        """Return :meth:`rate_covariance` row-major as 9 floats (for the messages)."""
+        return _pick_w(self.state.P_full)
+
+    def _heading_prior(self, jx: float, jy: float) -> float:
+        h, hph = _heading_prior(self.state.P_full, jx, jy)
+        self._hf = h
+        return hph
+
+    def _heading_fuse(self, z: float, sv: float) -> float:
+        s = self.state
+        h = self._hf
+        w = 1.0 / sv
+        s.P_full = _heading_fuse(s.P_full, h, w)
+        g = z * w
+        d = [0.0, 0.0] + [x * g for x in h[2:]]
+        self._correct(d)
+        self._sync()
+        return d[2]
 
     def update_imu(self, t, gyr, acc) -> bool:
         """Process one IMU sample (see :meth:`.OrientationEKF.update_imu`)."""
@@ -94,54 +143,46 @@ class OrientationRateEKF(ErrorStateEKF):
         s.t = t
         self.detect_rest(dt, gx, gy, gz, ax, ay, az)
 
-        # Prediction: q with ω held (ZOH step), then F P Fᵀ + G Q_v Gᵀ.
+        # Prediction: q with ω held (ZOH step), then F P Fᵀ + Q, F = I + [T R on (θ, ω)].
         wx, wy, wz = s.omega
         q0, q1, q2, q3 = zoh_step(s.q, wx, wy, wz, dt)
-        s.q = [q0, q1, q2, q3]
         Rw = rotation_rows(q0, q1, q2, q3)
-        R = np.array(Rw).reshape(3, 3)
-        F = self._F
         if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
             self._discretise(dt)
-        F[THETA, OMEGA] = dt * R
-        P = F @ s.P_full @ F.T
-        P.flat[::ERROR_STATES + 1] += self._q_diag
-        cR = self._q_theta_omega * R
-        P[THETA, OMEGA] += cR
-        P[OMEGA, THETA] += cR.T
-        s.P_full = P
+        P = _predict(s.P_full, [dt * x for x in Rw], self._q_diag, self._q_c)
 
-        # Measurements: gyroscope, tilt, zero rate at rest, in one update.
+        # Measurements, one scalar at a time; D accumulates the error-state correction, so
+        # that each innovation is taken at the state corrected so far (linear in D).
         b0, b1, b2 = s.b
-        nw2 = wx * wx + wy * wy + wz * wz
-        rg = (co.gyro_var + co.scale_var * nw2) / dt
-        z = [gx - wx - b0, gy - wy - b1, gz - wz - b2]
-        rv = [rg, rg, rg]
+        rg = (co.gyro_var + co.scale_var * (wx * wx + wy * wy + wz * wz)) / dt
+        D = (0.0,) * ERROR_STATES
+        for j, y in enumerate((gx - wx - b0, gy - wy - b1, gz - wz - b2)):
+            P, D = _gyro[j](P, D, y, rg)
         zt = self._tilt_innovation(dt, acc is None, an2, ax, ay, az, *Rw)
-        tilt = zt is not None
-        if tilt:
+        if zt is not None:
             ra = co.acc_var_g2 / dt
-            z0, z1 = zt[0], zt[1]
-            s00, s01, s11 = P[0, 0] + ra, P[0, 1], P[1, 1] + ra
-            nis = float((s11 * z0 * z0 - 2 * s01 * z0 * z1 + s00 * z1 * z1)
-                        / (s00 * s11 - s01 * s01))
+            z0, z1 = zt[0] - D[0], zt[1] - D[1]
+            i00, i01, i11 = P[0] + ra, P[1], P[9] + ra          # S of the tilt pair
+            nis = (i11 * z0 * z0 - 2 * i01 * z0 * z1 + i00 * z1 * z1) / (i00 * i11 - i01 * i01)
             if p.acc_gate_chi2 > 0 and nis > p.acc_gate_chi2 and s.status == Status.RUNNING:
                 s.counters[Reject.ACC_GATE] += 1
                 s.acc_rejected = True
-                tilt = False
+                zt = None
             else:
                 s.acc_nis_sum += nis
                 s.acc_updates += 1
-                z += [z0, z1]
-                rv += [ra, ra]
-        rest = s.at_rest and p.rest_updates
-        if rest:
-            z += [-wx, -wy, -wz]
+                P, D = _tilt[0](P, D, zt[0], ra)
+                P, D = _tilt[1](P, D, zt[1], ra)
+        if s.at_rest and p.rest_updates:
             rr = p.rest_rate_std ** 2
-            rv += [rr, rr, rr]
-        dx = self._update(self._rows[(tilt, rest)], np.array(z), np.array(rv))
-        if tilt and zt[2] and dx is not None:
-            self._tilt_lowpass_correct(dx[0], dx[1])
+            for j, w in enumerate((wx, wy, wz)):
+                P, D = _still[j](P, D, -w, rr)
+        s.P_full = P
+        s.q = list(_inject(q0, q1, q2, q3, D[0], D[1], D[2]))
+        s.omega = [wx + D[3], wy + D[4], wz + D[5]]
+        s.b = [b0 + D[6], b1 + D[7], b2 + D[8]]
+        if zt is not None and zt[2]:
+            self._tilt_lowpass_correct(D[0], D[1])
         self._sync()
         if s.status != Status.RUNNING:
             self._update_status()

@@ -1,0 +1,78 @@
+"""The generated straight-line covariance code against numpy, on random SPD matrices."""
+
+import numpy as np
+import pytest
+
+from orientation_estimator.core.codegen import gen_heading, gen_predict, gen_update, packed_index
+from orientation_estimator.core.rate import OrientationRateEKF
+
+N = 9
+IDX = packed_index(N)
+
+
+def pack(P):
+    return tuple(float(P[i, j]) for i in range(N) for j in range(i, N))
+
+
+def unpack(p):
+    return np.array([[p[IDX[i][j]] for j in range(N)] for i in range(N)])
+
+
+@pytest.fixture
+def P():
+    A = np.random.default_rng(1).normal(size=(N, N))
+    return A @ A.T + N * np.eye(N)
+
+
+def test_predict_is_F_P_Ft_plus_Q(P):
+    rng = np.random.default_rng(2)
+    m = rng.normal(size=9)
+    qd = rng.uniform(size=N)
+    c = 0.7
+    F = np.eye(N)
+    F[0:3, 3:6] = m.reshape(3, 3)
+    Q = np.diag(qd)
+    Q[0:3, 3:6] += c * m.reshape(3, 3)
+    Q[3:6, 0:3] += c * m.reshape(3, 3).T
+    got = unpack(gen_predict(N, (0, 1, 2), (3, 4, 5))(pack(P), list(m), tuple(qd), c))
+    assert np.allclose(got, F @ P @ F.T + Q, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('cols', [(0,), (4,), (3, 6), (5, 8)])
+def test_scalar_update_is_the_kalman_update(P, cols):
+    H = np.zeros((1, N))
+    H[0, list(cols)] = 1.0
+    r, z = 0.3, 0.2
+    S = H @ P @ H.T + r
+    K = P @ H.T / S
+    D = tuple(np.random.default_rng(3).normal(size=N) * 0.01)
+    y = z + H[0] @ np.array(D)                      # the innovation before the correction D
+    Pn, Dn = gen_update(N, cols)(pack(P), D, y, r)
+    assert np.allclose(unpack(Pn), P - K @ H @ P, rtol=1e-12, atol=1e-12)
+    assert np.allclose(np.array(Dn), np.array(D) + (K * z).ravel())
+
+
+def test_heading_update_is_the_joseph_form_of_the_schmidt_gain(P):
+    jx, jy, r = 0.4, -2.1, 0.05
+    H = np.zeros((1, N))
+    H[0, :3] = (jx, jy, 1.0)
+    prior, fuse = gen_heading(N, consider=(0, 1))
+    h, hph = prior(pack(P), jx, jy)
+    assert np.allclose(h, (P @ H.T).ravel()) and np.isclose(hph, (H @ P @ H.T).item())
+    S = hph + r
+    K = (P @ H.T / S).ravel()
+    K[:2] = 0.0                                     # the tilt is considered, not corrected
+    IKH = np.eye(N) - np.outer(K, H)
+    joseph = IKH @ P @ IKH.T + r * np.outer(K, K)
+    assert np.allclose(unpack(fuse(pack(P), h, 1.0 / S)), joseph, rtol=1e-12, atol=1e-12)
+
+
+def test_rate_filter_covariance_stays_symmetric_positive_definite():
+    from orientation_estimator.core.ekf import EkfParams, run_batch
+    from orientation_estimator.sim import SimConfig, simulate
+    rec = simulate(SimConfig(duration=10.0, seed=9))
+    f = OrientationRateEKF(EkfParams(model='orientation_rate'))
+    run_batch(f.params, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+    C = f.full_covariance()
+    assert np.allclose(C, C.T) and np.linalg.eigvalsh(C).min() > 0
+    assert np.allclose(f.rate_covariance(), C[3:6, 3:6])
