@@ -45,7 +45,7 @@ def gen_predict(n: int, rows: Sequence[int], cols: Sequence[int]) -> Callable:
     """
     idx = packed_index(n)
     r3 = list(rows)
-    lines = [f'def predict(P, m, qd, c):\n', _unpack(n),
+    lines = ['def predict(P, m, qd, c):\n', _unpack(n),
              '    (' + ', '.join(f'm{i}{k}' for i in range(3) for k in range(3)) + ',) = m\n']
     # X = F P: only the rows in `rows` change.
     for i, a in enumerate(r3):
