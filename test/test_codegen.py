@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from orientation_estimator.core.codegen import gen_heading, gen_predict, gen_update, packed_index
+from orientation_estimator.core.codegen import gen_heading, gen_sequence, packed_index
 from orientation_estimator.core.rate import OrientationRateEKF
 
 N = 9
@@ -34,8 +34,10 @@ def test_predict_is_F_P_Ft_plus_Q(P):
     Q = np.diag(qd)
     Q[0:3, 3:6] += c * m.reshape(3, 3)
     Q[3:6, 0:3] += c * m.reshape(3, 3).T
-    got = unpack(gen_predict(N, (0, 1, 2), (3, 4, 5))(pack(P), list(m), tuple(qd), c))
-    assert np.allclose(got, F @ P @ F.T + Q, rtol=1e-12, atol=1e-12)
+    fn = gen_sequence(N, 'predict_only', [], predict=((0, 1, 2), (3, 4, 5)))
+    got, D = fn(pack(P), (0.0,) * N, (), 1.0, list(m), tuple(qd), c)
+    assert np.allclose(unpack(got), F @ P @ F.T + Q, rtol=1e-12, atol=1e-12)
+    assert D == (0.0,) * N
 
 
 @pytest.mark.parametrize('cols', [(0,), (4,), (3, 6), (5, 8)])
@@ -47,9 +49,23 @@ def test_scalar_update_is_the_kalman_update(P, cols):
     K = P @ H.T / S
     D = tuple(np.random.default_rng(3).normal(size=N) * 0.01)
     y = z + H[0] @ np.array(D)                      # the innovation before the correction D
-    Pn, Dn = gen_update(N, cols)(pack(P), D, y, r)
+    Pn, Dn = gen_sequence(N, 'one', [cols])(pack(P), D, (y,), r)
     assert np.allclose(unpack(Pn), P - K @ H @ P, rtol=1e-12, atol=1e-12)
     assert np.allclose(np.array(Dn), np.array(D) + (K * z).ravel())
+
+
+def test_a_sequence_equals_the_stacked_update(P):
+    rows = [(3, 6), (4, 7), (5, 8), (0,), (1,)]
+    H = np.zeros((5, N))
+    for j, cols in enumerate(rows):
+        H[j, list(cols)] = 1.0
+    r = 0.02
+    z = np.array([0.1, -0.05, 0.02, 0.01, -0.03])
+    S = H @ P @ H.T + r * np.eye(5)
+    K = P @ H.T @ np.linalg.inv(S)
+    Pn, Dn = gen_sequence(N, 'five', rows)(pack(P), (0.0,) * N, tuple(z), r)
+    assert np.allclose(unpack(Pn), P - K @ H @ P, rtol=1e-10, atol=1e-12)
+    assert np.allclose(Dn, K @ z, rtol=1e-10, atol=1e-12)
 
 
 def test_heading_update_is_the_joseph_form_of_the_schmidt_gain(P):

@@ -36,65 +36,6 @@ def _unpack(n: int) -> str:
     return '    (' + ', '.join(f'p{t}' for t in range(m)) + ',) = P\n'
 
 
-def gen_predict(n: int, rows: Sequence[int], cols: Sequence[int]) -> Callable:
-    """Return ``predict(P, m, qd, c)``: packed ``F P Fᵀ + Q`` for ``F = I + E``.
-
-    ``E[rows[i], cols[k]] = m[3 i + k]`` (a 3×3 block, e.g. ``T R``), ``qd`` the diagonal of
-    ``Q`` (length ``n``) and ``c`` the factor of its off-diagonal block
-    ``Q[rows, cols] = c · m``.
-    """
-    idx = packed_index(n)
-    r3 = list(rows)
-    lines = ['def predict(P, m, qd, c):\n', _unpack(n),
-             '    (' + ', '.join(f'm{i}{k}' for i in range(3) for k in range(3)) + ',) = m\n']
-    # X = F P: only the rows in `rows` change.
-    for i, a in enumerate(r3):
-        for j in range(n):
-            terms = [f'p{idx[a][j]}'] + [f'm{i}{k} * p{idx[cols[k]][j]}' for k in range(3)]
-            lines.append(f'    x{a}_{j} = ' + ' + '.join(terms) + '\n')
-    out = []
-    for a in range(n):
-        for b in range(a, n):
-            if a in r3 and b in r3:
-                ib = r3.index(b)
-                e = f'x{a}_{b} + ' + ' + '.join(f'x{a}_{cols[k]} * m{ib}{k}' for k in range(3))
-            elif a in r3:
-                e = f'x{a}_{b}'
-            elif b in r3:
-                e = f'x{b}_{a}'
-            else:
-                e = f'p{idx[a][b]}'
-            if a == b:
-                e += f' + qd[{a}]'
-            if a in r3 and b in cols:
-                e += f' + c * m{r3.index(a)}{list(cols).index(b)}'
-            out.append(e)
-    lines.append('    return (' + ',\n            '.join(out) + ',)\n')
-    return _compile(''.join(lines), 'predict')
-
-
-def gen_update(n: int, cols: Sequence[int]) -> Callable:
-    """Return ``update(P, D, y, r) -> (P', D')`` for one scalar measurement ``H = Σ e_c``.
-
-    ``D`` is the error-state correction accumulated so far (length ``n``), ``y`` the innovation
-    at the uncorrected state and ``r`` its noise variance: the innovation at the corrected
-    state is ``y − H D``, the gain ``k = P Hᵀ / S``, and ``D' = D + k (y − H D)``.
-    """
-    idx = packed_index(n)
-    lines = ['def update(P, D, y, r):\n', _unpack(n),
-             '    (' + ', '.join(f'd{i}' for i in range(n)) + ',) = D\n']
-    for i in range(n):
-        lines.append(f'    h{i} = ' + ' + '.join(f'p{idx[i][c]}' for c in cols) + '\n')
-    lines.append('    w = 1.0 / (' + ' + '.join(f'h{c}' for c in cols) + ' + r)\n')
-    lines.append('    e = (y - ' + ' - '.join(f'd{c}' for c in cols) + ') * w\n')
-    lines.append('    ' + ', '.join(f'k{i}' for i in range(n)) + ' = '
-                 + ', '.join(f'h{i} * w' for i in range(n)) + '\n')
-    out = [f'p{idx[a][b]} - k{a} * h{b}' for a in range(n) for b in range(a, n)]
-    lines.append('    return (' + ',\n            '.join(out) + ',), ('
-                 + ', '.join(f'd{i} + h{i} * e' for i in range(n)) + ')\n')
-    return _compile(''.join(lines), 'update')
-
-
 def gen_heading(n: int, consider: Sequence[int] = (0, 1)) -> tuple[Callable, Callable]:
     """Return ``prior(P, jx, jy) -> (h, HPHᵀ)`` and ``fuse(P, h, w) -> P'`` for the heading row.
 
@@ -117,3 +58,76 @@ def gen_heading(n: int, consider: Sequence[int] = (0, 1)) -> tuple[Callable, Cal
            for a in range(n) for b in range(a, n)]
     lines.append('    return (' + ',\n            '.join(out) + ',)\n')
     return prior, _compile(''.join(lines), 'fuse')
+
+
+def _block_predict(n: int, rows: Sequence[int], cols: Sequence[int]) -> list[str]:
+    """Statements turning locals ``p*`` into ``F p Fᵀ + Q`` for ``F = I + E``.
+
+    ``E[rows[i], cols[k]] = m[3 i + k]`` (a 3×3 block, e.g. ``T R``), ``qd`` the diagonal of
+    ``Q`` (length ``n``) and ``c`` the factor of its off-diagonal block ``Q[rows, cols] = c m``.
+    Only the rows and columns in ``rows`` change: ``X = F P`` first, then ``X Fᵀ``.
+    """
+    idx = packed_index(n)
+    r3 = list(rows)
+    out = ['    (' + ', '.join(f'm{i}{k}' for i in range(3) for k in range(3)) + ',) = m\n']
+    for i, a in enumerate(r3):
+        for j in range(n):
+            terms = [f'p{idx[a][j]}'] + [f'm{i}{k} * p{idx[cols[k]][j]}' for k in range(3)]
+            out.append(f'    x{a}_{j} = ' + ' + '.join(terms) + '\n')
+    for a in range(n):
+        for b in range(a, n):
+            if a in r3 and b in r3:
+                ib = r3.index(b)
+                e = f'x{a}_{b} + ' + ' + '.join(f'x{a}_{cols[k]} * m{ib}{k}' for k in range(3))
+            elif a in r3:
+                e = f'x{a}_{b}'
+            else:
+                e = None
+            if a == b:
+                e = (e or f'p{idx[a][b]}') + f' + qd[{a}]'
+            if a in r3 and b in cols:
+                e += f' + c * m{r3.index(a)}{list(cols).index(b)}'
+            if e is not None:
+                out.append(f'    p{idx[a][b]} = {e}\n')
+    return out
+
+
+def _block_scalar(n: int, cols: Sequence[int], y: str, r: str) -> list[str]:
+    """Statements of one scalar update ``H = Σ e_c`` on locals ``p*``, ``d*``."""
+    idx = packed_index(n)
+    out = [f'    h{i} = ' + ' + '.join(f'p{idx[i][c]}' for c in cols) + '\n' for i in range(n)]
+    out.append('    w = 1.0 / (' + ' + '.join(f'h{c}' for c in cols) + f' + {r})\n')
+    out.append(f'    e = ({y} - ' + ' - '.join(f'd{c}' for c in cols) + ') * w\n')
+    out.append('    ' + ', '.join(f'g{i}' for i in range(n)) + ' = '
+               + ', '.join(f'h{i} * w' for i in range(n)) + '\n')
+    for a in range(n):
+        for b in range(a, n):
+            out.append(f'    p{idx[a][b]} -= g{a} * h{b}\n')
+    out.append('    ' + ', '.join(f'd{i}' for i in range(n)) + ' = '
+               + ', '.join(f'd{i} + h{i} * e' for i in range(n)) + '\n')
+    return out
+
+
+def gen_sequence(n: int, name: str, rows: Sequence[Sequence[int]],
+                 predict: tuple[Sequence[int], Sequence[int]] | None = None) -> Callable:
+    """Return ``name(P, D, ys, r[, m, qd, c]) -> (P', D')``: scalar updates in sequence.
+
+    Row ``j`` is ``H = Σ_{c ∈ rows[j]} e_c`` with innovation ``ys[j]`` (at the uncorrected
+    state; the correction ``D`` accumulated so far is subtracted) and variance ``r``: gain
+    ``k = P Hᵀ / S``, ``P ← P − k H P``, ``D ← D + k (y − H D)``. With ``predict = (rows,
+    cols)`` the prediction of :func:`_block_predict` runs first. ``P`` is unpacked and packed
+    once for the whole sequence.
+    """
+    m = n * (n + 1) // 2
+    args = 'P, D, ys, r' + (', m, qd, c' if predict else '')
+    lines = [f'def {name}({args}):\n', _unpack(n),
+             '    (' + ', '.join(f'd{i}' for i in range(n)) + ',) = D\n',
+             ('    (' + ', '.join(f'y{j}' for j in range(len(rows))) + ',) = ys\n'
+              if rows else '')]
+    if predict:
+        lines += _block_predict(n, *predict)
+    for j, cols in enumerate(rows):
+        lines += _block_scalar(n, cols, f'y{j}', 'r')
+    lines.append('    return (' + ', '.join(f'p{t}' for t in range(m)) + ',), ('
+                 + ', '.join(f'd{i}' for i in range(n)) + ',)\n')
+    return _compile(''.join(lines), name)

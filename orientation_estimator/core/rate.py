@@ -34,7 +34,7 @@ from operator import itemgetter
 
 import numpy as np
 
-from .codegen import gen_heading, gen_predict, gen_update, packed_index
+from .codegen import gen_heading, gen_sequence, packed_index
 from .ekf import EkfParams, Reject, Status, _inject
 from .error_state import THETA, ErrorStateEKF, rotation_rows, zoh_step
 
@@ -43,10 +43,12 @@ GYRO_BIAS = slice(6, 9)
 ERROR_STATES = 9
 
 _IDX = packed_index(ERROR_STATES)
-_predict = gen_predict(ERROR_STATES, (0, 1, 2), (3, 4, 5))
-_gyro = [gen_update(ERROR_STATES, (3 + j, 6 + j)) for j in range(3)]     # ω_j + b_j
-_tilt = [gen_update(ERROR_STATES, (j,)) for j in range(2)]               # δθ_x, δθ_y
-_still = [gen_update(ERROR_STATES, (3 + j,)) for j in range(3)]          # ω_j = 0
+# Prediction (F = I + [T R on (θ, ω)]) then the gyroscope rows ω_j + b_j; the tilt rows δθ_x,
+# δθ_y; the zero-rate rows ω_j = 0 at rest. Each group unpacks and packs P once.
+_predict_gyro = gen_sequence(ERROR_STATES, 'predict_gyro', [(3, 6), (4, 7), (5, 8)],
+                             predict=((0, 1, 2), (3, 4, 5)))
+_tilt = gen_sequence(ERROR_STATES, 'tilt', [(0,), (1,)])
+_still = gen_sequence(ERROR_STATES, 'still', [(3,), (4,), (5,)])
 _heading_prior, _heading_fuse = gen_heading(ERROR_STATES, consider=(0, 1))
 _pick_21 = itemgetter(*[_IDX[a][b] for i, a in enumerate((0, 1, 2, 6, 7, 8))
                         for b in (0, 1, 2, 6, 7, 8)[i:]])                # [δθ, δb_g] block
@@ -128,10 +130,14 @@ class OrientationRateEKF(ErrorStateEKF):
         w = 1.0 / sv
         s.P_full = _heading_fuse(s.P_full, h, w)
         g = z * w
-        d = [0.0, 0.0] + [x * g for x in h[2:]]
-        self._correct(d)
+        _, _, d2, d3, d4, d5, d6, d7, d8 = h
+        q0, q1, q2, q3 = s.q
+        s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d2 * g))
+        o, b = s.omega, s.b
+        s.omega = [o[0] + d3 * g, o[1] + d4 * g, o[2] + d5 * g]
+        s.b = [b[0] + d6 * g, b[1] + d7 * g, b[2] + d8 * g]
         self._sync()
-        return d[2]
+        return d2 * g
 
     def update_imu(self, t, gyr, acc) -> bool:
         """Process one IMU sample (see :meth:`.OrientationEKF.update_imu`)."""
@@ -149,15 +155,14 @@ class OrientationRateEKF(ErrorStateEKF):
         Rw = rotation_rows(q0, q1, q2, q3)
         if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
             self._discretise(dt)
-        P = _predict(s.P_full, [dt * x for x in Rw], self._q_diag, self._q_c)
 
         # Measurements, one scalar at a time; D accumulates the error-state correction, so
         # that each innovation is taken at the state corrected so far (linear in D).
         b0, b1, b2 = s.b
         rg = (co.gyro_var + co.scale_var * (wx * wx + wy * wy + wz * wz)) / dt
-        D = (0.0,) * ERROR_STATES
-        for j, y in enumerate((gx - wx - b0, gy - wy - b1, gz - wz - b2)):
-            P, D = _gyro[j](P, D, y, rg)
+        P, D = _predict_gyro(s.P_full, (0.0,) * ERROR_STATES,
+                             (gx - wx - b0, gy - wy - b1, gz - wz - b2), rg,
+                             [dt * x for x in Rw], self._q_diag, self._q_c)
         zt = self._tilt_innovation(dt, acc is None, an2, ax, ay, az, *Rw)
         if zt is not None:
             ra = co.acc_var_g2 / dt
@@ -171,12 +176,9 @@ class OrientationRateEKF(ErrorStateEKF):
             else:
                 s.acc_nis_sum += nis
                 s.acc_updates += 1
-                P, D = _tilt[0](P, D, zt[0], ra)
-                P, D = _tilt[1](P, D, zt[1], ra)
+                P, D = _tilt(P, D, (zt[0], zt[1]), ra)
         if s.at_rest and p.rest_updates:
-            rr = p.rest_rate_std ** 2
-            for j, w in enumerate((wx, wy, wz)):
-                P, D = _still[j](P, D, -w, rr)
+            P, D = _still(P, D, (-wx, -wy, -wz), p.rest_rate_std ** 2)
         s.P_full = P
         s.q = list(_inject(q0, q1, q2, q3, D[0], D[1], D[2]))
         s.omega = [wx + D[3], wy + D[4], wz + D[5]]
