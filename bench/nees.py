@@ -6,7 +6,8 @@
 Each run simulates a new trajectory (rotations, translations and rests), new noise and new
 biases drawn from the filters' priors, and runs the model with its noise parameters matching
 the simulation (white noise only). At every step once aligned it records the attitude NEES
-``δθᵀ P⁻¹ δθ`` (3 dof) and, for ``rigid_body``, the NEES of position and velocity (6 dof).
+``δθᵀ P⁻¹ δθ`` (3 dof; also its tilt (2) and heading (1) parts alone) and, for ``rigid_body``,
+the NEES of position and velocity (6 dof).
 Averaged over R runs, R·NEES follows χ²(R·dof): the script prints the share of time steps whose
 average lies inside the two-sided 95 % band, and plots the averages over time.
 """
@@ -52,8 +53,11 @@ def matched_params(model: str, cfg: SimConfig) -> EkfParams:
                      acc_bias_init_std=ACC_BIAS_STD, gyro_bias_init_std=GYRO_BIAS_STD)
 
 
-def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, float]:
-    """Return the attitude NEES, the position/velocity NEES (NaN unless rigid_body), µs/sample."""
+def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, ...]:
+    """Return the NEES series of one simulated run, and the filter's cost.
+
+    Attitude, position+velocity (NaN unless rigid_body), µs per sample, tilt, heading.
+    """
     rec = simulate(cfg)
     f = make_filter(dataclasses.replace(matched_params(model, cfg), **OVERRIDE))
     n = len(rec.t)
@@ -80,13 +84,17 @@ def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, np.ndarray, float]:
     d = attitude_error(qs, rec.q_true)
     att = np.einsum('ni,nij,nj->n', d, np.linalg.inv(covs), d)
     att[status != 2] = np.nan
+    tilt = np.einsum('ni,nij,nj->n', d[:, :2], np.linalg.inv(covs[:, :2, :2]), d[:, :2])
+    tilt[status != 2] = np.nan
+    head = d[:, 2] ** 2 / covs[:, 2, 2]
+    head[status != 2] = np.nan
     if model == 'rigid_body':
         x = np.array([a for a, _ in navs])
         P = np.array([b for _, b in navs])
         e = np.hstack((x[:, :3] - (rec.p_true - rec.p_true[0]), x[:, 3:6] - rec.v_true))
         nav = np.einsum('ni,nij,nj->n', e, np.linalg.inv(P), e)
         nav[status != 2] = np.nan
-    return att, nav, cost
+    return att, nav, cost, tilt, head
 
 
 def band_share(nees: np.ndarray, dof: int) -> tuple[float, float, tuple[float, float], np.ndarray]:
@@ -109,7 +117,7 @@ def main() -> int:
     a = ap.parse_args()
     results, curves = [], []
     for model in a.model:
-        att, navs, costs = [], [], []
+        att, navs, costs, tilts, heads = [], [], [], [], []
         rng = np.random.default_rng(7)
         for k in range(a.runs):
             # Biases drawn from the filters' priors, so that the initial errors are what the
@@ -120,11 +128,14 @@ def main() -> int:
                             gyro_bias=tuple(rng.normal(scale=GYRO_BIAS_STD, size=3)),
                             acc_bias=tuple(rng.normal(scale=ACC_BIAS_STD, size=3))
                             if nav else (0.0, 0.0, 0.0))
-            x, y, c = run(model, cfg)
+            x, y, c, ti, he = run(model, cfg)
             att.append(x)
             navs.append(y)
             costs.append(c)
-        rows = [('attitude', 3, np.vstack(att))]
+            tilts.append(ti)
+            heads.append(he)
+        rows = [('attitude', 3, np.vstack(att)), ('  of it tilt', 2, np.vstack(tilts)),
+                ('  of it heading', 1, np.vstack(heads))]
         if model == 'rigid_body':
             rows.append(('position+velocity', 6, np.vstack(navs)))
         for what, dof, arr in rows:
