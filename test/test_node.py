@@ -284,7 +284,15 @@ def test_whole_broad_trial_live(colcon_install, broad_dir):
     assert len(live.imu_out) == live.imu_sent == 56940, out
     offline = replay_bag(bag, load_params_file(params))
     q_live = np.array([cdr.decode_imu_orientation(r)[1] for r in live.imu_out])
-    assert np.array_equal(q_live, np.array(offline.q))
+    q_off = np.array(offline.q)
+    if "'mag_late'" not in out:
+        assert np.array_equal(q_live, q_off), out
+    else:
+        # DDS does not order two topics: under load a magnetometer message can arrive after the
+        # next IMU message, and the node (counting it as mag_late) fuses it one step later than
+        # replay does. Then equal to well within the noise, not to the last bit.
+        diff = np.abs(np.abs(np.einsum('ij,ij->i', q_live, q_off)) - 1.0).max()
+        assert diff < 1e-9, out
 
 
 def test_namespace_and_remapping_apply_to_every_topic(tmp_path):
