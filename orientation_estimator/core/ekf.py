@@ -14,8 +14,9 @@ Measurements, all in the world frame so that their Jacobians are constant select
   force, rotated into the world, onto the vertical (slide sensor model with ``a = 0``);
 * magnetometer → the heading error ``δθ_z``: the angle between the horizontal part of the
   rotated field and magnetic north. Through the dip a tilt error moves that angle too, so ``H``
-  has tilt entries, but the tilt gain is held at zero (a Schmidt update: heading only, so a
-  disturbed field cannot tilt the estimate, and the covariance stays consistent);
+  has tilt entries (taken at the reference field once it is known), but the tilt gain is held
+  at zero (a Schmidt update: heading only, so a disturbed field cannot tilt the estimate, and
+  the covariance stays consistent);
 * at rest, the gyroscope → the bias ``δb`` (slide "Stand-still detection").
 
 Noise parameters are densities, so the behaviour does not depend on the sample rate. The
@@ -615,9 +616,16 @@ class OrientationEKF:
         dt_m = self._mag_interval(t)
         r = self.coef.mag_var / (dt_m * hn * hn)
         # H = [jx, jy, 1, 0, ...]: through the dip, a tilt error moves the horizontal field
-        # too (tilt along the field's horizontal direction n: jx, jy = -tan(dip) n).
-        tn = -wz / (hn * hn)
-        hph = self._heading_prior(tn * wx, tn * wy)
+        # too (tilt along the field's horizontal direction n: jx, jy = tan(dip) n). Once the
+        # reference is known, H is taken there (north along +y, the reference dip) rather than
+        # at the estimated field: at the estimate, a heading error leaks into jx and the filter
+        # gains tilt information it does not have; with rigid_body (whose tilt is held only
+        # weakly) the Monte Carlo attitude NEES was 10.6 that way and 2.7 this way.
+        if s.mag_ref_ok:
+            hph = self._heading_prior(0.0, math.tan(s.mag_ref_dip))
+        else:
+            tn = -wz / (hn * hn)
+            hph = self._heading_prior(tn * wx, tn * wy)
         sv = hph + r
         nis = z * z / sv
         if p.mag_heading_gate > 0 and s.status == Status.RUNNING:

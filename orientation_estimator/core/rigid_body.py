@@ -75,8 +75,9 @@ class RigidBodyEKF(ErrorStateEKF):
     BG = GYRO_BIAS
     # The magnetometer corrects the heading only (a Schmidt update that considers the rest):
     # letting it move the weakly held tilt / acceleration / acc-bias combination made the
-    # filter overconfident in simulation (6 runs, mean attitude NEES 40–400), letting it move
-    # rate and gyro bias too still 3–11; heading only 2.6–14 (3 expected).
+    # filter overconfident in simulation (6 runs, mean attitude NEES 40–400); with the heading
+    # only and the heading Jacobian taken at the reference field (see .ekf), 50 runs give 2.7
+    # (3 expected).
     MAG_GAIN = (2,)
 
     def __init__(self, params: EkfParams | None = None) -> None:
