@@ -7,7 +7,8 @@
 mean_total_9d_max: 1.90
 mean_total_6d_max: 2.25
 # The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
-# config/rigid_body_handheld.yaml) 1.718; limits +0.1.
+# config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
+# reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689.
 mean_total_9d_max_orientation_rate: 1.88
 mean_total_9d_max_rigid_body: 1.82
 per_trial_total_max:
