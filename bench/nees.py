@@ -15,7 +15,6 @@ average lies inside the two-sided 95 % band, and plots the averages over time.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -32,7 +31,6 @@ from orientation_estimator.sim import SimConfig, simulate  # noqa: E402
 
 GYRO_BIAS_STD = 0.01      # rad/s, the filters' default prior
 ACC_BIAS_STD = 0.1        # m/s², rigid_body's default prior
-OVERRIDE: dict = {}
 
 
 def attitude_error(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
@@ -59,7 +57,7 @@ def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, ...]:
     Attitude, position+velocity (NaN unless rigid_body), µs per sample, tilt, heading.
     """
     rec = simulate(cfg)
-    f = make_filter(dataclasses.replace(matched_params(model, cfg), **OVERRIDE))
+    f = make_filter(matched_params(model, cfg))
     n = len(rec.t)
     att = np.full(n, np.nan)
     nav = np.full(n, np.nan)

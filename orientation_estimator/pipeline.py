@@ -39,6 +39,13 @@ UNKNOWN_VARIANCE = 1e6
 _C_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """Maps ENU world vectors to NED."""
 
+_T_NED = np.kron(np.eye(2), _C_NED_ENU)
+"""Maps the pose error [δp, δθ] from ENU to NED axes."""
+
+# rigid_body's error-state indices of the odometry's pose [δp, δθ] and twist [δv, δω].
+_POSE_IX = np.ix_([9, 10, 11, 0, 1, 2], [9, 10, 11, 0, 1, 2])
+_TWIST_IX = np.ix_([12, 13, 14, 3, 4, 5], [12, 13, 14, 3, 4, 5])
+
 _S = math.sqrt(0.5)
 _Q_NED_ENU = (0.0, _S, _S, 0.0)   # rotates ENU world vectors into NED
 
@@ -58,6 +65,7 @@ class Pipeline:
         self.values = {**defaults(), **validate(values or {})}
         self.ekf = make_filter(ekf_params(self.values))
         self.model = self.values['model']
+        self._twist_map = np.eye(6)
         self.ned = self.values['world_frame'] == 'ned'
         self._warn_cb = warn
         self._warned: dict[str, float] = {}
@@ -312,20 +320,14 @@ class Pipeline:
         P = s.P_full
         x = s.x
         R = quat_to_matrix(s.q)                                # body → ENU
-        # Pose error [δp, δθ] and twist error [δv_b, δω] as linear maps of the error state.
-        idx_pose = [9, 10, 11, 0, 1, 2]
-        Pp = P[np.ix_(idx_pose, idx_pose)]
+        Pp = P[_POSE_IX]                                       # [δp, δθ]
         p_w = np.array(x[0:3])
         if self.ned:
-            C = _C_NED_ENU
-            T = np.zeros((6, 6))
-            T[:3, :3] = T[3:, 3:] = C
-            Pp = T @ Pp @ T.T
-            p_w = C @ p_w
-        J = np.zeros((6, 21))
-        J[:3, 12:15] = R.T
-        J[3:, 3:6] = np.eye(3)
-        Pt = J @ P @ J.T
+            Pp = _T_NED @ Pp @ _T_NED.T
+            p_w = _C_NED_ENU @ p_w
+        B = self._twist_map                                    # [δv_w, δω] → [δv_b, δω]
+        B[:3, :3] = R.T
+        Pt = B @ P[_TWIST_IX] @ B.T
         v_b = R.T @ np.array(x[3:6])
         return (tuple(p_w.tolist()), tuple(Pp.ravel().tolist()), tuple(v_b.tolist()),
                 tuple(Pt.ravel().tolist()))

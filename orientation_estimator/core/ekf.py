@@ -256,7 +256,7 @@ class EkfState:
     mag_ref_ok: bool = False
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     x: list[float] = field(default_factory=list)      # further nominal states (other models)
-    P_full: Any = None                                # their n×n covariance (numpy)
+    P_full: Any = None       # their n×n covariance (numpy; orientation_rate: 45 packed floats)
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
     mag_nis_sum: float = 0.0

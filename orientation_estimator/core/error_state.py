@@ -31,7 +31,8 @@ def zoh_step(q: list[float], wx: float, wy: float, wz: float,
              dt: float) -> tuple[float, float, float, float]:
     r"""Return the closed-form ZOH step :math:`q \otimes \mathrm{Exp}(\omega\,dt)` (normalised).
 
-    Slide "Sampled form of quaternion dynamics"; ``ω`` (rad/s, body) held over ``dt`` (s).
+    Slide "Sampled form of quaternion dynamics"; ``ω`` (rad/s, body) held over ``dt`` (s). The
+    default model's hot path (:meth:`.OrientationEKF.update_imu`) inlines the same step.
     """
     q0, q1, q2, q3 = q
     nw = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -64,29 +65,62 @@ class ErrorStateEKF(OrientationEKF):
     """Base of :class:`~.rate.OrientationRateEKF` and :class:`~.rigid_body.RigidBodyEKF`.
 
     Subclasses set ``N`` (error-state size), ``W`` (slice of ``δω``), ``BG`` (slice of
-    ``δb_g``), ``MAG_GAIN``, and implement :meth:`update_imu`, :meth:`_initial_full` and
-    :meth:`_correct`.
+    ``δb_g``), and implement :meth:`update_imu` (starting with :meth:`_propagate_attitude`),
+    :meth:`_initial_full`, :meth:`_discretise` and :meth:`_correct`. The magnetometer corrects
+    the heading only (a Schmidt update that considers every other state).
     """
 
     N = 9
     W = slice(3, 6)
     BG = slice(6, 9)
-    MAG_GAIN: tuple[int, ...] = tuple(range(2, 9))
-    """Error states the magnetometer corrects (the heading, rate and gyro bias)."""
 
     def __init__(self, params: EkfParams | None = None) -> None:
         b = self.BG.start
         idx = [0, 1, 2, b, b + 1, b + 2]
         self._pk = (np.array([idx[i] for i in range(6) for j in range(i, 6)]),
                     np.array([idx[j] for i in range(6) for j in range(i, 6)]))
-        self._eye = np.eye(self.N)
         self._n_updates = 0
-        m = np.zeros(self.N)
-        m[list(self.MAG_GAIN)] = 1.0
-        self._mag_mask = m
-        self._mag_joseph = m[:, None] + m[None, :] - m[:, None] * m[None, :]
-        self._heading_only = tuple(self.MAG_GAIN) == (2,)
+        self._dt_cached = math.nan
         super().__init__(params)
+
+    def set_params(self, params: EkfParams) -> None:
+        """Apply new parameters (see :meth:`.OrientationEKF.set_params`)."""
+        super().set_params(params)
+        self._dt_cached = math.nan            # the cached discretisation is stale
+
+    def _discretise(self, dt: float) -> None:
+        """Cache what depends on the step ``dt`` only (``F``, ``Q`` parts); set ``_dt_cached``."""
+        raise NotImplementedError
+
+    def _rotation_noise(self, dt: float) -> tuple[float, float, float, float]:
+        r"""Return ``Q_θθ, Q_ωω, Q_bb`` (per axis) and ``c`` with ``Q_θω = c R_wb`` for ``dt``.
+
+        Angular acceleration ``v`` (density σ) through ``G = [T² R_wb; T I]`` (the mean-rate
+        gyroscope, see :mod:`.rate`): :math:`Q_{θθ} = σ^2T^3,\ Q_{θω} = σ^2T^2 R,\
+        Q_{ωω} = σ^2T`; random walk on the gyroscope bias.
+        """
+        sa = self.params.angular_acc_noise_density ** 2
+        return sa * dt ** 3, sa * dt, self.coef.bias_var * dt, sa * dt * dt
+
+    def _propagate_attitude(self, t: float, gyr, acc):
+        """Start an IMU step: checks, stand-still detector, ``q`` stepped with the rate state.
+
+        Returns ``(checked sample, (wx, wy, wz), q, R_wb rows)``, the sample being
+        ``(dt, gx, gy, gz, ax, ay, az, |acc|²)`` as from :meth:`_accept_imu`, whose bool result
+        is returned instead when the sample ends there. ``state.q`` is not written.
+        """
+        r = self._accept_imu(t, gyr, acc)
+        if r.__class__ is bool:
+            return r
+        dt, gx, gy, gz, ax, ay, az, _ = r
+        s = self.state
+        s.t = t
+        self.detect_rest(dt, gx, gy, gz, ax, ay, az)
+        if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
+            self._discretise(dt)
+        w = s.omega
+        q = zoh_step(s.q, w[0], w[1], w[2], dt)
+        return r, (w[0], w[1], w[2]), q, rotation_rows(*q)
 
     # -- state handling ------------------------------------------------------------------------
 
@@ -182,32 +216,19 @@ class ErrorStateEKF(OrientationEKF):
         return float(jx * h[0] + jy * h[1] + h[2])
 
     def _heading_fuse(self, z: float, sv: float) -> float:
-        """Fuse the heading innovation: a Schmidt update that corrects the states of ``MAG_GAIN``.
+        """Fuse the heading innovation, correcting the heading only (Schmidt update).
 
-        The others (at least the tilt, see :mod:`.ekf`) are "considered": their uncertainty is
-        in ``sv`` and their correlations are kept right, but the magnetometer does not move
-        them. The covariance is the Joseph form of that gain, which for a gain masked by
-        ``m`` is ``P_ij − (m_i + m_j − m_i m_j) h_i h_j / S``.
+        With the gain ``e_z h_z / S`` the Joseph form changes row and column 2 of ``P`` alone:
+        ``P_2j ← P_2j − h_2 h_j / S``; every other state is considered, not corrected.
         """
         s = self.state
         P = s.P_full
         h = self._hf
-        if self._heading_only:
-            # Only row and column 2 change (m = e_2), and only the heading is corrected.
-            row = P[2] - h * (h[2] / sv)
-            P[2, :] = row
-            P[:, 2] = row
-            d2 = float(h[2] / sv * z)
-            q0, q1, q2, q3 = s.q
-            s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d2))
-            self._sync()
-            return d2
-        k = h / sv
-        P -= self._mag_joseph * np.outer(k, h)
-        dx = (self._mag_mask * (k * z)).tolist()
-        self._correct(dx)
+        row = P[2] - h * (h[2] / sv)
+        P[2, :] = row
+        P[:, 2] = row
+        d2 = float(h[2] / sv * z)
+        q0, q1, q2, q3 = s.q
+        s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d2))
         self._sync()
-        return dx[2]
-
-    def _bias_readoff(self, dt: float, gx: float, gy: float, gz: float) -> None:
-        """Not used: these models read the bias off through their zero-rate updates."""
+        return d2

@@ -29,14 +29,13 @@ as an array.
 
 from __future__ import annotations
 
-import math
 from operator import itemgetter
 
 import numpy as np
 
 from .codegen import gen_heading, gen_sequence, packed_index
-from .ekf import EkfParams, Reject, Status, _inject
-from .error_state import THETA, ErrorStateEKF, rotation_rows, zoh_step
+from .ekf import Reject, Status, _inject
+from .error_state import THETA, ErrorStateEKF
 
 OMEGA = slice(3, 6)
 GYRO_BIAS = slice(6, 9)
@@ -66,27 +65,12 @@ class OrientationRateEKF(ErrorStateEKF):
     W = OMEGA
     BG = GYRO_BIAS
 
-    def __init__(self, params: EkfParams | None = None) -> None:
-        self._dt_cached = math.nan
-        super().__init__(params)
-
     def _discretise(self, dt: float) -> None:
-        """Cache the process noise of a step of ``dt`` s.
-
-        Angular acceleration ``v`` (density σ) through ``G = [T² R; T I]``:
-        ``Q_θθ = σ²T³ I``, ``Q_θω = σ²T² R`` (= σ²T · ``T R``), ``Q_ωω = σ²T I``; bias random
-        walk on ``b_g``.
-        """
-        sa = self.params.angular_acc_noise_density ** 2
-        qb = self.coef.bias_var * dt
-        self._q_diag = (sa * dt ** 3,) * 3 + (sa * dt,) * 3 + (qb,) * 3
-        self._q_c = sa * dt
+        """Cache the process noise of a step of ``dt`` s (see :meth:`_rotation_noise`)."""
+        qt, qw, qb, _ = self._rotation_noise(dt)
+        self._q_diag = (qt,) * 3 + (qw,) * 3 + (qb,) * 3
+        self._q_c = qw                          # Q_θω = σ²T² R = σ²T · (T R)
         self._dt_cached = dt
-
-    def set_params(self, params: EkfParams) -> None:
-        """Apply new parameters (see :meth:`.OrientationEKF.set_params`)."""
-        super().set_params(params)
-        self._dt_cached = math.nan
 
     def _initial_full(self, keep=None) -> tuple[float, ...]:
         p = self.params
@@ -141,23 +125,15 @@ class OrientationRateEKF(ErrorStateEKF):
 
     def update_imu(self, t, gyr, acc) -> bool:
         """Process one IMU sample (see :meth:`.OrientationEKF.update_imu`)."""
-        r = self._accept_imu(t, gyr, acc)
+        r = self._propagate_attitude(t, gyr, acc)
         if r.__class__ is bool:
             return r
-        dt, gx, gy, gz, ax, ay, az, an2 = r
+        (dt, gx, gy, gz, ax, ay, az, an2), (wx, wy, wz), (q0, q1, q2, q3), Rw = r
         s, p, co = self.state, self.params, self.coef
-        s.t = t
-        self.detect_rest(dt, gx, gy, gz, ax, ay, az)
 
-        # Prediction: q with ω held (ZOH step), then F P Fᵀ + Q, F = I + [T R on (θ, ω)].
-        wx, wy, wz = s.omega
-        q0, q1, q2, q3 = zoh_step(s.q, wx, wy, wz, dt)
-        Rw = rotation_rows(q0, q1, q2, q3)
-        if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
-            self._discretise(dt)
-
-        # Measurements, one scalar at a time; D accumulates the error-state correction, so
-        # that each innovation is taken at the state corrected so far (linear in D).
+        # Prediction (F P Fᵀ + Q, F = I + [T R on (θ, ω)]) and the gyroscope rows in one
+        # generated step, then the other rows. Scalar updates in sequence: D accumulates the
+        # error-state correction, so each innovation is taken at the state corrected so far.
         b0, b1, b2 = s.b
         rg = (co.gyro_var + co.scale_var * (wx * wx + wy * wy + wz * wz)) / dt
         P, D = _predict_gyro(s.P_full, (0.0,) * ERROR_STATES,

@@ -24,14 +24,12 @@ dead-reckoning drift and read the biases off; ``rest_updates: false`` turns them
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from .discretize import van_loan
 from .ekf import EkfParams, Status
-from .error_state import THETA, ErrorStateEKF, rotation_rows, zoh_step
+from .error_state import THETA, ErrorStateEKF
 
 OMEGA = slice(3, 6)
 GYRO_BIAS = slice(6, 9)
@@ -73,16 +71,13 @@ class RigidBodyEKF(ErrorStateEKF):
     N = ERROR_STATES
     W = OMEGA
     BG = GYRO_BIAS
-    # The magnetometer corrects the heading only (a Schmidt update that considers the rest):
-    # letting it move the weakly held tilt / acceleration / acc-bias combination made the
-    # filter overconfident in simulation (6 runs, mean attitude NEES 40–400); with the heading
-    # only and the heading Jacobian taken at the reference field (see .ekf), 50 runs give 2.7
-    # (3 expected).
-    MAG_GAIN = (2,)
+    # The magnetometer corrects the heading only (the ErrorStateEKF default): letting it move
+    # the weakly held tilt / acceleration / acc-bias combination made the filter overconfident
+    # in simulation (6 runs, mean attitude NEES 40–400); heading only, with the heading Jacobian
+    # taken at the reference field (see .ekf), 50 runs give 2.7 (3 expected).
 
     def __init__(self, params: EkfParams | None = None) -> None:
         self._F = np.eye(ERROR_STATES)
-        self._dt_cached = math.nan
         H = np.zeros((15, ERROR_STATES))
         H[0:3, OMEGA] = _I3                 # gyroscope
         H[0:3, GYRO_BIAS] = _I3
@@ -96,11 +91,6 @@ class RigidBodyEKF(ErrorStateEKF):
         self.zupts = 0
         super().__init__(params)
 
-    def set_params(self, params: EkfParams) -> None:
-        """Apply new parameters (see :meth:`.OrientationEKF.set_params`)."""
-        super().set_params(params)
-        self._dt_cached = math.nan
-
     def _discretise(self, dt: float) -> None:
         """Set the parts of ``F`` and ``Q`` that depend on ``dt`` only (cached per ``dt``)."""
         p = self.params
@@ -110,17 +100,12 @@ class RigidBodyEKF(ErrorStateEKF):
         self._F3 = F3.ravel().tolist()
         Q = np.zeros((ERROR_STATES, ERROR_STATES))
         Q[9:18, 9:18] = np.kron(Q3, _I3)
-        # Angular acceleration v (density σ) through G = [T² R; T I] (see :mod:`.rate`):
-        # Q_θθ = σ²T³ I, Q_θω = σ²T² R, Q_ωω = σ²T I.
-        sa = p.angular_acc_noise_density ** 2
+        qt, qw, qb, self._q_theta_omega = self._rotation_noise(dt)
         d = np.zeros(ERROR_STATES)
-        d[THETA] = sa * dt ** 3
-        d[OMEGA] = sa * dt
-        d[GYRO_BIAS] = self.coef.bias_var * dt
+        d[THETA], d[OMEGA], d[GYRO_BIAS] = qt, qw, qb
         d[ACC_BIAS] = p.acc_bias_random_walk ** 2 * dt
         Q += np.diag(d)
         self._Q = Q
-        self._q_theta_omega = sa * dt * dt
         self._dt_cached = dt
 
     def _initial_nominal(self) -> list[float]:
@@ -158,29 +143,22 @@ class RigidBodyEKF(ErrorStateEKF):
 
     def update_imu(self, t, gyr, acc) -> bool:
         """Process one IMU sample (see :meth:`.OrientationEKF.update_imu`)."""
-        r = self._accept_imu(t, gyr, acc)
+        r = self._propagate_attitude(t, gyr, acc)
         if r.__class__ is bool:
             return r
-        dt, gx, gy, gz, ax, ay, az, an2 = r
+        (dt, gx, gy, gz, ax, ay, az, _), (wx, wy, wz), q, Rw = r
         s, p, co = self.state, self.params, self.coef
-        s.t = t
-        self.detect_rest(dt, gx, gy, gz, ax, ay, az)
+        s.q = list(q)
 
-        # Prediction of the nominal state.
+        # Prediction of p, v, a.
         x = s.x
         F = self._F
-        if not abs(dt - self._dt_cached) < 1e-9:          # sample times jitter in ns only
-            self._discretise(dt)
         f = self._F3
         for i in range(3):
             pi, vi, ai = x[i], x[3 + i], x[6 + i]
             x[i] = f[0] * pi + f[1] * vi + f[2] * ai
             x[3 + i] = f[3] * pi + f[4] * vi + f[5] * ai
             x[6 + i] = f[6] * pi + f[7] * vi + f[8] * ai
-        wx, wy, wz = s.omega
-        q0, q1, q2, q3 = zoh_step(s.q, wx, wy, wz, dt)
-        s.q = [q0, q1, q2, q3]
-        Rw = rotation_rows(q0, q1, q2, q3)
         R = np.array(Rw).reshape(3, 3)
 
         # Covariance: F P Fᵀ + Q; Q's only R-dependent block is the angle/rate coupling.
