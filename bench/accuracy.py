@@ -4,7 +4,8 @@
 
 Prints per-trial and mean total / heading / inclination RMSE (deg, movement phases) in 9D and
 6D (one heading offset removed) for each model (``--models``; ``rigid_body`` with
-``config/rigid_body_handheld.yaml`` on top, as BROAD is hand-held motion), and the share of
+``config/rigid_body_handheld.yaml`` on top, as BROAD is hand-held motion, unless
+``--rigid-defaults``), and the share of
 samples whose tilt error lies inside each model's 2σ ellipse; then the same numbers as JSON.
 Peers (``pip install -r bench/requirements.txt``): VQF real-time and offline (C++), ahrs'
 Madgwick (gain 0.033, 9D and 6D) and EKF (9D), their outputs turned into body → ENU.
@@ -83,6 +84,8 @@ def main() -> int:
     ap.add_argument('--peers', default=','.join(PEERS), help='comma-separated; empty: none')
     ap.add_argument('--models', default=','.join(MODELS),
                     help='comma-separated models of this package to run')
+    ap.add_argument('--rigid-defaults', action='store_true',
+                    help='run rigid_body with its shipped defaults, not the hand-held preset')
     ap.add_argument('--json', help='also write the JSON here')
     a = ap.parse_args()
     if not Path(a.broad).is_dir():
@@ -92,7 +95,7 @@ def main() -> int:
     results = {}
     for model in [m for m in a.models.split(',') if m]:
         v = {**values, 'model': model}
-        if model == 'rigid_body':
+        if model == 'rigid_body' and not a.rigid_defaults:
             v.update(load_params_file(HANDHELD))
         results[f'oe_{model}'] = evaluate(a.broad, ours(v))
     mine = list(results)

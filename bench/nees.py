@@ -1,13 +1,15 @@
 """Consistency: Monte Carlo NEES of every model against its 95 % chi-square band.
 
     .venv/bin/python bench/nees.py [--runs 50] [--seconds 30]
-        [--model orientation orientation_rate rigid_body] [--plot nees.png]
+        [--model orientation orientation_rate rigid_body] [--plot nees.png] [-p NAME:=VALUE]
 
 Each run simulates a new trajectory (rotations, translations and rests), new noise and new
 biases drawn from the filters' priors, and runs the model with its noise parameters matching
-the simulation (white noise only). At every step once aligned it records the attitude NEES
+the simulation (white noise only; for ``rigid_body`` also the process model, see
+:func:`matched_params`). At every step once aligned it records the attitude NEES
 ``δθᵀ P⁻¹ δθ`` (3 dof; also its tilt (2) and heading (1) parts alone) and, for ``rigid_body``,
-the NEES of position and velocity (6 dof).
+the NEES of the position (3 dof, from where navigation started) and of the velocity (3 dof,
+while moving: at rest the zero-velocity pseudo-measurement makes it ~0 by construction).
 Averaged over R runs, R·NEES follows χ²(R·dof): the script prints the share of time steps whose
 average lies inside the two-sided 95 % band, and plots the averages over time.
 """
@@ -40,27 +42,40 @@ def attitude_error(q_est: np.ndarray, q_true: np.ndarray) -> np.ndarray:
     return 2.0 * e[:, 1:]
 
 
-def matched_params(model: str, cfg: SimConfig) -> EkfParams:
-    """Return the model's parameters with the simulation's noise (per-sample std → density)."""
+def matched_params(model: str, cfg: SimConfig, extra: dict | None = None) -> EkfParams:
+    """Return the model's parameters matching the simulation (per-sample std → density).
+
+    For ``rigid_body`` the process model is matched too: the simulated translations
+    (:func:`~orientation_estimator.sim.translation`: smooth segments of ~7 s, up to 1 m) have
+    an RMS jerk of ~0.27 m/s³ over ~0.1–0.4 Hz, a white-jerk equivalent of ~0.35–0.5
+    m/s³/√Hz, and no decay of the acceleration (the slides' triple integrator, τ = 0); the
+    simulated rests are perfectly still, so the zero-velocity pseudo-measurement is tight.
+    ``extra`` overrides any of it.
+    """
     rate = cfg.rate
-    return EkfParams(model=model, gyro_noise_density=cfg.gyro_noise / np.sqrt(rate),
-                     gyro_scale_noise=0.0, gyro_bias_random_walk=1e-7,
-                     acc_noise_density=cfg.acc_noise / np.sqrt(rate), acc_lowpass_tau=0.0,
-                     mag_noise_density=cfg.mag_noise / np.sqrt(rate), mag_heading_gate=0.0,
-                     rest_bias_noise_density=cfg.gyro_noise / np.sqrt(rate),
-                     acc_bias_init_std=ACC_BIAS_STD, gyro_bias_init_std=GYRO_BIAS_STD)
+    v = dict(model=model, gyro_noise_density=cfg.gyro_noise / np.sqrt(rate),
+             gyro_scale_noise=0.0, gyro_bias_random_walk=1e-7,
+             acc_noise_density=cfg.acc_noise / np.sqrt(rate), acc_lowpass_tau=0.0,
+             mag_noise_density=cfg.mag_noise / np.sqrt(rate), mag_heading_gate=0.0,
+             rest_bias_noise_density=cfg.gyro_noise / np.sqrt(rate),
+             acc_bias_init_std=ACC_BIAS_STD, gyro_bias_init_std=GYRO_BIAS_STD)
+    if model == 'rigid_body':
+        v.update(jerk_noise_density=0.5, acc_time_constant=0.0, rest_velocity_std=0.002)
+    v.update(extra or {})
+    return EkfParams(**v)
 
 
-def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, ...]:
+def run(model: str, cfg: SimConfig, extra: dict | None = None) -> tuple[np.ndarray, ...]:
     """Return the NEES series of one simulated run, and the filter's cost.
 
     Attitude, position+velocity (NaN unless rigid_body), µs per sample, tilt, heading.
     """
     rec = simulate(cfg)
-    f = make_filter(matched_params(model, cfg))
+    f = make_filter(matched_params(model, cfg, extra))
     n = len(rec.t)
     att = np.full(n, np.nan)
-    nav = np.full(n, np.nan)
+    pos = np.full(n, np.nan)
+    vel = np.full(n, np.nan)
     nav_idx = [9, 10, 11, 12, 13, 14]
     t0 = time.perf_counter()
     gyr, acc, mag, tl = rec.gyr.tolist(), rec.acc.tolist(), rec.mag.tolist(), rec.t.tolist()
@@ -89,10 +104,16 @@ def run(model: str, cfg: SimConfig) -> tuple[np.ndarray, ...]:
     if model == 'rigid_body':
         x = np.array([a for a, _ in navs])
         P = np.array([b for _, b in navs])
-        e = np.hstack((x[:, :3] - (rec.p_true - rec.p_true[0]), x[:, 3:6] - rec.v_true))
-        nav = np.einsum('ni,nij,nj->n', e, np.linalg.inv(P), e)
-        nav[status != 2] = np.nan
-    return att, nav, cost, tilt, head
+        origin = int(np.searchsorted(rec.t, f.state.origin_t))    # where navigation started
+        e = np.hstack((x[:, :3] - (rec.p_true - rec.p_true[origin]), x[:, 3:6] - rec.v_true))
+        for sl, out in ((slice(0, 3), pos), (slice(3, 6), vel)):
+            out[:] = np.einsum('ni,nij,nj->n', e[:, sl], np.linalg.inv(P[:, sl, sl]), e[:, sl])
+            out[status != 2] = np.nan
+        # At rest the zero-velocity pseudo-measurement (rest_velocity_std) allows for a
+        # residual motion the simulated rests do not have: there the velocity NEES is ~0 by
+        # construction, so it is scored while moving.
+        vel[rec.at_rest] = np.nan
+    return att, (pos, vel), cost, tilt, head
 
 
 def band_share(nees: np.ndarray, dof: int) -> tuple[float, float, tuple[float, float], np.ndarray]:
@@ -112,7 +133,10 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=30.0)
     ap.add_argument('--model', nargs='+', choices=MODELS, default=list(MODELS))
     ap.add_argument('--plot', help='PNG of the run-averaged NEES and the bands')
+    ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
+                    help='override a parameter (numbers only), e.g. -p jerk_noise_density:=1')
     a = ap.parse_args()
+    extra = {k: float(v) for k, v in (x.split(':=', 1) for x in a.param)}
     results, curves = [], []
     for model in a.model:
         att, navs, costs, tilts, heads = [], [], [], [], []
@@ -126,7 +150,7 @@ def main() -> int:
                             gyro_bias=tuple(rng.normal(scale=GYRO_BIAS_STD, size=3)),
                             acc_bias=tuple(rng.normal(scale=ACC_BIAS_STD, size=3))
                             if nav else (0.0, 0.0, 0.0))
-            x, y, c, ti, he = run(model, cfg)
+            x, y, c, ti, he = run(model, cfg, extra)
             att.append(x)
             navs.append(y)
             costs.append(c)
@@ -135,7 +159,8 @@ def main() -> int:
         rows = [('attitude', 3, np.vstack(att)), ('  of it tilt', 2, np.vstack(tilts)),
                 ('  of it heading', 1, np.vstack(heads))]
         if model == 'rigid_body':
-            rows.append(('position+velocity', 6, np.vstack(navs)))
+            rows += [('position', 3, np.vstack([p for p, _ in navs])),
+                     ('velocity (moving)', 3, np.vstack([v for _, v in navs]))]
         for what, dof, arr in rows:
             mean, inside, (lo, hi), curve = band_share(arr, dof)
             print(f'{model:16s} {what:18s} {a.runs} runs × {a.seconds:.0f} s: mean NEES '

@@ -56,6 +56,7 @@ class ReplayResult:
     metrics: dict[str, float] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
     position: list[tuple[float, float, float]] = field(default_factory=list)    # rigid_body
+    position_origin: int = 0      # index (into stamps_ns) of the sample navigation started at
     gt_pos_ns: list[int] = field(default_factory=list)
     gt_pos: list[tuple[float, float, float]] = field(default_factory=list)
 
@@ -138,6 +139,8 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                     res.cov_xy.append((P[0], P[1], P[6]))
                     res.aligned.append(pipe.ekf.aligned)
                     if nav:
+                        if s.origin_t == s.t:
+                            res.position_origin = len(res.position)
                         res.position.append(pipe.last_pose[0])
                     if writer is not None:
                         writer.write(c_imu, t_ns, out_msgs[0])
@@ -178,16 +181,17 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
 def position_errors(res: ReplayResult) -> dict[str, float]:
     """Return rigid_body's position error (m) against ``/ground_truth/odometry``.
 
-    The estimate starts at 0, so the ground truth is taken relative to its value at the
-    first estimated sample; the metrics are the RMS over all samples and the final error.
+    The estimate is 0 where navigation started (once aligned), so the ground truth is taken
+    relative to its value there; the metrics are the RMS over the samples from there on and
+    the final error.
     """
-    st = np.array(res.stamps_ns, dtype=np.int64)
+    st = np.array(res.stamps_ns, dtype=np.int64)[res.position_origin:]
     gns = np.array(res.gt_pos_ns, dtype=np.int64)
     idx = np.searchsorted(gns, st)
     ok = (idx < len(gns)) & (gns[np.clip(idx, 0, len(gns) - 1)] == st)
     if not ok.any():
         return {}
-    est = np.array(res.position)[ok]
+    est = np.array(res.position[res.position_origin:])[ok]
     gt = np.array(res.gt_pos)[idx[ok]]
     gt = gt - gt[0]
     err = np.linalg.norm(est - gt, axis=1)

@@ -70,6 +70,56 @@ def test_translation_discretisation_is_van_loan_of_its_model(tau_a, tau_v):
                                             [T**3 / 6, T**2 / 2, T]]))
 
 
+def test_prediction_with_the_transformed_noise_is_f_p_ft_plus_q():
+    # F (P + Q̃) Fᵀ with the cached, R-free Q̃ equals F P Fᵀ + Q with the slides' rotational
+    # noise (its θω block c R) for any attitude.
+    p = EkfParams(model='rigid_body', acc_time_constant=0.3, velocity_time_constant=2.0)
+    f = make_filter(p)
+    dt = 0.005
+    f._discretise(dt)
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(21, 21))
+    P = A @ A.T
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    F = f._F.copy()
+    F[0:3, 3:6] = dt * R
+    qt, qw, qb, c = f._rotation_noise(dt)
+    F3, Q3 = translation_discrete(dt, 0.3, 2.0, p.jerk_noise_density)
+    Q = np.zeros((21, 21))
+    Q[0:3, 0:3], Q[3:6, 3:6], Q[6:9, 6:9] = qt * np.eye(3), qw * np.eye(3), qb * np.eye(3)
+    Q[0:3, 3:6], Q[3:6, 0:3] = c * R, c * R.T
+    Q[9:18, 9:18] = np.kron(Q3, np.eye(3))
+    Q[18:21, 18:21] = p.acc_bias_random_walk ** 2 * dt * np.eye(3)
+    assert np.allclose(F @ (P + f._Q) @ F.T, F @ P @ F.T + Q, rtol=1e-12, atol=1e-12)
+
+
+def test_navigation_starts_where_the_body_is_once_aligned():
+    # Until the first alignment completes the position is held at the origin, known and
+    # uncorrelated; from then on it integrates, and a gap (re-alignment) keeps it.
+    rec = simulate(SimConfig(duration=20.0, translation=1.0, seed=3))
+    f = make_filter(EkfParams(model='rigid_body'))
+    t_run = None
+    for k in range(len(rec.t)):
+        t = rec.t[k] + (1.0 if k >= 3000 else 0.0)          # a 1 s gap at 15 s
+        f.update_imu(t, rec.gyr[k], rec.acc[k])
+        s = f.state
+        if not s.navigating:
+            assert s.x[0:3] == [0.0, 0.0, 0.0]
+            P = f.full_covariance()
+            assert np.all(P[9:12, :9] == 0) and np.all(P[9:12, 12:] == 0)
+        elif t_run is None:
+            t_run = t
+            assert s.origin_t == t and s.navigating
+        if k == 2999:
+            before = f.position()
+        if k == 3000:
+            assert s.counters[3] == 1 and s.status == 1                # GAP, re-aligning
+            assert np.linalg.norm(before) > 0.1
+            assert np.allclose(f.position(), before, atol=0.05)
+        f.update_mag(t, rec.mag[k])
+    assert f.state.origin_t == t_run and f.state.status == 2
+
+
 def test_stand_still_updates_make_position_drift_10x_smaller():
     # 60 s, a rest every 10 s, accelerometer bias: the slides' claim, cubic vs linear drift.
     rec = simulate(NAV)

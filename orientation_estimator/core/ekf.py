@@ -257,6 +257,8 @@ class EkfState:
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     x: list[float] = field(default_factory=list)      # further nominal states (other models)
     P_full: Any = None       # their n×n covariance (numpy; orientation_rate: 45 packed floats)
+    origin_t: float = math.nan   # rigid_body: when the position origin was set (s)
+    navigating: bool = False     # rigid_body: aligned once, the position integrates
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
     mag_nis_sum: float = 0.0

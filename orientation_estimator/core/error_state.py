@@ -77,8 +77,8 @@ class ErrorStateEKF(OrientationEKF):
     def __init__(self, params: EkfParams | None = None) -> None:
         b = self.BG.start
         idx = [0, 1, 2, b, b + 1, b + 2]
-        self._pk = (np.array([idx[i] for i in range(6) for j in range(i, 6)]),
-                    np.array([idx[j] for i in range(6) for j in range(i, 6)]))
+        # Flat positions in P_full of the packed [δθ_w, δb_g] block (for ndarray.take).
+        self._pk = np.array([idx[i] * self.N + idx[j] for i in range(6) for j in range(i, 6)])
         self._n_updates = 0
         self._dt_cached = math.nan
         super().__init__(params)
@@ -141,7 +141,7 @@ class ErrorStateEKF(OrientationEKF):
 
     def _sync(self) -> None:
         """Copy the ``[δθ_w, δb_g]`` block of ``P_full`` into the packed ``state.P``."""
-        self.state.P = tuple(self.state.P_full[self._pk].tolist())
+        self.state.P = tuple(self.state.P_full.take(self._pk).tolist())
 
     def full_covariance(self) -> Array:
         """Return the whole error-state covariance (``N × N``, SI units)."""
@@ -185,35 +185,39 @@ class ErrorStateEKF(OrientationEKF):
         bb = s.b
         s.b = [bb[0] + dx[b], bb[1] + dx[b + 1], bb[2] + dx[b + 2]]
 
-    def _update(self, H: Array, z: Array, r: Array) -> list[float] | None:
+    def _update(self, HT: Array, z: Array, r: Array) -> list[float] | None:
         """Fuse ``z = H δx + e``, ``e ~ N(0, diag(r))``; return the applied correction.
 
-        ``S`` is solved by Cholesky (LAPACK ``dposv``); a non-positive-definite ``S`` (which
-        only a corrupted covariance can produce) skips the update and is counted.
+        ``HT`` is ``Hᵀ`` (``N × m``, C-contiguous: ``np.dot`` on small contiguous arrays costs
+        about a third of ``@``). ``S`` is solved by Cholesky (LAPACK ``dposv``); a
+        non-positive-definite ``S`` (which only a corrupted covariance can produce) skips the
+        update and is counted.
         """
         s = self.state
         P = s.P_full
-        PHt = P @ H.T
-        S = H @ PHt
-        S.flat[::len(r) + 1] += r
+        PHt = np.dot(P, HT)
+        S = np.dot(HT.T, PHt)
+        S.ravel()[::len(r) + 1] += r
         _, KT, info = _dposv(S, PHt.T)             # KT = S⁻¹ H P = Kᵀ
         if info != 0:
             s.counters[Reject.NUMERICAL] += 1
             return None
-        P -= PHt @ KT
+        P -= np.dot(PHt, KT)
         self._n_updates += 1
         if self._n_updates % 64 == 0:          # rounding makes P drift from symmetry, slowly
             P += P.T
             P *= 0.5
-        dx = (z @ KT).tolist()
+        dx = np.dot(z, KT).tolist()
         self._correct(dx)
         return dx
 
     def _heading_prior(self, jx: float, jy: float) -> float:
         P = self.state.P_full
-        h = P[:, :3] @ np.array([jx, jy, 1.0])       # P Hᵀ with the tilt Jacobian
+        h = P[2] + jy * P[1]                         # P Hᵀ with the tilt Jacobian (P symmetric)
+        if jx:
+            h += jx * P[0]
         self._hf = h
-        return float(jx * h[0] + jy * h[1] + h[2])
+        return jx * h.item(0) + jy * h.item(1) + h.item(2)
 
     def _heading_fuse(self, z: float, sv: float) -> float:
         """Fuse the heading innovation, correcting the heading only (Schmidt update).
@@ -224,10 +228,11 @@ class ErrorStateEKF(OrientationEKF):
         s = self.state
         P = s.P_full
         h = self._hf
-        row = P[2] - h * (h[2] / sv)
-        P[2, :] = row
+        k2 = h.item(2) / sv
+        row = P[2]                                   # a view: updates row 2 in place
+        row -= k2 * h
         P[:, 2] = row
-        d2 = float(h[2] / sv * z)
+        d2 = k2 * z
         q0, q1, q2, q3 = s.q
         s.q = list(_inject(q0, q1, q2, q3, 0.0, 0.0, d2))
         self._sync()

@@ -44,6 +44,8 @@ INIT_VELOCITY_STD = 1.0
 """m/s: prior std of the velocity (the start need not be at rest)."""
 
 _I3 = np.eye(3)
+_ORIGIN_VAR = 1e-6
+"""m²: position variance at the origin (exactly zero would make P singular)."""
 
 
 def translation_discrete(T: float, tau_a: float, tau_v: float, jerk_density: float
@@ -78,35 +80,69 @@ class RigidBodyEKF(ErrorStateEKF):
 
     def __init__(self, params: EkfParams | None = None) -> None:
         self._F = np.eye(ERROR_STATES)
+        # Flat positions (in F, and in each Hᵀ below) of the blocks set per sample from R_wb.
+        self._iF = np.array([i * ERROR_STATES + 3 + j for i in range(3) for j in range(3)])
         H = np.zeros((15, ERROR_STATES))
         H[0:3, OMEGA] = _I3                 # gyroscope
         H[0:3, GYRO_BIAS] = _I3
-        H[3:6, ACC_BIAS] = _I3              # accelerometer (θ and a blocks set per sample)
+        H[3:6, ACC_BIAS] = _I3              # accelerometer (θ_x, θ_y and a blocks per sample)
         H[6:9, VELOCITY] = _I3              # at rest: v = 0, ω = 0, a = 0
         H[9:12, OMEGA] = _I3
         H[12:15, ACCELERATION] = _I3
-        self._H = {(a, b): H[[0, 1, 2] + ([3, 4, 5] if a else []) + (list(range(6, 15)) if b
-                                                                     else [])]
-                   for a in (False, True) for b in (False, True)}
+        # Hᵀ of each combination (accelerometer used, at rest), C-contiguous.
+        self._HT = {(a, b): np.ascontiguousarray(
+            H[[0, 1, 2] + ([3, 4, 5] if a else []) + (list(range(6, 15)) if b else [])].T)
+            for a in (False, True) for b in (False, True)}
+        m = {k: v.shape[1] for k, v in self._HT.items()}
+        self._iH = {k: np.array([i * m[k] + 3 + j for i in (0, 1) for j in range(3)]
+                                + [(15 + i) * m[k] + 3 + j for i in range(3) for j in range(3)])
+                    for k in self._HT if k[0]}
         self.zupts = 0
         super().__init__(params)
 
     def _discretise(self, dt: float) -> None:
-        """Set the parts of ``F`` and ``Q`` that depend on ``dt`` only (cached per ``dt``)."""
+        r"""Set the parts of ``F`` and ``Q`` that depend on ``dt`` only (cached per ``dt``).
+
+        The prediction is computed as :math:`F (P + \tilde Q) F^T` with
+        :math:`\tilde Q = F^{-1} Q F^{-T}`, which equals :math:`F P F^T + Q` and has no
+        ``R``-dependent block: the rotational noise :math:`[σ^2T^3 I, σ^2T^2 R; σ^2T^2 R^T,
+        σ^2T I]` (see :meth:`_rotation_noise`) is the rate stepping by ``T v`` at the start of
+        the step and being held, i.e. ``σ²T`` on ``δω`` before ``F``; the translational part
+        is ``F₃⁻¹ Q₃ F₃⁻ᵀ`` per axis.
+        """
         p = self.params
         F3, Q3 = translation_discrete(dt, p.acc_time_constant, p.velocity_time_constant,
                                       p.jerk_noise_density)
         self._F[9:18, 9:18] = np.kron(F3, _I3)
         self._F3 = F3.ravel().tolist()
+        F3i = np.linalg.inv(F3)
         Q = np.zeros((ERROR_STATES, ERROR_STATES))
-        Q[9:18, 9:18] = np.kron(Q3, _I3)
-        qt, qw, qb, self._q_theta_omega = self._rotation_noise(dt)
+        Q[9:18, 9:18] = np.kron(F3i @ Q3 @ F3i.T, _I3)
+        _, qw, qb, _ = self._rotation_noise(dt)
         d = np.zeros(ERROR_STATES)
-        d[THETA], d[OMEGA], d[GYRO_BIAS] = qt, qw, qb
+        d[OMEGA], d[GYRO_BIAS] = qw, qb
         d[ACC_BIAS] = p.acc_bias_random_walk ** 2 * dt
         Q += np.diag(d)
         self._Q = Q
         self._dt_cached = dt
+
+    def _hold_origin(self, t: float) -> None:
+        """Put the position origin here: ``p = 0``, known exactly, uncorrelated.
+
+        Until the first alignment completes the position stays at the origin: before the
+        attitude is known, dead reckoning only accumulates an error whose covariance the
+        linearisation gets wrong (in simulation the position NEES was 10 of 3 after the first
+        alignment at rest, 2–3 later); navigation starts from where the body is once aligned,
+        as inertial navigators do after their alignment. Later re-alignments (after gaps)
+        keep the position.
+        """
+        s = self.state
+        s.x[0:3] = [0.0, 0.0, 0.0]
+        P = s.P_full
+        P[POSITION, :] = 0.0
+        P[:, POSITION] = 0.0
+        P[POSITION, POSITION] = _ORIGIN_VAR * _I3
+        s.origin_t = t
 
     def _initial_nominal(self) -> list[float]:
         return [0.0] * 12                          # p, v, a, b_acc
@@ -117,7 +153,7 @@ class RigidBodyEKF(ErrorStateEKF):
         d[THETA] = (p.init_tilt_std ** 2, p.init_tilt_std ** 2, p.init_heading_std ** 2)
         d[OMEGA] = p.gyro_noise_density ** 2 * 100.0
         d[GYRO_BIAS] = p.gyro_bias_init_std ** 2
-        d[POSITION] = 1e-6
+        d[POSITION] = _ORIGIN_VAR
         d[VELOCITY] = INIT_VELOCITY_STD ** 2
         tau = p.acc_time_constant
         d[ACCELERATION] = (p.jerk_noise_density ** 2 * tau / 2 if tau > 0 else 1.0)
@@ -135,9 +171,7 @@ class RigidBodyEKF(ErrorStateEKF):
 
     def _correct(self, dx: list[float]) -> None:
         super()._correct(dx)
-        x = self.state.x
-        for i in range(12):
-            x[i] += dx[9 + i]
+        self.state.x = [a + b for a, b in zip(self.state.x, dx[9:])]
 
     # -- the filter ----------------------------------------------------------------------------
 
@@ -152,28 +186,24 @@ class RigidBodyEKF(ErrorStateEKF):
 
         # Prediction of p, v, a.
         x = s.x
-        F = self._F
-        f = self._F3
+        f0, f1, f2, f3, f4, f5, f6, f7, f8 = self._F3
         for i in range(3):
             pi, vi, ai = x[i], x[3 + i], x[6 + i]
-            x[i] = f[0] * pi + f[1] * vi + f[2] * ai
-            x[3 + i] = f[3] * pi + f[4] * vi + f[5] * ai
-            x[6 + i] = f[6] * pi + f[7] * vi + f[8] * ai
-        R = np.array(Rw).reshape(3, 3)
+            x[i] = f0 * pi + f1 * vi + f2 * ai
+            x[3 + i] = f3 * pi + f4 * vi + f5 * ai
+            x[6 + i] = f6 * pi + f7 * vi + f8 * ai
 
-        # Covariance: F P Fᵀ + Q; Q's only R-dependent block is the angle/rate coupling.
-        F[THETA, OMEGA] = dt * R
-        P = F @ s.P_full @ F.T
-        P += self._Q
-        cR = self._q_theta_omega * R
-        P[THETA, OMEGA] += cR
-        P[OMEGA, THETA] += cR.T
+        # Covariance: F (P + Q̃) Fᵀ (see _discretise); F's θω block is T R_wb.
+        self._F.ravel()[self._iF] = [dt * r for r in Rw]
+        P = s.P_full + self._Q
+        P = np.dot(np.dot(self._F, P), self._F.T)
         s.P_full = P
 
         # Measurements: gyroscope and accelerometer; at rest zero velocity, rate, acceleration.
         use_acc = acc is not None
         rest = s.at_rest and p.rest_updates
-        H = self._H[(use_acc, rest)]
+        key = (use_acc, rest)
+        HT = self._HT[key]
         b0, b1, b2 = s.b
         nw2 = wx * wx + wy * wy + wz * wz
         rg = (co.gyro_var + co.scale_var * nw2) / dt
@@ -182,18 +212,19 @@ class RigidBodyEKF(ErrorStateEKF):
         s.acc_rejected = not use_acc
         if use_acc:
             ux, uy, uz = x[6], x[7], x[8] + p.gravity          # u = a - g_w
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = Rw
             # Predicted specific force R^T u + b_acc; H: ∂/∂δθ = R^T [u]×, ∂/∂δa = R^T.
-            fx = Rw[0] * ux + Rw[3] * uy + Rw[6] * uz + x[9]
-            fy = Rw[1] * ux + Rw[4] * uy + Rw[7] * uz + x[10]
-            fz = Rw[2] * ux + Rw[5] * uy + Rw[8] * uz + x[11]
-            Ux = np.array(((0.0, -uz, uy), (uz, 0.0, -ux), (-uy, ux, 0.0)))
-            H[3:6, THETA] = R.T @ Ux
-            # No heading from the accelerometer: through the estimated world acceleration the
-            # full Jacobian would claim some, which the data do not hold (a classic EKF
-            # inconsistency; in simulation the attitude NEES was 100–900 with it, 0.1–2.5
-            # without, magnetometer off).
-            H[3:6, 2] = 0.0
-            H[3:6, ACCELERATION] = R.T
+            fx = r00 * ux + r10 * uy + r20 * uz + x[9]
+            fy = r01 * ux + r11 * uy + r21 * uz + x[10]
+            fz = r02 * ux + r12 * uy + r22 * uz + x[11]
+            # Columns θ_x, θ_y of R^T [u]×, stored transposed (rows of -[u]× R). No heading
+            # from the accelerometer (θ_z column zero): through the estimated world
+            # acceleration the full Jacobian would claim some, which the data do not hold (a
+            # classic EKF inconsistency; in simulation the attitude NEES was 100–900 with it,
+            # 0.1–2.5 without, magnetometer off).
+            HT.ravel()[self._iH[key]] = (
+                uz * r10 - uy * r20, uz * r11 - uy * r21, uz * r12 - uy * r22,
+                ux * r20 - uz * r00, ux * r21 - uz * r01, ux * r22 - uz * r02) + Rw
             z += [ax - fx, ay - fy, az - fz]
             ra = co.acc_var_g2 * p.gravity * p.gravity / dt
             rv += [ra, ra, ra]
@@ -203,10 +234,13 @@ class RigidBodyEKF(ErrorStateEKF):
             z += [-x[3], -x[4], -x[5], -wx, -wy, -wz, -x[6], -x[7], -x[8]]
             rv += [rvel] * 3 + [rw] * 3 + [rvel] * 3     # a = 0: std rest_velocity_std per s
             self.zupts += 1
-        self._update(H, np.array(z), np.array(rv))
+        self._update(HT, np.array(z), np.array(rv))
         self._sync()
         if s.status != Status.RUNNING:
             self._update_status()
+        if not s.navigating:                  # not aligned yet, or aligned just now
+            self._hold_origin(s.t)
+            s.navigating = s.status == Status.RUNNING
         return True
 
     # -- outputs -------------------------------------------------------------------------------
