@@ -60,7 +60,8 @@ def matched_params(model: str, cfg: SimConfig, extra: dict | None = None) -> Ekf
              rest_bias_noise_density=cfg.gyro_noise / np.sqrt(rate),
              acc_bias_init_std=ACC_BIAS_STD, gyro_bias_init_std=GYRO_BIAS_STD)
     if model == 'rigid_body':
-        v.update(jerk_noise_density=0.5, acc_time_constant=0.0, rest_velocity_std=0.002)
+        v.update(jerk_noise_density=0.5, acc_time_constant=0.0, velocity_time_constant=0.0,
+                 rest_velocity_std=0.002)
     v.update(extra or {})
     return EkfParams(**v)
 

@@ -79,10 +79,10 @@
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
     #   default 0.12, range [0.0001, 100]
     acc_noise_density: 0.12
-    # skip the tilt update when ||acc| - gravity| exceeds this, m/s²
+    # skip the tilt update when ||acc| - gravity| exceeds this, m/s² (not rigid_body, which models the acceleration)
     #   default 100.0, range [0.01, 1000]
     acc_norm_tolerance: 100.0
-    # χ²(2) innovation gate of the tilt update, 0 = off
+    # innovation gate of the accelerometer update: χ²(2) on the tilt, χ²(3) on rigid_body's specific force; 0 = off
     #   default 0.0, range [0, 1e+06]
     acc_gate_chi2: 0.0
     # time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off
@@ -158,14 +158,14 @@
     #   default true
     rest_updates: true
     # rigid_body: white jerk driving the linear acceleration, m/s³/√Hz
-    #   default 2.0, range [0.0001, 10000]
-    jerk_noise_density: 2.0
+    #   default 120.0, range [0.0001, 10000]
+    jerk_noise_density: 120.0
     # rigid_body: the linear acceleration decays toward 0 with this time constant (Singer model), s; 0 = random walk (the slides)
-    #   default 0.5, range [0, 3600]
-    acc_time_constant: 0.5
+    #   default 0.05, range [0, 3600]
+    acc_time_constant: 0.05
     # rigid_body: with acc_time_constant > 0, the velocity is stationary with this time constant (bounded motion: hand-held, arms; 0 for vehicles), s; 0 = off
-    #   default 0.0, range [0, 3600]
-    velocity_time_constant: 0.0
+    #   default 1.0, range [0, 3600]
+    velocity_time_constant: 1.0
     # rigid_body: accelerometer bias drift, m/s³/√Hz
     #   default 0.0001, range [1e-09, 1]
     acc_bias_random_walk: 0.0001

@@ -24,7 +24,8 @@ import numpy as np
 from .bagio import (IMU_TYPE, BagError, bag_path, find_sidecar, gt_quaternion,
                     input_connections, open_bag)
 from .metrics import broad_metrics, inclination_within_2sigma
-from .params import ParameterError, load_params_file, parse_override, shipped_params_file
+from .params import (ParameterError, ekf_params, load_params_file, parse_override,
+                     shipped_params_file)
 from .pipeline import Pipeline
 
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
@@ -338,7 +339,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if res.metrics:
             m = res.metrics
             print(f'RMSE over {m["scored_over"]} ({m["samples_scored"]} samples'
-                  f'{", one heading offset removed (6D)" if not values["use_mag"] else ""}): '
+                  f'{", one heading offset removed (6D)" if not ekf_params(values).use_mag else ""}'
+                  '): '
                   f'total {m["total"]:.2f}°, heading {m["heading"]:.2f}°, '
                   f'inclination {m["inclination"]:.2f}°; tilt error inside 2σ: '
                   f'{100 * m["inclination_within_2sigma"]:.1f}%')

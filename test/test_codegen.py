@@ -25,17 +25,21 @@ def P():
 
 
 def test_predict_is_F_P_Ft_plus_Q(P):
+    # The generated prediction F (P + Q̃) Fᵀ (Q̃ diagonal on ω, b) equals F P Fᵀ + Q with the
+    # rotational noise Q = [σ²T³ I, σ²T² R; σ²T² Rᵀ, σ²T I] (plus the bias random walk).
     rng = np.random.default_rng(2)
-    m = rng.normal(size=9)
-    qd = rng.uniform(size=N)
-    c = 0.7
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    dt, sa, qb = 0.004, 900.0, 1e-9
     F = np.eye(N)
-    F[0:3, 3:6] = m.reshape(3, 3)
-    Q = np.diag(qd)
-    Q[0:3, 3:6] += c * m.reshape(3, 3)
-    Q[3:6, 0:3] += c * m.reshape(3, 3).T
-    fn = gen_sequence(N, 'predict_only', [], predict=((0, 1, 2), (3, 4, 5)))
-    got, D = fn(pack(P), (0.0,) * N, (), 1.0, list(m), tuple(qd), c)
+    F[0:3, 3:6] = dt * R
+    Q = np.zeros((N, N))
+    Q[0:3, 0:3] = sa * dt ** 3 * np.eye(3)
+    Q[0:3, 3:6], Q[3:6, 0:3] = sa * dt ** 2 * R, sa * dt ** 2 * R.T
+    Q[3:6, 3:6] = sa * dt * np.eye(3)
+    Q[6:9, 6:9] = qb * np.eye(3)
+    fn = gen_sequence(N, 'predict_only', [], predict=((0, 1, 2), (3, 4, 5), range(3, 9)))
+    got, D = fn(pack(P), (0.0,) * N, (), 1.0, tuple(R.ravel()), dt,
+                (sa * dt,) * 3 + (qb,) * 3)
     assert np.allclose(unpack(got), F @ P @ F.T + Q, rtol=1e-12, atol=1e-12)
     assert D == (0.0,) * N
 

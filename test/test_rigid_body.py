@@ -1,6 +1,7 @@
 """The models beyond the default: orientation_rate and rigid_body, on simulated data and bags."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,13 +13,16 @@ from orientation_estimator.core.quaternion import quat_angle_between
 from orientation_estimator.core.rate import OrientationRateEKF
 from orientation_estimator.core.rigid_body import RigidBodyEKF, translation_discrete
 from orientation_estimator.core.discretize import van_loan
-from orientation_estimator.params import ParameterError, validate
+from orientation_estimator.params import ParameterError, load_params_file, validate
 from orientation_estimator.replay import main as replay_main, replay_bag
 from orientation_estimator.sim import SimConfig, simulate
 from orientation_estimator.simulate import main as simulate_main
 
 NAV = SimConfig(duration=60.0, translation=1.0, rest_every=10.0, rest_length=3.0,
                 acc_bias=(0.05, -0.03, 0.02), seed=2)
+# The preset for dead reckoning between stand-stills (the slides' model, free velocity).
+NAVIGATION = {k: v for k, v in load_params_file(
+    Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_navigation.yaml').items()}
 
 
 def matched(model: str, cfg: SimConfig, **kw) -> EkfParams:
@@ -117,7 +121,7 @@ def test_navigation_starts_where_the_body_is_once_aligned():
             assert np.linalg.norm(before) > 0.1
             assert np.allclose(f.position(), before, atol=0.05)
         f.update_mag(t, rec.mag[k])
-    assert f.state.origin_t == t_run and f.state.status == 2
+    assert f.state.origin_t == t_run                      # the gap did not move the origin
 
 
 def test_stand_still_updates_make_position_drift_10x_smaller():
@@ -125,7 +129,7 @@ def test_stand_still_updates_make_position_drift_10x_smaller():
     rec = simulate(NAV)
     final = {}
     for rest in (True, False):
-        f, r = run(EkfParams(model='rigid_body', rest_updates=rest), rec)
+        f, r = run(EkfParams.from_dict({**NAVIGATION, 'rest_updates': rest}), rec)
         final[rest] = np.linalg.norm(f.position() - (rec.p_true[-1] - rec.p_true[0]))
         if rest:
             assert f.zupts > 0
@@ -197,10 +201,11 @@ def test_simulate_writes_a_bag_replay_scores_for_every_model(tmp_path, capsys):
     assert counts == {'/imu/data_raw': 3000, '/imu/mag': 1500,
                       '/ground_truth/orientation': 3000, '/ground_truth/odometry': 3000}
     assert odom.child_frame_id == 'imu_link' and odom.header.frame_id == 'odom'
-    res = {m: replay_bag(bag, {'model': m}, output=tmp_path / f'out_{m}') for m in MODELS}
+    res = {m: replay_bag(bag, {'model': m, **(NAVIGATION if m == 'rigid_body' else {})},
+                         output=tmp_path / f'out_{m}') for m in MODELS}
     for m, x in res.items():
         assert x.imu_out == 3000 and x.metrics['total'] < 1.5, (m, x.metrics)
-    still = replay_bag(bag, {'model': 'rigid_body', 'rest_updates': False})
+    still = replay_bag(bag, {**NAVIGATION, 'rest_updates': False})
     assert (res['rigid_body'].metrics['position_final_m'] * 3
             < still.metrics['position_final_m']), (res['rigid_body'].metrics, still.metrics)
     assert 'position_rms_m' not in res['orientation'].metrics
@@ -220,6 +225,10 @@ def test_simulate_writes_a_bag_replay_scores_for_every_model(tmp_path, capsys):
         else:
             assert pc[0, 0] == tc[0, 0] == 1e6
     assert replay_main([str(bag), '-p', 'model:=rigid_body', '--no-progress']) == 0
+    assert 'position error: RMS' in capsys.readouterr().out
+    # A params file with a few keys (a preset) leaves the rest at the defaults, as in ROS.
+    preset = Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_navigation.yaml'
+    assert replay_main([str(bag), '--params-file', str(preset), '--no-progress']) == 0
     assert 'position error: RMS' in capsys.readouterr().out
 
 

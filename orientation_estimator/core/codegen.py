@@ -60,16 +60,20 @@ def gen_heading(n: int, consider: Sequence[int] = (0, 1)) -> tuple[Callable, Cal
     return prior, _compile(''.join(lines), 'fuse')
 
 
-def _block_predict(n: int, rows: Sequence[int], cols: Sequence[int]) -> list[str]:
-    """Statements turning locals ``p*`` into ``F p Fᵀ + Q`` for ``F = I + E``.
+def _block_predict(n: int, rows: Sequence[int], cols: Sequence[int],
+                   noise: Sequence[int]) -> list[str]:
+    """Statements turning locals ``p*`` into ``F (P + Q̃) Fᵀ`` for ``F = I + E``.
 
-    ``E[rows[i], cols[k]] = m[3 i + k]`` (a 3×3 block, e.g. ``T R``), ``qd`` the diagonal of
-    ``Q`` (length ``n``) and ``c`` the factor of its off-diagonal block ``Q[rows, cols] = c m``.
-    Only the rows and columns in ``rows`` change: ``X = F P`` first, then ``X Fᵀ``.
+    ``E[rows[i], cols[k]] = dt · R[3 i + k]`` (a 3×3 block, ``T R``); ``Q̃`` is diagonal,
+    ``qd[j]`` on state ``noise[j]`` (added before ``F``: see :meth:`.RigidBodyEKF._discretise`
+    for why that is ``F P Fᵀ + Q``). Only the rows and columns in ``rows`` change under ``F``:
+    ``X = F P`` first, then ``X Fᵀ``.
     """
     idx = packed_index(n)
     r3 = list(rows)
-    out = ['    (' + ', '.join(f'm{i}{k}' for i in range(3) for k in range(3)) + ',) = m\n']
+    out = ['    (' + ', '.join(f'r{i}{k}' for i in range(3) for k in range(3)) + ',) = R\n']
+    out += [f'    m{i}{k} = dt * r{i}{k}\n' for i in range(3) for k in range(3)]
+    out += [f'    p{idx[a][a]} += qd[{j}]\n' for j, a in enumerate(noise)]
     for i, a in enumerate(r3):
         for j in range(n):
             terms = [f'p{idx[a][j]}'] + [f'm{i}{k} * p{idx[cols[k]][j]}' for k in range(3)]
@@ -82,13 +86,8 @@ def _block_predict(n: int, rows: Sequence[int], cols: Sequence[int]) -> list[str
             elif a in r3:
                 e = f'x{a}_{b}'
             else:
-                e = None
-            if a == b:
-                e = (e or f'p{idx[a][b]}') + f' + qd[{a}]'
-            if a in r3 and b in cols:
-                e += f' + c * m{r3.index(a)}{list(cols).index(b)}'
-            if e is not None:
-                out.append(f'    p{idx[a][b]} = {e}\n')
+                continue
+            out.append(f'    p{idx[a][b]} = {e}\n')
     return out
 
 
@@ -109,17 +108,18 @@ def _block_scalar(n: int, cols: Sequence[int], y: str, r: str) -> list[str]:
 
 
 def gen_sequence(n: int, name: str, rows: Sequence[Sequence[int]],
-                 predict: tuple[Sequence[int], Sequence[int]] | None = None) -> Callable:
-    """Return ``name(P, D, ys, r[, m, qd, c]) -> (P', D')``: scalar updates in sequence.
+                 predict: tuple[Sequence[int], Sequence[int], Sequence[int]] | None = None
+                 ) -> Callable:
+    """Return ``name(P, D, ys, r[, R, dt, qd]) -> (P', D')``: scalar updates in sequence.
 
     Row ``j`` is ``H = Σ_{c ∈ rows[j]} e_c`` with innovation ``ys[j]`` (at the uncorrected
     state; the correction ``D`` accumulated so far is subtracted) and variance ``r``: gain
     ``k = P Hᵀ / S``, ``P ← P − k H P``, ``D ← D + k (y − H D)``. With ``predict = (rows,
-    cols)`` the prediction of :func:`_block_predict` runs first. ``P`` is unpacked and packed
-    once for the whole sequence.
+    cols, noise)`` the prediction of :func:`_block_predict` runs first. ``P`` is unpacked and
+    packed once for the whole sequence.
     """
     m = n * (n + 1) // 2
-    args = 'P, D, ys, r' + (', m, qd, c' if predict else '')
+    args = 'P, D, ys, r' + (', R, dt, qd' if predict else '')
     lines = [f'def {name}({args}):\n', _unpack(n),
              '    (' + ', '.join(f'd{i}' for i in range(n)) + ',) = D\n',
              ('    (' + ', '.join(f'y{j}' for j in range(len(rows))) + ',) = ys\n'

@@ -91,7 +91,7 @@ class EkfParams:
     gyro_scale_noise: float = 0.0012           # √s, rate-proportional gyro noise (scale errors)
     acc_noise_density: float = 0.12            # m/s²/√Hz, incl. unmodelled linear acceleration
     acc_norm_tolerance: float = 100.0          # m/s², reject acc when ||a| - g| exceeds it
-    acc_gate_chi2: float = 0.0                 # χ²(2) innovation gate for acc, 0 = off
+    acc_gate_chi2: float = 0.0                 # acc innovation gate (χ²(2); rigid_body χ²(3))
     acc_lowpass_tau: float = 0.5               # s, 2nd-order low-pass of the world-frame tilt
     gravity: float = 9.80665                   # m/s², local gravity magnitude
     mag_noise_density: float = 2e-6            # T/√Hz, incl. small unmodelled disturbances
@@ -115,9 +115,12 @@ class EkfParams:
     max_dt: float = 0.5                        # s, a longer gap re-aligns
     # orientation_rate and rigid_body only (the process noise of their extra states).
     angular_acc_noise_density: float = 30.0    # rad/s²/√Hz, white angular acceleration
-    jerk_noise_density: float = 2.0            # m/s³/√Hz, white jerk (rigid_body)
-    acc_time_constant: float = 0.5             # s, a decays toward 0 (Singer); 0 = random walk
-    velocity_time_constant: float = 0.0        # s, v decays toward 0 (damping); 0 = off
+    # rigid_body's motion model. The defaults hold up without aiding and without stand-stills
+    # (velocity back toward 0 within about a second); config/rigid_body_navigation.yaml is
+    # the slides' model for dead reckoning between stand-stills (README "Models").
+    jerk_noise_density: float = 120.0          # m/s³/√Hz, white jerk
+    acc_time_constant: float = 0.05            # s, a decays toward 0 (Singer); 0 = random walk
+    velocity_time_constant: float = 1.0        # s, v decays toward 0 (stationary); 0 = off
     acc_bias_random_walk: float = 1e-4         # m/s³/√Hz, accelerometer bias drift
     acc_bias_init_std: float = 0.1             # m/s², prior std of each acc-bias axis
     rest_rate_std: float = 0.002               # rad/s, zero-rate pseudo-measurement at rest

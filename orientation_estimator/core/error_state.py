@@ -185,19 +185,35 @@ class ErrorStateEKF(OrientationEKF):
         bb = s.b
         s.b = [bb[0] + dx[b], bb[1] + dx[b + 1], bb[2] + dx[b + 2]]
 
-    def _update(self, HT: Array, z: Array, r: Array) -> list[float] | None:
+    def _update(self, HT: Array, z: Array, r: Array, gate: float = 0.0) -> list[float] | None:
         """Fuse ``z = H δx + e``, ``e ~ N(0, diag(r))``; return the applied correction.
 
         ``HT`` is ``Hᵀ`` (``N × m``, C-contiguous: ``np.dot`` on small contiguous arrays costs
-        about a third of ``@``). ``S`` is solved by Cholesky (LAPACK ``dposv``); a
-        non-positive-definite ``S`` (which only a corrupted covariance can produce) skips the
-        update and is counted.
+        about a third of ``@``). With ``gate`` > 0, rows 3–5 (the accelerometer's) are dropped
+        when their innovation's NIS exceeds it (counted as ``Reject.ACC_GATE``). ``S`` is
+        solved by Cholesky (LAPACK ``dposv``); a non-positive-definite ``S`` (which only a
+        corrupted covariance can produce) skips the update and is counted.
         """
         s = self.state
         P = s.P_full
         PHt = np.dot(P, HT)
         S = np.dot(HT.T, PHt)
         S.ravel()[::len(r) + 1] += r
+        if gate > 0.0:
+            (a, b, c), (_, d, e), (_, _, f) = S[3:6, 3:6].tolist()
+            z0, z1, z2 = z[3:6].tolist()
+            A, B, C = d * f - e * e, c * e - b * f, b * e - c * d       # adjugate, row 0
+            det = a * A + b * B + c * C
+            nis = (z0 * (A * z0 + B * z1 + C * z2) + z1 * (B * z0 + (a * f - c * c) * z1
+                   + (b * c - a * e) * z2) + z2 * (C * z0 + (b * c - a * e) * z1
+                                                  + (a * d - b * b) * z2)) / det
+            if not nis <= gate:
+                s.counters[Reject.ACC_GATE] += 1
+                s.acc_rejected = True
+                keep = [0, 1, 2] + list(range(6, len(r)))
+                PHt, S, z = PHt[:, keep], S[np.ix_(keep, keep)], z[keep]
+            else:
+                s.acc_nis_sum += nis
         _, KT, info = _dposv(S, PHt.T)             # KT = S⁻¹ H P = Kᵀ
         if info != 0:
             s.counters[Reject.NUMERICAL] += 1

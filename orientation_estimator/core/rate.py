@@ -42,10 +42,12 @@ GYRO_BIAS = slice(6, 9)
 ERROR_STATES = 9
 
 _IDX = packed_index(ERROR_STATES)
-# Prediction (F = I + [T R on (θ, ω)]) then the gyroscope rows ω_j + b_j; the tilt rows δθ_x,
+_ZERO = (0.0,) * ERROR_STATES
+# Prediction (F (P + Q̃) Fᵀ, F = I + [T R on (θ, ω)], Q̃ on ω and b_g only) then the gyroscope
+# rows ω_j + b_j; the tilt rows δθ_x,
 # δθ_y; the zero-rate rows ω_j = 0 at rest. Each group unpacks and packs P once.
 _predict_gyro = gen_sequence(ERROR_STATES, 'predict_gyro', [(3, 6), (4, 7), (5, 8)],
-                             predict=((0, 1, 2), (3, 4, 5)))
+                             predict=((0, 1, 2), (3, 4, 5), (3, 4, 5, 6, 7, 8)))
 _tilt = gen_sequence(ERROR_STATES, 'tilt', [(0,), (1,)])
 _still = gen_sequence(ERROR_STATES, 'still', [(3,), (4,), (5,)])
 _heading_prior, _heading_fuse = gen_heading(ERROR_STATES, consider=(0, 1))
@@ -66,10 +68,13 @@ class OrientationRateEKF(ErrorStateEKF):
     BG = GYRO_BIAS
 
     def _discretise(self, dt: float) -> None:
-        """Cache the process noise of a step of ``dt`` s (see :meth:`_rotation_noise`)."""
-        qt, qw, qb, _ = self._rotation_noise(dt)
-        self._q_diag = (qt,) * 3 + (qw,) * 3 + (qb,) * 3
-        self._q_c = qw                          # Q_θω = σ²T² R = σ²T · (T R)
+        """Cache the process noise of a step of ``dt`` s as ``Q̃`` on ``δω``, ``δb_g``.
+
+        ``F (P + Q̃) Fᵀ = F P Fᵀ + Q`` for the rotational noise of :meth:`_rotation_noise` (see
+        :meth:`.RigidBodyEKF._discretise`): the rate steps at the start of the step, is held.
+        """
+        _, qw, qb, _ = self._rotation_noise(dt)
+        self._q_diag = (qw,) * 3 + (qb,) * 3
         self._dt_cached = dt
 
     def _initial_full(self, keep=None) -> tuple[float, ...]:
@@ -131,14 +136,13 @@ class OrientationRateEKF(ErrorStateEKF):
         (dt, gx, gy, gz, ax, ay, az, an2), (wx, wy, wz), (q0, q1, q2, q3), Rw = r
         s, p, co = self.state, self.params, self.coef
 
-        # Prediction (F P Fᵀ + Q, F = I + [T R on (θ, ω)]) and the gyroscope rows in one
+        # Prediction (F (P + Q̃) Fᵀ, F = I + [T R on (θ, ω)]) and the gyroscope rows in one
         # generated step, then the other rows. Scalar updates in sequence: D accumulates the
         # error-state correction, so each innovation is taken at the state corrected so far.
         b0, b1, b2 = s.b
         rg = (co.gyro_var + co.scale_var * (wx * wx + wy * wy + wz * wz)) / dt
-        P, D = _predict_gyro(s.P_full, (0.0,) * ERROR_STATES,
-                             (gx - wx - b0, gy - wy - b1, gz - wz - b2), rg,
-                             [dt * x for x in Rw], self._q_diag, self._q_c)
+        P, D = _predict_gyro(s.P_full, _ZERO, (gx - wx - b0, gy - wy - b1, gz - wz - b2), rg,
+                             Rw, dt, self._q_diag)
         zt = self._tilt_innovation(dt, acc is None, an2, ax, ay, az, *Rw)
         if zt is not None:
             ra = co.acc_var_g2 / dt

@@ -234,7 +234,8 @@ class RigidBodyEKF(ErrorStateEKF):
             z += [-x[3], -x[4], -x[5], -wx, -wy, -wz, -x[6], -x[7], -x[8]]
             rv += [rvel] * 3 + [rw] * 3 + [rvel] * 3     # a = 0: std rest_velocity_std per s
             self.zupts += 1
-        self._update(HT, np.array(z), np.array(rv))
+        gate = p.acc_gate_chi2 if use_acc and s.status == Status.RUNNING else 0.0
+        self._update(HT, np.array(z), np.array(rv), gate)
         self._sync()
         if s.status != Status.RUNNING:
             self._update_status()
