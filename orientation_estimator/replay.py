@@ -338,9 +338,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'of data ({rate:.0f}x real time)')
         if res.metrics:
             m = res.metrics
-            print(f'RMSE over {m["scored_over"]} ({m["samples_scored"]} samples'
-                  f'{", one heading offset removed (6D)" if not ekf_params(values).use_mag else ""}'
-                  '): '
+            six = '' if ekf_params(values).use_mag else ', one heading offset removed (6D)'
+            print(f'RMSE over {m["scored_over"]} ({m["samples_scored"]} samples{six}): '
                   f'total {m["total"]:.2f}°, heading {m["heading"]:.2f}°, '
                   f'inclination {m["inclination"]:.2f}°; tilt error inside 2σ: '
                   f'{100 * m["inclination_within_2sigma"]:.1f}%')

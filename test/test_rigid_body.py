@@ -8,7 +8,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from bagtools import TS
-from orientation_estimator.core.ekf import MODELS, EkfParams, make_filter, run_batch
+from orientation_estimator.core.ekf import MODELS, EkfParams, Reject, make_filter, run_batch
 from orientation_estimator.core.quaternion import quat_angle_between
 from orientation_estimator.core.rate import OrientationRateEKF
 from orientation_estimator.core.rigid_body import RigidBodyEKF, translation_discrete
@@ -122,6 +122,37 @@ def test_navigation_starts_where_the_body_is_once_aligned():
             assert np.allclose(f.position(), before, atol=0.05)
         f.update_mag(t, rec.mag[k])
     assert f.state.origin_t == t_run                      # the gap did not move the origin
+
+
+def test_rigid_body_gates_an_accelerometer_spike():
+    # acc_gate_chi2 on the 3-axis specific force: a 30 m/s² spike is not fused (counted), while
+    # ordinary samples pass; without the gate the spike turns the attitude. (With the navigation
+    # preset: the defaults' loose acceleration model, σ ≈ 19 m/s², takes such a spike for a
+    # motion.)
+    cfg = SimConfig(duration=12.0, translation=0.5, seed=8)
+    rec = simulate(cfg)
+    acc = rec.acc.copy()
+    k = int(8.0 * cfg.rate)
+    acc[k] += (30.0, 0.0, 0.0)
+    moved = {}
+    for gate in (30.0, 0.0):
+        p = matched('rigid_body', cfg, acc_gate_chi2=gate, jerk_noise_density=2.0,
+                    acc_time_constant=0.5, velocity_time_constant=0.0)
+        f = make_filter(p)
+        for i in range(len(rec.t)):
+            f.update_imu(rec.t[i], rec.gyr[i], acc[i])
+            f.update_mag(rec.t[i], rec.mag[i])
+            if i == k - 1:
+                e_before = quat_angle_between(f.quaternion(), rec.q_true[i])
+                n_before = f.state.counters[Reject.ACC_GATE]
+            if i == k:                     # how much the spike added to the attitude error
+                moved[gate] = np.degrees(quat_angle_between(f.quaternion(), rec.q_true[i])
+                                         - e_before)
+                spike_gated = f.state.counters[Reject.ACC_GATE] - n_before
+        if gate:
+            assert spike_gated == 1
+            assert f.state.counters[Reject.ACC_GATE] < 0.01 * len(rec.t)
+    assert moved[30.0] < 0.05 < moved[0.0], moved
 
 
 def test_stand_still_updates_make_position_drift_10x_smaller():

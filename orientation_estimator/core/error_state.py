@@ -202,11 +202,11 @@ class ErrorStateEKF(OrientationEKF):
         if gate > 0.0:
             (a, b, c), (_, d, e), (_, _, f) = S[3:6, 3:6].tolist()
             z0, z1, z2 = z[3:6].tolist()
-            A, B, C = d * f - e * e, c * e - b * f, b * e - c * d       # adjugate, row 0
-            det = a * A + b * B + c * C
-            nis = (z0 * (A * z0 + B * z1 + C * z2) + z1 * (B * z0 + (a * f - c * c) * z1
-                   + (b * c - a * e) * z2) + z2 * (C * z0 + (b * c - a * e) * z1
-                                                  + (a * d - b * b) * z2)) / det
+            # zᵀ S⁻¹ z through the adjugate of the symmetric 3×3 block [[a b c] [b d e] [c e f]].
+            A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+            D, E, G = a * f - c * c, b * c - a * e, a * d - b * b
+            nis = (z0 * (A * z0 + B * z1 + C * z2) + z1 * (B * z0 + D * z1 + E * z2)
+                   + z2 * (C * z0 + E * z1 + G * z2)) / (a * A + b * B + c * C)
             if not nis <= gate:
                 s.counters[Reject.ACC_GATE] += 1
                 s.acc_rejected = True
