@@ -28,7 +28,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from .discretize import van_loan
-from .ekf import EkfParams, Status
+from .ekf import EkfParams, Status, _inject
 from .error_state import THETA, ErrorStateEKF
 
 OMEGA = slice(3, 6)
@@ -170,8 +170,13 @@ class RigidBodyEKF(ErrorStateEKF):
         return P
 
     def _correct(self, dx: list[float]) -> None:
-        super()._correct(dx)
-        self.state.x = [a + b for a, b in zip(self.state.x, dx[9:])]
+        s = self.state
+        q0, q1, q2, q3 = s.q
+        s.q = list(_inject(q0, q1, q2, q3, dx[0], dx[1], dx[2]))
+        o, b = s.omega, s.b
+        s.omega = [o[0] + dx[3], o[1] + dx[4], o[2] + dx[5]]
+        s.b = [b[0] + dx[6], b[1] + dx[7], b[2] + dx[8]]
+        s.x = [a + d for a, d in zip(s.x, dx[9:])]
 
     # -- the filter ----------------------------------------------------------------------------
 
@@ -235,7 +240,8 @@ class RigidBodyEKF(ErrorStateEKF):
             rv += [rvel] * 3 + [rw] * 3 + [rvel] * 3     # a = 0: std rest_velocity_std per s
             self.zupts += 1
         gate = p.acc_gate_chi2 if use_acc and s.status == Status.RUNNING else 0.0
-        self._update(HT, np.array(z), np.array(rv), gate)
+        zr = np.array((z, rv))
+        self._update(HT, zr[0], zr[1], gate)
         self._sync()
         if s.status != Status.RUNNING:
             self._update_status()
