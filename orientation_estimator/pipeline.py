@@ -343,7 +343,9 @@ class Pipeline:
             'mag_in': self.mag_in, 'mag_used': self.mag_used,
             'at_rest': s.at_rest,
             'gyro_bias_x': s.b[0], 'gyro_bias_y': s.b[1], 'gyro_bias_z': s.b[2],
-            'acc_nis_mean': s.acc_nis_sum / s.acc_updates if s.acc_updates else float('nan'),
+            # (rigid_body computes the accelerometer NIS only when acc_gate_chi2 gates it)
+            'acc_nis_mean': (s.acc_nis_sum / s.acc_updates if s.acc_updates and s.acc_nis_sum
+                             else float('nan')),
             'mag_nis_mean': s.mag_nis_sum / s.mag_updates if s.mag_updates else float('nan'),
             'mag_reference_norm': s.mag_ref_norm, 'mag_reference_dip': s.mag_ref_dip,
         }

@@ -45,6 +45,13 @@ def test_other_models_within_half_a_degree_of_the_default(broad_dir, results, mo
     assert m <= base + 0.5, f'{model} {m:.3f}° vs orientation {base:.3f}°'
 
 
+def test_rigid_body_shipped_defaults_hold_up_on_hand_held_motion(broad_dir):
+    # No preset: the defaults must not lose the tilt during long motions without stand-stills.
+    values = {**load_params_file(shipped_params_file()), 'model': 'rigid_body'}
+    m = mean_over_trials(evaluate(broad_dir, ours(values), modes=(True,)), '9D', 'total')
+    assert m <= EXPECTED['mean_total_9d_max_rigid_body_defaults'], f'{m:.3f}°'
+
+
 def test_per_trial_total_rmse(results):
     worse = {t: (mode, round(r[mode]['total'], 3), EXPECTED['per_trial_total_max'][t][mode])
              for t, r in results.items() for mode in ('9D', '6D')

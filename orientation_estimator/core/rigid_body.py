@@ -233,7 +233,6 @@ class RigidBodyEKF(ErrorStateEKF):
             z += [ax - fx, ay - fy, az - fz]
             ra = co.acc_var_g2 * p.gravity * p.gravity / dt
             rv += [ra, ra, ra]
-            s.acc_updates += 1
         if rest:
             rw, rvel = p.rest_rate_std ** 2, p.rest_velocity_std ** 2
             z += [-x[3], -x[4], -x[5], -wx, -wy, -wz, -x[6], -x[7], -x[8]]
@@ -242,6 +241,8 @@ class RigidBodyEKF(ErrorStateEKF):
         gate = p.acc_gate_chi2 if use_acc and s.status == Status.RUNNING else 0.0
         zr = np.array((z, rv))
         self._update(HT, zr[0], zr[1], gate)
+        if not s.acc_rejected:
+            s.acc_updates += 1
         self._sync()
         if s.status != Status.RUNNING:
             self._update_status()

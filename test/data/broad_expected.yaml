@@ -11,6 +11,9 @@ mean_total_6d_max: 2.25
 # reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689.
 mean_total_9d_max_orientation_rate: 1.88
 mean_total_9d_max_rigid_body: 1.82
+# rigid_body with its shipped defaults (no preset), 9D, when set: 2.238 (the former defaults,
+# now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials); limit +0.1.
+mean_total_9d_max_rigid_body_defaults: 2.34
 per_trial_total_max:
   01_undisturbed_slow_rotation_A: {9D: 2.11, 6D: 5.08}
   03_undisturbed_slow_rotation_C: {9D: 2.22, 6D: 1.59}
