@@ -7,11 +7,13 @@ error state has 21 entries, ordered so that the rotational part matches
 :mod:`.rate` (:data:`THETA`, :data:`OMEGA`, :data:`GYRO_BIAS`, then :data:`POSITION`,
 :data:`VELOCITY`, :data:`ACCELERATION`, :data:`ACC_BIAS`).
 
-Prediction: the ZOH of the triple integrator ``p, v, a`` driven by white jerk (exact; with
-``acc_time_constant`` τ > 0 the acceleration also decays, ``a ← e^{-T/τ} a``, first order in
-T/τ: a Singer model, which keeps the tilt observable during long motions; τ = 0 is the slides'
-random walk); the rotation as in :mod:`.rate` (ZOH step with ω held, angular acceleration
-noise through the chain rule); random-walk biases. The slides' 22-state model writes
+Prediction: the ZOH of the triple integrator ``p, v, a`` driven by white jerk, discretised
+exactly (Van Loan; with ``acc_time_constant`` τ > 0 the acceleration also decays toward 0, a
+Singer model, and with ``velocity_time_constant`` the velocity too, which keeps the tilt
+observable during long motions without stand-stills; both 0 is the slides' model, as in
+``config/rigid_body_navigation.yaml``); the rotation as in :mod:`.rate` (ZOH step with ω
+held, angular acceleration noise through the chain rule); random-walk biases. The covariance
+is propagated as ``F (P + Q̃) Fᵀ`` (see :meth:`RigidBodyEKF._discretise`). The slides' 22-state model writes
 ``q̇ = −½ S(ω) q``, which integrates backwards in this package's convention (see
 :mod:`.conventions`): here ``q̇ = ½ S(ω) q``.
 
@@ -20,6 +22,8 @@ Measurements (slide "Sensor model for kinematic model"), every IMU sample:
 magnetometer as in :mod:`.ekf`. At rest (the stand-still detector of :mod:`.ekf`) the
 pseudo-measurements ``v = 0``, ``ω = 0`` and ``a = 0`` (slide "Stand-still detection") bound the
 dead-reckoning drift and read the biases off; ``rest_updates: false`` turns them off.
+``acc_gate_chi2`` gates the accelerometer's 3-axis innovation. The position is held at its
+origin until the first alignment completes (:meth:`RigidBodyEKF._hold_origin`).
 """
 
 from __future__ import annotations
