@@ -10,12 +10,13 @@ error state has 21 entries, ordered so that the rotational part matches
 Prediction: the ZOH of the triple integrator ``p, v, a`` driven by white jerk, discretised
 exactly (Van Loan; with ``acc_time_constant`` τ > 0 the acceleration also decays toward 0, a
 Singer model, and with ``velocity_time_constant`` the velocity too, which keeps the tilt
-observable during long motions without stand-stills; both 0 is the slides' model, as in
-``config/rigid_body_navigation.yaml``); the rotation as in :mod:`.rate` (ZOH step with ω
-held, angular acceleration noise through the chain rule); random-walk biases. The covariance
-is propagated as ``F (P + Q̃) Fᵀ`` (see :meth:`RigidBodyEKF._discretise`). The slides' 22-state model writes
-``q̇ = −½ S(ω) q``, which integrates backwards in this package's convention (see
-:mod:`.conventions`): here ``q̇ = ½ S(ω) q``.
+observable during long motions without stand-stills; both 0 is the slides' model, and
+``config/rigid_body_navigation.yaml`` keeps the velocity free); the rotation as in
+:mod:`.rate` (ZOH step with ω held, angular acceleration noise through the chain rule);
+random-walk biases. The covariance is propagated as ``F (P + Q̃) Fᵀ`` (see
+:meth:`RigidBodyEKF._discretise`). The slides' 22-state model writes ``q̇ = −½ S(ω) q``, which
+integrates backwards in this package's convention (see :mod:`.conventions`): here
+``q̇ = ½ S(ω) q``.
 
 Measurements (slide "Sensor model for kinematic model"), every IMU sample:
 ``y_gyro = ω + b_g + e``, ``y_acc = R_wbᵀ (a − g_w) + b_acc + e``, and the heading from the
