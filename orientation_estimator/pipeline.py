@@ -352,7 +352,9 @@ class Pipeline:
         out['model'] = self.model
         if self.model == 'rigid_body':
             x = s.x
-            out.update({'acc_bias_x': x[9], 'acc_bias_y': x[10], 'acc_bias_z': x[11],
+            # navigating: aligned once, so the position integrates (held at 0 until then)
+            out.update({'navigating': s.navigating,
+                        'acc_bias_x': x[9], 'acc_bias_y': x[10], 'acc_bias_z': x[11],
                         'speed': math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2),
                         'position_std': math.sqrt(max(0.0, float(
                             s.P_full[9, 9] + s.P_full[10, 10] + s.P_full[11, 11])))})

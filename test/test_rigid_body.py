@@ -240,6 +240,7 @@ def test_simulate_writes_a_bag_replay_scores_for_every_model(tmp_path, capsys):
     assert (res['rigid_body'].metrics['position_final_m'] * 3
             < still.metrics['position_final_m']), (res['rigid_body'].metrics, still.metrics)
     assert 'position_rms_m' not in res['orientation'].metrics
+    assert res['rigid_body'].summary['navigating'] is True           # in the diagnostics too
     # Odometry: rigid_body fills position and velocity with its covariances; the others say
     # "not estimated" (variance 1e6).
     for m in MODELS:
