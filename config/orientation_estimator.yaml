@@ -163,7 +163,7 @@
     # rigid_body: the linear acceleration decays toward 0 with this time constant (Singer model), s; 0 = random walk (the slides)
     #   default 0.05, range [0, 3600]
     acc_time_constant: 0.05
-    # rigid_body: with acc_time_constant > 0, the velocity is stationary with this time constant (bounded motion: hand-held, arms; 0 for vehicles), s; 0 = off
+    # rigid_body: with acc_time_constant > 0, the velocity is stationary with this time constant (the motion stays bounded, which keeps the tilt observable without stand-stills), s; 0 = a free velocity, for dead reckoning between stand-stills (config/rigid_body_navigation.yaml)
     #   default 1.0, range [0, 3600]
     velocity_time_constant: 1.0
     # rigid_body: accelerometer bias drift, m/s³/√Hz

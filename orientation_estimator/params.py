@@ -142,7 +142,9 @@ SCHEMA: tuple[Param, ...] = (
        'model), s; 0 = random walk (the slides)', 0.0, 3600.0),
     _p('velocity_time_constant', _E.velocity_time_constant,
        'rigid_body: with acc_time_constant > 0, the velocity is stationary with this time '
-       'constant (bounded motion: hand-held, arms; 0 for vehicles), s; 0 = off', 0.0, 3600.0),
+       'constant (the motion stays bounded, which keeps the tilt observable without '
+       'stand-stills), s; 0 = a free velocity, for dead reckoning between stand-stills '
+       '(config/rigid_body_navigation.yaml)', 0.0, 3600.0),
     _p('acc_bias_random_walk', _E.acc_bias_random_walk,
        'rigid_body: accelerometer bias drift, m/s³/√Hz', 1e-9, 1.0),
     _p('acc_bias_init_std', _E.acc_bias_init_std,
