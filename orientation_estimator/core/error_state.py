@@ -175,7 +175,11 @@ class ErrorStateEKF(OrientationEKF):
     # -- updates -------------------------------------------------------------------------------
 
     def _correct(self, dx: list[float]) -> None:
-        """Add the error-state correction ``dx`` (length ``N``) to the nominal state."""
+        """Add the error-state correction ``dx`` (length ``N``) to the nominal state.
+
+        ``dx`` holds ``δθ_w``, ``δω`` (at ``W``), ``δb_g`` (at ``BG``), then the further
+        nominal states ``state.x`` in order.
+        """
         s = self.state
         q0, q1, q2, q3 = s.q
         s.q = list(_inject(q0, q1, q2, q3, dx[0], dx[1], dx[2]))
@@ -184,14 +188,17 @@ class ErrorStateEKF(OrientationEKF):
         s.omega = [o[0] + dx[w], o[1] + dx[w + 1], o[2] + dx[w + 2]]
         bb = s.b
         s.b = [bb[0] + dx[b], bb[1] + dx[b + 1], bb[2] + dx[b + 2]]
+        if s.x:
+            s.x = [a + d for a, d in zip(s.x, dx[self.BG.stop:])]
 
-    def _update(self, HT: Array, z: Array, r: Array, gate: float = 0.0) -> list[float] | None:
+    def _update(self, HT: Array, z: Array, r: Array, gate: float = 0.0,
+                gated: slice = slice(0, 0)) -> list[float] | None:
         """Fuse ``z = H δx + e``, ``e ~ N(0, diag(r))``; return the applied correction.
 
         ``HT`` is ``Hᵀ`` (``N × m``, C-contiguous: ``np.dot`` on small contiguous arrays costs
-        about a third of ``@``). With ``gate`` > 0, rows 3–5 (the accelerometer's) are dropped
-        when their innovation's NIS exceeds it (counted as ``Reject.ACC_GATE``). ``S`` is
-        solved by Cholesky (LAPACK ``dposv``); a non-positive-definite ``S`` (which only a
+        about a third of ``@``). With ``gate`` > 0, the three accelerometer rows ``gated`` are
+        dropped when their innovation's NIS exceeds it (counted as ``Reject.ACC_GATE``). ``S``
+        is solved by Cholesky (LAPACK ``dposv``); a non-positive-definite ``S`` (which only a
         corrupted covariance can produce) skips the update and is counted.
         """
         s = self.state
@@ -200,8 +207,8 @@ class ErrorStateEKF(OrientationEKF):
         S = np.dot(HT.T, PHt)
         S.ravel()[::len(r) + 1] += r
         if gate > 0.0:
-            (a, b, c), (_, d, e), (_, _, f) = S[3:6, 3:6].tolist()
-            z0, z1, z2 = z[3:6].tolist()
+            (a, b, c), (_, d, e), (_, _, f) = S[gated, gated].tolist()
+            z0, z1, z2 = z[gated].tolist()
             # zᵀ S⁻¹ z through the adjugate of the symmetric 3×3 block [[a b c] [b d e] [c e f]].
             A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
             D, E, G = a * f - c * c, b * c - a * e, a * d - b * b
@@ -210,7 +217,7 @@ class ErrorStateEKF(OrientationEKF):
             if not nis <= gate:
                 s.counters[Reject.ACC_GATE] += 1
                 s.acc_rejected = True
-                keep = [0, 1, 2] + list(range(6, len(r)))
+                keep = [i for i in range(len(r)) if not gated.start <= i < gated.stop]
                 PHt, S, z = PHt[:, keep], S[np.ix_(keep, keep)], z[keep]
             else:
                 s.acc_nis_sum += nis

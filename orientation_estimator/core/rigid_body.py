@@ -33,7 +33,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from .discretize import van_loan
-from .ekf import EkfParams, Status, _inject
+from .ekf import EkfParams, Status
 from .error_state import THETA, ErrorStateEKF
 
 OMEGA = slice(3, 6)
@@ -49,6 +49,8 @@ INIT_VELOCITY_STD = 1.0
 """m/s: prior std of the velocity (the start need not be at rest)."""
 
 _I3 = np.eye(3)
+_ACC_ROWS = slice(3, 6)
+"""The accelerometer's rows of the stacked measurement (after the gyroscope's)."""
 _ORIGIN_VAR = 1e-6
 """m²: position variance at the origin (exactly zero would make P singular)."""
 
@@ -174,15 +176,6 @@ class RigidBodyEKF(ErrorStateEKF):
                 P[sl, sl] = keep[sl, sl]
         return P
 
-    def _correct(self, dx: list[float]) -> None:
-        s = self.state
-        q0, q1, q2, q3 = s.q
-        s.q = list(_inject(q0, q1, q2, q3, dx[0], dx[1], dx[2]))
-        o, b = s.omega, s.b
-        s.omega = [o[0] + dx[3], o[1] + dx[4], o[2] + dx[5]]
-        s.b = [b[0] + dx[6], b[1] + dx[7], b[2] + dx[8]]
-        s.x = [a + d for a, d in zip(s.x, dx[9:])]
-
     # -- the filter ----------------------------------------------------------------------------
 
     def update_imu(self, t, gyr, acc) -> bool:
@@ -245,7 +238,7 @@ class RigidBodyEKF(ErrorStateEKF):
             self.zupts += 1
         gate = p.acc_gate_chi2 if use_acc and s.status == Status.RUNNING else 0.0
         zr = np.array((z, rv))
-        self._update(HT, zr[0], zr[1], gate)
+        self._update(HT, zr[0], zr[1], gate, _ACC_ROWS)
         if not s.acc_rejected:
             s.acc_updates += 1
         self._sync()
