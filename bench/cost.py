@@ -6,7 +6,11 @@ Each estimator is driven one sample at a time from Python on the same data (the 
 samples of the bag; default the bundled sample): this estimator's ``update_imu`` +
 ``update_mag`` for each model (``rigid_body`` with ``config/rigid_body_handheld.yaml``), VQF's
 ``update`` (C++ core), ahrs' ``Madgwick.updateMARG``/``updateIMU`` and ``EKF.update``. The
-best of three runs is reported in µs per sample. Then ``replay`` runs over the whole bag (bag
+best of three runs is reported in µs per sample. For this estimator's models the cost is also
+split into the samples taken at rest (where ``orientation_rate`` and ``rigid_body`` add their
+stand-still pseudo-measurements) and the moving ones, timed call by call (the timer's own cost
+subtracted), with the share of rest samples in the window: the first 10000 samples of a BROAD
+trial are mostly the rest before the movement. Then ``replay`` runs over the whole bag (bag
 read, filter, bag write) and its speed is reported as a multiple of real time.
 """
 
@@ -58,6 +62,32 @@ def ours(t, gyr, acc, mag, use_mag, values):
     return run
 
 
+def split(t, gyr, acc, mag, use_mag, values, runs: int = 3):
+    """Return µs per sample at rest and moving (best of ``runs``), and the share at rest."""
+    pc = time.perf_counter
+    t0 = pc()
+    for _ in range(len(t)):
+        a = pc()
+        pc() - a
+    timer = (pc() - t0) / len(t)              # the loop and two timer calls, per sample
+    best_rest = best_moving = float('inf')
+    for _ in range(runs):
+        f = make_filter(ekf_params({**values, 'use_mag': use_mag}))
+        up_imu, up_mag, s = f.update_imu, f.update_mag, f.state
+        sums, counts = [0.0, 0.0], [0, 0]
+        for k in range(len(t)):
+            rest = int(s.at_rest)
+            a = pc()
+            up_imu(t[k], gyr[k], acc[k])
+            if use_mag:
+                up_mag(t[k], mag[k])
+            sums[rest] += pc() - a
+            counts[rest] += 1
+        best_moving = min(best_moving, sums[0] / max(counts[0], 1) - timer)
+        best_rest = min(best_rest, sums[1] / max(counts[1], 1) - timer)
+    return best_rest * 1e6, best_moving * 1e6, counts[1] / len(t)
+
+
 def vqf(dt, gyr, acc, mag, use_mag):
     from vqf import VQF
 
@@ -93,11 +123,11 @@ def ahrs_run(dt, gyr, acc, mag, use_mag, kind):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--bag', default=str(SAMPLE))
-    ap.add_argument('--samples', type=int, default=10000)
+    ap.add_argument('--samples', type=int, default=10000, help='0: the whole bag')
     ap.add_argument('--json', help='also write the JSON here')
     a = ap.parse_args()
     rec = read_recording(a.bag)
-    n = min(a.samples, len(rec.t_imu))
+    n = min(a.samples or len(rec.t_imu), len(rec.t_imu))
     t, _ = relative_times(rec)
     t = t[:n].tolist()
     dt = float(np.median(np.diff(rec.t_imu)))
@@ -107,12 +137,14 @@ def main() -> int:
     values = load_params_file(shipped_params_file())
     per_model = {m: {**values, 'model': m} for m in MODELS}
     per_model['rigid_body'].update(load_params_file(HANDHELD))
-    rows = {}
+    rows, splits = {}, {}
     for use_mag in (True, False):
         mode = '9D' if use_mag else '6D'
         for m in MODELS:
             rows[f'orientation_estimator {m} {mode}'] = best_of(
                 ours(t, gyr_l, acc_l, mag_l, use_mag, per_model[m])) / n * 1e6
+            splits[f'orientation_estimator {m} {mode}'] = split(
+                t, gyr_l, acc_l, mag_l, use_mag, per_model[m])
         for name, fn in (('vqf (C++)', lambda: vqf(dt, gyr_a, acc_a, mag_ut, use_mag)),
                          ('ahrs Madgwick', lambda: ahrs_run(dt, gyr_a, acc_a, mag_ut, use_mag,
                                                             'madgwick')),
@@ -128,6 +160,10 @@ def main() -> int:
     print(f'cost per IMU sample, per-sample API from Python, {n} samples of {a.bag}')
     for k, v in rows.items():
         print(f'  {k:45s} {v:8.2f} µs')
+    share = next(iter(splits.values()))[2]
+    print(f'this estimator, timed call by call: at rest ({share:.0%} of the samples) / moving')
+    for k, (rest, moving, _) in splits.items():
+        print(f'  {k:45s} {rest:8.2f} / {moving:.2f} µs')
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         res = replay_bag(a.bag, values, output=Path(d) / 'out')
@@ -136,9 +172,11 @@ def main() -> int:
     print(f'replay (read + filter + write MCAP) of {res.imu_in} IMU and {res.mag_in} '
           f'magnetometer messages, {res.bag_duration_s:.1f} s of data: {wall:.2f} s, '
           f'{speed:.0f}x real time')
-    doc = {'us_per_sample': rows, 'replay': {'wall_s': wall, 'data_s': res.bag_duration_s,
-                                             'speed_vs_real_time': speed,
-                                             'imu_messages': res.imu_in}}
+    doc = {'us_per_sample': rows,
+           'us_per_sample_rest_moving': {k: v[:2] for k, v in splits.items()},
+           'rest_share': share,
+           'replay': {'wall_s': wall, 'data_s': res.bag_duration_s,
+                      'speed_vs_real_time': speed, 'imu_messages': res.imu_in}}
     print(json.dumps(doc, indent=1))
     if a.json:
         Path(a.json).write_text(json.dumps(doc, indent=1))
