@@ -87,6 +87,10 @@ def main() -> int:
     if shutil.which('valgrind') is None:
         print('valgrind is not installed', file=sys.stderr)
         return 1
+    if not Path(a.bag).exists():
+        print(f'no bag at {a.bag} (BROAD is looked for in ../shared/broad; give --bag)',
+              file=sys.stderr)
+        return 1
     print(f'thousands of instructions per IMU sample (callgrind), {a.bag}')
     for model in a.models:
         for mode in ('9D', '6D'):
