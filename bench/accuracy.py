@@ -28,7 +28,7 @@ from orientation_estimator.broad import evaluate, mean_over_trials, ours  # noqa
 from orientation_estimator.core.ekf import MODELS  # noqa: E402
 from orientation_estimator.params import load_params_file, shipped_params_file  # noqa: E402
 
-HANDHELD = Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_handheld.yaml'
+from cost import HANDHELD  # noqa: E402
 
 
 def vqf_rt(rec: ImuRecording, use_mag: bool):

@@ -39,6 +39,14 @@ from orientation_estimator.replay import replay_bag  # noqa: E402
 HANDHELD = Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_handheld.yaml'
 
 
+def model_values(model: str, handheld: bool = True) -> dict:
+    """Return the shipped parameters for ``model`` (``rigid_body``: hand-held preset on top)."""
+    values = {**load_params_file(shipped_params_file()), 'model': model}
+    if model == 'rigid_body' and handheld:
+        values.update(load_params_file(HANDHELD))
+    return values
+
+
 def best_of(fn, runs: int = 3) -> float:
     best = float('inf')
     for _ in range(runs):
@@ -135,8 +143,7 @@ def main() -> int:
     gyr_a, acc_a = (np.ascontiguousarray(x[:n]) for x in (rec.gyr, rec.acc))
     mag_ut = np.ascontiguousarray(rec.mag[:n] * 1e6)
     values = load_params_file(shipped_params_file())
-    per_model = {m: {**values, 'model': m} for m in MODELS}
-    per_model['rigid_body'].update(load_params_file(HANDHELD))
+    per_model = {m: model_values(m) for m in MODELS}
     rows, splits = {}, {}
     for use_mag in (True, False):
         mode = '9D' if use_mag else '6D'

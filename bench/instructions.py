@@ -24,7 +24,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-HANDHELD = ROOT / 'config' / 'rigid_body_handheld.yaml'
 MODELS = ('orientation', 'orientation_rate', 'rigid_body')
 
 
@@ -33,16 +32,15 @@ def inner(bag: str, model: str, use_mag: bool, start: int, n: int) -> None:
     from orientation_estimator.bagio import read_recording
     from orientation_estimator.broad import relative_times
     from orientation_estimator.core.ekf import make_filter
-    from orientation_estimator.params import ekf_params, load_params_file, shipped_params_file
+    from orientation_estimator.params import ekf_params
+
+    from cost import model_values
 
     rec = read_recording(bag)
     t, _ = relative_times(rec)
     t = t[:n].tolist()
     gyr, acc, mag = (x[:n].tolist() for x in (rec.gyr, rec.acc, rec.mag))
-    values = {**load_params_file(shipped_params_file()), 'model': model, 'use_mag': use_mag}
-    if model == 'rigid_body':
-        values.update(load_params_file(HANDHELD))
-    f = make_filter(ekf_params(values))
+    f = make_filter(ekf_params({**model_values(model), 'use_mag': use_mag}))
     s = f.state
     rest = 0
     for k in range(len(t)):
