@@ -29,7 +29,7 @@ test: $(STAMP)
 	$(PY) -m pytest test $(PYTEST_ARGS)
 
 demo: $(STAMP)
-	$(PY) -m orientation_estimator.demo
+	$(PY) -m orientation_estimator.tools.demo
 
 bench: $(BENCH_STAMP)
 	$(PY) bench/accuracy.py

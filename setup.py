@@ -10,7 +10,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'bench']),
-    package_data={package_name: ['py.typed', 'data/*.json', 'data/*.md', 'data/broad_sample/*']},
+    package_data={package_name: ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -27,11 +27,11 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'calibrate = orientation_estimator.calibrate:main',
-            'orientation_estimator_node = orientation_estimator.node:main',
-            'replay = orientation_estimator.replay:main',
-            'simulate = orientation_estimator.simulate:main',
-            'tune = orientation_estimator.tune:main',
+            'calibrate = orientation_estimator.tools.calibrate:main',
+            'orientation_estimator_node = orientation_estimator.ros.node:main',
+            'replay = orientation_estimator.tools.replay:main',
+            'simulate = orientation_estimator.tools.simulate:main',
+            'tune = orientation_estimator.tools.tune:main',
         ],
     },
 )

@@ -23,10 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orientation_estimator.bagio import ImuRecording  # noqa: E402
-from orientation_estimator.broad import evaluate, mean_over_trials, ours  # noqa: E402
+from orientation_estimator.tools.bagio import ImuRecording  # noqa: E402
+from orientation_estimator.eval.broad import evaluate, mean_over_trials, ours  # noqa: E402
 from orientation_estimator.core.ekf import MODELS  # noqa: E402
-from orientation_estimator.params import load_params_file, shipped_params_file  # noqa: E402
+from orientation_estimator.ros.params import load_params_file, shipped_params_file  # noqa: E402
 
 from cost import HANDHELD  # noqa: E402
 
@@ -52,7 +52,7 @@ def ahrs_filter(rec: ImuRecording, use_mag: bool, kind: str):
     """Run an ahrs filter; its frames are converted to this package's (body → ENU)."""
     import ahrs.filters
 
-    from orientation_estimator.metrics import quat_mul_batch
+    from orientation_estimator.eval.metrics import quat_mul_batch
     dt = float(np.median(np.diff(rec.t_imu)))
     s = np.sqrt(0.5)
     if kind == 'madgwick':

@@ -12,7 +12,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orientation_estimator.broad import evaluate, mean_over_trials, ours, trial_dirs  # noqa: E402
+from orientation_estimator.eval.broad import (evaluate, mean_over_trials, ours,  # noqa: E402
+                                              trial_dirs)
 
 
 def main() -> int:

@@ -4,7 +4,7 @@
 
 Copies the raw messages of all topics between ``--start`` and ``--start + --duration`` seconds
 (relative to the first message) unchanged into an MCAP bag under
-``orientation_estimator/data/broad_sample/``, with a sidecar JSON whose movement intervals are
+``data/broad_sample/``, with a sidecar JSON whose movement intervals are
 clipped to the excerpt. The data are CC BY 4.0 (see the README written beside them).
 """
 
@@ -17,7 +17,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-OUT = Path(__file__).resolve().parents[1] / 'orientation_estimator' / 'data'
+OUT = Path(__file__).resolve().parents[1] / 'data'
 NAME = 'broad_sample'
 
 

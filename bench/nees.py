@@ -28,8 +28,8 @@ from scipy.stats import chi2
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.core.ekf import EkfParams, MODELS, make_filter  # noqa: E402
-from orientation_estimator.metrics import error_quaternion  # noqa: E402
-from orientation_estimator.sim import SimConfig, simulate  # noqa: E402
+from orientation_estimator.eval.metrics import error_quaternion  # noqa: E402
+from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 
 GYRO_BIAS_STD = 0.01      # rad/s, the filters' default prior
 ACC_BIAS_STD = 0.1        # m/s², rigid_body's default prior
@@ -46,7 +46,7 @@ def matched_params(model: str, cfg: SimConfig, extra: dict | None = None) -> Ekf
     """Return the model's parameters matching the simulation (per-sample std → density).
 
     For ``rigid_body`` the process model is matched too: the simulated translations
-    (:func:`~orientation_estimator.sim.translation`: smooth segments of ~7 s, up to 1 m) have
+    (:func:`~orientation_estimator.tools.sim.translation`: smooth segments of ~7 s, up to 1 m) have
     an RMS jerk of ~0.27 m/s³ over ~0.1–0.4 Hz, a white-jerk equivalent of ~0.35–0.5
     m/s³/√Hz, and no decay of the acceleration (the slides' triple integrator, τ = 0); the
     simulated rests are perfectly still, so the zero-velocity pseudo-measurement is tight.

@@ -26,10 +26,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orientation_estimator import cdr  # noqa: E402
-from orientation_estimator.live import ros_env, venv_executable  # noqa: E402
-from orientation_estimator.params import shipped_params_file  # noqa: E402
-from orientation_estimator.sim import SimConfig, simulate  # noqa: E402
+from orientation_estimator.ros import cdr  # noqa: E402
+from orientation_estimator.eval.live import ros_env, venv_executable  # noqa: E402
+from orientation_estimator.ros.params import shipped_params_file  # noqa: E402
+from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 
 
 def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: str | None = None
@@ -45,7 +45,7 @@ def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: st
            str(shipped_params_file()), '-p', 'diagnostics_period:=0.5']
     if profile:
         cmd = [sys.executable, '-m', 'cProfile', '-o', profile, '-m',
-               'orientation_estimator.node'] + cmd[1:]
+               'orientation_estimator.ros.node'] + cmd[1:]
     node_proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
     rec = simulate(SimConfig(duration=min(seconds, 60.0), rate=rate, seed=1))

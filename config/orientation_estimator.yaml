@@ -21,7 +21,7 @@
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
 # at start-up; the others can be changed live with `ros2 param set` (validated together).
 # This file is generated from orientation_estimator/params.py (SCHEMA):
-#   python -m orientation_estimator.params > config/orientation_estimator.yaml
+#   python -m orientation_estimator.ros.params > config/orientation_estimator.yaml
 
 /**:
   ros__parameters:

@@ -8,7 +8,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from orientation_estimator.sim import SimConfig, simulate
+from orientation_estimator.tools.sim import SimConfig, simulate
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

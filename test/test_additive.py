@@ -6,7 +6,7 @@ import pytest
 from orientation_estimator.core.additive import AdditiveQuaternionEKF
 from orientation_estimator.core.ekf import EkfParams
 from orientation_estimator.core.quaternion import quat_angle_between
-from orientation_estimator.sim import SimConfig, simulate
+from orientation_estimator.tools.sim import SimConfig, simulate
 
 
 @pytest.mark.parametrize('norm', ['projection', 'virtual_measurement'])

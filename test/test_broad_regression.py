@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from orientation_estimator.broad import evaluate, mean_over_trials, ours
-from orientation_estimator.params import load_params_file, shipped_params_file
+from orientation_estimator.eval.broad import evaluate, mean_over_trials, ours
+from orientation_estimator.ros.params import load_params_file, shipped_params_file
 
 EXPECTED = yaml.safe_load((Path(__file__).parent / 'data' / 'broad_expected.yaml').read_text())
 

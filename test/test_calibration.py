@@ -7,17 +7,17 @@ import pytest
 import yaml
 
 from bagtools import write_sim_bag
-from orientation_estimator import calibrate as cal_cli
-from orientation_estimator import tune as tune_cli
-from orientation_estimator.bagio import read_recording
+from orientation_estimator.tools import calibrate as cal_cli
+from orientation_estimator.tools import tune as tune_cli
+from orientation_estimator.tools.bagio import read_recording
 from orientation_estimator.core.calibration import (HardIronEstimator, allan_deviation,
                                                     direction_coverage, fit_ellipsoid,
                                                     gyro_bias_at_rest, noise_from_allan,
                                                     rest_segments)
 from orientation_estimator.core.ekf import EkfParams, run_batch
 from orientation_estimator.core.quaternion import quat_angle_between
-from orientation_estimator.params import load_params_file
-from orientation_estimator.sim import SimConfig, simulate
+from orientation_estimator.ros.params import load_params_file
+from orientation_estimator.tools.sim import SimConfig, simulate
 
 B = np.array([12e-6, -8e-6, 20e-6])                           # hard iron, T
 S = np.array([[1.05, 0.02, -0.01], [0.02, 0.97, 0.03], [-0.01, 0.03, 1.01]])   # soft iron

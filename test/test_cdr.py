@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from orientation_estimator import cdr
+from orientation_estimator.ros import cdr
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 Header = TS.types['std_msgs/msg/Header']

@@ -89,7 +89,7 @@ def test_heading_update_is_the_joseph_form_of_the_schmidt_gain(P):
 
 def test_rate_filter_covariance_stays_symmetric_positive_definite():
     from orientation_estimator.core.ekf import EkfParams, run_batch
-    from orientation_estimator.sim import SimConfig, simulate
+    from orientation_estimator.tools.sim import SimConfig, simulate
     rec = simulate(SimConfig(duration=10.0, seed=9))
     f = OrientationRateEKF(EkfParams(model='orientation_rate'))
     run_batch(f.params, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)

@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from orientation_estimator.bagio import read_recording
+from orientation_estimator.tools.bagio import read_recording
 from orientation_estimator.core import models
 from orientation_estimator.core.quaternion import (omega_matrix, quat_angle_between,
                                                    quat_to_matrix, quat_zoh_step)
-from orientation_estimator.demo import SAMPLE
+from orientation_estimator.tools.demo import SAMPLE
 
 
 @pytest.fixture(scope='module')

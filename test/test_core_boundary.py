@@ -21,7 +21,7 @@ import orientation_estimator.core.ekf as ekf
 import orientation_estimator.core.models
 import orientation_estimator.core.euler
 import orientation_estimator.core.discretize
-import orientation_estimator.metrics
+import orientation_estimator.eval.metrics
 f = ekf.OrientationEKF(ekf.EkfParams(use_mag=False))
 for i in range(10):
     f.update_imu(0.01 * i, [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])

@@ -9,7 +9,7 @@ from orientation_estimator.core.ekf import (EkfParams, OrientationEKF, Reject, S
                                             run_batch, unpack_covariance)
 from orientation_estimator.core.quaternion import (quat_angle_between, quat_from_axis_angle,
                                                    quat_to_matrix)
-from orientation_estimator.sim import EARTH_FIELD_ENU, SimConfig, simulate
+from orientation_estimator.tools.sim import EARTH_FIELD_ENU, SimConfig, simulate
 
 G = 9.80665
 S = math.sqrt(0.5)
@@ -226,8 +226,8 @@ NED_POSES = {
 @pytest.mark.parametrize('pose', sorted(NED_POSES))
 def test_stationary_poses_ned_through_the_pipeline(pose):
     from bagtools import imu_raw, mag_raw
-    from orientation_estimator import cdr
-    from orientation_estimator.pipeline import Pipeline
+    from orientation_estimator.ros import cdr
+    from orientation_estimator.ros.pipeline import Pipeline
     q_enu = np.array(POSES[pose])
     t, gyr, acc, (_, mag) = stationary(q_enu, n=1500)
     p = Pipeline({'world_frame': 'ned'})

@@ -17,12 +17,12 @@ import pytest
 
 from bagtools import imu_raw, mag_raw
 from conftest import install_env, ros2_run_path
-from orientation_estimator import cdr
-from orientation_estimator.demo import SAMPLE
-from orientation_estimator.live import play, read_raw, start_node
-from orientation_estimator.params import load_params_file, shipped_params_file
-from orientation_estimator.pipeline import Pipeline
-from orientation_estimator.replay import replay_bag
+from orientation_estimator.ros import cdr
+from orientation_estimator.tools.demo import SAMPLE
+from orientation_estimator.eval.live import play, read_raw, start_node
+from orientation_estimator.ros.params import load_params_file, shipped_params_file
+from orientation_estimator.ros.pipeline import Pipeline
+from orientation_estimator.tools.replay import replay_bag
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -34,7 +34,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu, MagneticField  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from orientation_estimator.node import OrientationEstimatorNode, StartupError  # noqa: E402
+from orientation_estimator.ros.node import OrientationEstimatorNode, StartupError  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -355,7 +355,7 @@ def test_publish_tf_is_optional(tmp_path, capfd):
 def test_every_model_runs_live_and_equals_offline(tmp_path, model):
     """The model parameter through the node: outputs bit-equal to the Pipeline offline."""
     from bagtools import TS, write_sim_bag
-    from orientation_estimator.sim import SimConfig
+    from orientation_estimator.tools.sim import SimConfig
 
     bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=8.0, rate=100.0, translation=0.5,
                                                     seed=3))

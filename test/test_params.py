@@ -5,14 +5,14 @@ import math
 import pytest
 
 from orientation_estimator.core.ekf import EkfParams
-from orientation_estimator.params import (SCHEMA, ParameterError, defaults, ekf_params,
-                                          load_params_file, parse_override, render_yaml,
-                                          shipped_params_file)
+from orientation_estimator.ros.params import (SCHEMA, ParameterError, defaults, ekf_params,
+                                              load_params_file, parse_override, render_yaml,
+                                              shipped_params_file)
 
 
 def test_shipped_yaml_is_the_rendered_schema():
     assert shipped_params_file().read_text() == render_yaml(), (
-        'config/orientation_estimator.yaml is stale: python -m orientation_estimator.params '
+        'config/orientation_estimator.yaml is stale: python -m orientation_estimator.ros.params '
         '> config/orientation_estimator.yaml')
 
 

@@ -8,10 +8,10 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Writer
 
 from bagtools import TS, write_sim_bag
-from orientation_estimator import cdr
-from orientation_estimator.demo import SAMPLE
-from orientation_estimator.replay import main, replay_bag
-from orientation_estimator.sim import SimConfig
+from orientation_estimator.ros import cdr
+from orientation_estimator.tools.demo import SAMPLE
+from orientation_estimator.tools.replay import main, replay_bag
+from orientation_estimator.tools.sim import SimConfig
 
 
 def test_sample_replay_writes_one_output_per_imu_message(tmp_path, capsys):
@@ -56,8 +56,8 @@ def test_sqlite3_bag_and_parameter_override(tmp_path, capsys):
 
 def test_offline_equals_core_batch(tmp_path):
     from orientation_estimator.core.ekf import run_batch
-    from orientation_estimator.params import ekf_params
-    from orientation_estimator.sim import simulate
+    from orientation_estimator.ros.params import ekf_params
+    from orientation_estimator.tools.sim import simulate
     cfg = SimConfig(duration=15.0, seed=4)
     bag = write_sim_bag(tmp_path / 'sim', cfg)
     res = replay_bag(bag)

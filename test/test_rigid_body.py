@@ -13,10 +13,10 @@ from orientation_estimator.core.quaternion import quat_angle_between
 from orientation_estimator.core.rate import OrientationRateEKF
 from orientation_estimator.core.rigid_body import RigidBodyEKF, translation_discrete
 from orientation_estimator.core.discretize import van_loan
-from orientation_estimator.params import ParameterError, load_params_file, validate
-from orientation_estimator.replay import main as replay_main, replay_bag
-from orientation_estimator.sim import SimConfig, simulate
-from orientation_estimator.simulate import main as simulate_main
+from orientation_estimator.ros.params import ParameterError, load_params_file, validate
+from orientation_estimator.tools.replay import main as replay_main, replay_bag
+from orientation_estimator.tools.sim import SimConfig, simulate
+from orientation_estimator.tools.simulate import main as simulate_main
 
 NAV = SimConfig(duration=60.0, translation=1.0, rest_every=10.0, rest_length=3.0,
                 acc_bias=(0.05, -0.03, 0.02), seed=2)
@@ -201,7 +201,7 @@ def test_orientation_rate_attitude_nees_is_consistent():
                         gyro_bias=tuple(rng.normal(scale=0.01, size=3)))
         rec = simulate(cfg)
         _, r = run(matched('orientation_rate', cfg), rec)
-        from orientation_estimator.metrics import error_quaternion
+        from orientation_estimator.eval.metrics import error_quaternion
         e = error_quaternion(rec.q_true, r.q)
         d = 2 * e[:, 1:] * np.sign(e[:, :1])
         ok = r.status == 2

@@ -17,7 +17,7 @@ Convention used everywhere in the code
 * The EKF's attitude error is a rotation vector in the *world* frame:
   ``q_true = Exp(delta_theta_w) ⊗ q_est`` (a left, or global, perturbation).
 * ROS messages order quaternions ``(x, y, z, w)``; the reordering happens only in
-  :mod:`orientation_estimator.cdr` (the message encoders and decoders).
+  :mod:`orientation_estimator.ros.cdr` (the message encoders and decoders).
 
 Slide formula → code
 --------------------

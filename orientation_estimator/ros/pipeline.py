@@ -17,8 +17,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import cdr
-from .core.ekf import Reject, Status, make_filter
-from .core.quaternion import quat_to_matrix
+from ..core.ekf import Reject, Status, make_filter
+from ..core.quaternion import quat_to_matrix
 from .params import defaults, ekf_params, validate
 
 WARN_PERIOD = 5.0

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from .bagio import BagError, bag_path
+from ..tools.bagio import BagError, bag_path
 
 IMU_TOPIC, MAG_TOPIC = '/imu/data_raw', '/imu/mag'
 

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .core.ekf import MODELS, EkfParams
+from ..core.ekf import MODELS, EkfParams
 
 NODE_NAME = 'orientation_estimator'
 _DEG = math.pi / 180.0
@@ -291,7 +291,7 @@ def parse_override(text: str) -> tuple[str, Any]:
 def shipped_params_file() -> Path:
     """Return the installed (or source-tree) ``config/orientation_estimator.yaml``."""
     here = Path(__file__).resolve().parent
-    src = here.parent / 'config' / 'orientation_estimator.yaml'
+    src = here.parents[1] / 'config' / 'orientation_estimator.yaml'
     if src.is_file():
         return src
     try:
@@ -327,7 +327,7 @@ YAML_HEADER = """\
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
 # at start-up; the others can be changed live with `ros2 param set` (validated together).
 # This file is generated from orientation_estimator/params.py (SCHEMA):
-#   python -m orientation_estimator.params > config/orientation_estimator.yaml
+#   python -m orientation_estimator.ros.params > config/orientation_estimator.yaml
 """
 
 

@@ -13,10 +13,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .bagio import ImuRecording, read_recording
-from .core.ekf import run_batch
+from ..tools.bagio import ImuRecording, read_recording
+from ..core.ekf import run_batch
 from .metrics import broad_metrics, inclination_within_2sigma
-from .params import ekf_params
+from ..ros.params import ekf_params
 
 Estimator = Callable[[ImuRecording, bool], tuple[np.ndarray, np.ndarray | None]]
 """``(recording, use_mag) -> (q (N, 4), tilt covariance (N, 2, 2) or None)``."""

@@ -1,6 +1,6 @@
 """The demo: the live node on the bundled 60 s BROAD sample, scored against its ground truth.
 
-    make demo        (or: .venv/bin/python -m orientation_estimator.demo)
+    make demo        (or: .venv/bin/python -m orientation_estimator.tools.demo)
 
 Starts ``orientation_estimator_node`` as its own process with the shipped parameters, publishes
 the sample's IMU and magnetometer messages into it over DDS (loopback only, a private domain),
@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cdr
-from .live import play, read_raw, ros_env, start_node, venv_executable
-from .params import load_params_file, shipped_params_file
+from ..ros import cdr
+from ..eval.live import play, read_raw, ros_env, start_node, venv_executable
+from ..ros.params import load_params_file, shipped_params_file
 from .replay import ReplayResult, plot, replay_bag, score
 
-SAMPLE = Path(__file__).resolve().parent / 'data' / 'broad_sample'
+# The bundled sample lives in the repository (data/), not in the installed package.
+SAMPLE = Path(__file__).resolve().parents[2] / 'data' / 'broad_sample'
 
 
 def main(argv: list[str] | None = None) -> int:

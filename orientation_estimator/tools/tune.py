@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from .broad import evaluate, mean_over_trials, ours, trial_dirs
-from .params import BY_NAME, check_value, defaults, load_params_file, render_yaml
+from ..eval.broad import evaluate, mean_over_trials, ours, trial_dirs
+from ..ros.params import BY_NAME, check_value, defaults, load_params_file, render_yaml
 
 TUNABLES = ('gyro_noise_density', 'gyro_scale_noise', 'gyro_bias_random_walk',
             'acc_noise_density', 'acc_lowpass_tau', 'mag_noise_density')

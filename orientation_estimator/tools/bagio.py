@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .cdr import decode_imu, decode_mag
+from ..ros.cdr import decode_imu, decode_mag
 
 Array = NDArray[np.float64]
 

@@ -5,7 +5,7 @@ Usage (``ros2 run orientation_estimator replay ...`` in a colcon install, or
 
     replay INPUT_BAG [--params-file YAML] [-p name:=value ...] [--output OUT_BAG] [--plot PNG]
 
-The same :class:`~orientation_estimator.pipeline.Pipeline` as the node processes the messages,
+The same :class:`~orientation_estimator.ros.pipeline.Pipeline` as the node processes the messages,
 in the bag's order, so the output equals what the live node publishes.
 """
 
@@ -23,10 +23,10 @@ import numpy as np
 
 from .bagio import (IMU_TYPE, BagError, bag_path, find_sidecar, gt_quaternion,
                     input_connections, open_bag)
-from .metrics import broad_metrics, inclination_within_2sigma
-from .params import (ParameterError, ekf_params, load_params_file, parse_override,
-                     shipped_params_file)
-from .pipeline import Pipeline
+from ..eval.metrics import broad_metrics, inclination_within_2sigma
+from ..ros.params import (ParameterError, ekf_params, load_params_file, parse_override,
+                          shipped_params_file)
+from ..ros.pipeline import Pipeline
 
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
 GT_POSITION_TOPIC = '/ground_truth/odometry'
@@ -234,8 +234,8 @@ def plot(res: ReplayResult, path: str | Path, use_mag: bool) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from .core.euler import euler_from_quat
-    from .metrics import error_angles, remove_heading_offset
+    from ..core.euler import euler_from_quat
+    from ..eval.metrics import error_angles, remove_heading_offset
 
     st = np.array(res.stamps_ns, dtype=np.int64)
     t = (st - st[0]) * 1e-9

@@ -23,9 +23,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from .bagio import BagError, ImuRecording, read_recording
-from .core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gyro_bias_at_rest,
-                               noise_from_allan, rest_segments, true_runs)
-from .params import _yaml_value
+from ..core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gyro_bias_at_rest,
+                                noise_from_allan, rest_segments, true_runs)
+from ..ros.params import _yaml_value
 
 MIN_COVERAGE = 0.5
 """Share of direction bins below which a fit is warned about (mag) or skipped (acc)."""

@@ -8,7 +8,7 @@ Topics: ``/imu/data_raw`` (``sensor_msgs/Imu``, frame ``imu_link``), ``/imu/mag`
 (``geometry_msgs/QuaternionStamped``, ENU) and ``/ground_truth/odometry`` (``nav_msgs/Odometry``:
 pose in ``odom``, ENU; twist in ``imu_link``). Beside the bag, ``OUT.json`` holds the movement
 intervals (BROAD's sidecar format), so that ``replay`` and the benchmarks score it like BROAD.
-The sensor models, noise and biases are those of :mod:`orientation_estimator.sim`.
+The sensor models, noise and biases are those of :mod:`orientation_estimator.tools.sim`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.quaternion import quat_to_matrix
+from ..core.quaternion import quat_to_matrix
 from .sim import SimConfig, SimRecording, simulate
 
 T0_NS = 1_700_000_000_000_000_000

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .core.conventions import GRAVITY
-from .core.quaternion import quat_to_matrix, quat_zoh_step
+from ..core.conventions import GRAVITY
+from ..core.quaternion import quat_to_matrix, quat_zoh_step
 
 Array = NDArray[np.float64]
 

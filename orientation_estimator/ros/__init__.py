@@ -1,0 +1,1 @@
+"""The ROS 2 layer: node, message pipeline, CDR codec, parameter schema."""

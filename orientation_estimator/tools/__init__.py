@@ -1,0 +1,1 @@
+"""Command-line tools: replay, simulate, calibrate, tune, demo."""
