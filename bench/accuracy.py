@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.tools.bagio import ImuRecording  # noqa: E402
 from orientation_estimator.eval.broad import evaluate, mean_over_trials, ours  # noqa: E402
-from orientation_estimator.core.ekf import MODELS  # noqa: E402
+from orientation_estimator.core import MODELS  # noqa: E402
 from orientation_estimator.ros.params import load_params_file, shipped_params_file  # noqa: E402
 
 from cost import HANDHELD  # noqa: E402

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.tools.bagio import read_recording  # noqa: E402
 from orientation_estimator.eval.broad import relative_times  # noqa: E402
-from orientation_estimator.core.ekf import MODELS, make_filter  # noqa: E402
+from orientation_estimator.core import MODELS, make_filter  # noqa: E402
 from orientation_estimator.tools.demo import SAMPLE  # noqa: E402
 from orientation_estimator.ros.params import (ekf_params, load_params_file,  # noqa: E402
                                               shipped_params_file)

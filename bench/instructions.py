@@ -31,7 +31,7 @@ def inner(bag: str, model: str, use_mag: bool, start: int, n: int) -> None:
     """Run the filter over the first ``n`` samples; print the rest count from ``start`` on."""
     from orientation_estimator.tools.bagio import read_recording
     from orientation_estimator.eval.broad import relative_times
-    from orientation_estimator.core.ekf import make_filter
+    from orientation_estimator.core import make_filter
     from orientation_estimator.ros.params import ekf_params
 
     from cost import model_values

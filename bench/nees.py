@@ -27,7 +27,7 @@ from scipy.stats import chi2
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orientation_estimator.core.ekf import EkfParams, MODELS, make_filter  # noqa: E402
+from orientation_estimator.core import EkfParams, MODELS, make_filter  # noqa: E402
 from orientation_estimator.eval.metrics import error_quaternion  # noqa: E402
 from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 

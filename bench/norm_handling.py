@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from orientation_estimator.tools.bagio import ImuRecording  # noqa: E402
 from orientation_estimator.eval.broad import (evaluate, mean_over_trials, ours,  # noqa: E402
                                               relative_times, trial_dirs)
-from orientation_estimator.core.additive import AdditiveQuaternionEKF  # noqa: E402
+from orientation_estimator.core.kinematics.additive import AdditiveQuaternionEKF  # noqa: E402
 from orientation_estimator.ros.params import ekf_params  # noqa: E402
 
 PLAIN = {'acc_lowpass_tau': 0.0, 'mag_heading_gate': 0.0, 'init_heading_std': 0.5}

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from orientation_estimator.core.additive import AdditiveQuaternionEKF
-from orientation_estimator.core.ekf import EkfParams
-from orientation_estimator.core.quaternion import quat_angle_between
+from orientation_estimator.core.kinematics.additive import AdditiveQuaternionEKF
+from orientation_estimator.core import EkfParams
+from orientation_estimator.core.rotation import quat_angle_between
 from orientation_estimator.tools.sim import SimConfig, simulate
 
 

@@ -14,8 +14,8 @@ from orientation_estimator.core.calibration import (HardIronEstimator, allan_dev
                                                     direction_coverage, fit_ellipsoid,
                                                     gyro_bias_at_rest, noise_from_allan,
                                                     rest_segments)
-from orientation_estimator.core.ekf import EkfParams, run_batch
-from orientation_estimator.core.quaternion import quat_angle_between
+from orientation_estimator.core import EkfParams, run_batch
+from orientation_estimator.core.rotation import quat_angle_between
 from orientation_estimator.ros.params import load_params_file
 from orientation_estimator.tools.sim import SimConfig, simulate
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from orientation_estimator.core.codegen import gen_heading, gen_sequence, packed_index
-from orientation_estimator.core.rate import OrientationRateEKF
+from orientation_estimator.core.models.orientation_rate import OrientationRateEKF
 
 N = 9
 IDX = packed_index(N)
@@ -88,7 +88,7 @@ def test_heading_update_is_the_joseph_form_of_the_schmidt_gain(P):
 
 
 def test_rate_filter_covariance_stays_symmetric_positive_definite():
-    from orientation_estimator.core.ekf import EkfParams, run_batch
+    from orientation_estimator.core import EkfParams, run_batch
     from orientation_estimator.tools.sim import SimConfig, simulate
     rec = simulate(SimConfig(duration=10.0, seed=9))
     f = OrientationRateEKF(EkfParams(model='orientation_rate'))

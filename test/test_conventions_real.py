@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from orientation_estimator.tools.bagio import read_recording
-from orientation_estimator.core import models
-from orientation_estimator.core.quaternion import (omega_matrix, quat_angle_between,
-                                                   quat_to_matrix, quat_zoh_step)
+from orientation_estimator.core.kinematics import motion as models
+from orientation_estimator.core.rotation import (omega_matrix, quat_angle_between,
+                                                 quat_to_matrix, quat_zoh_step)
 from orientation_estimator.tools.demo import SAMPLE
 
 

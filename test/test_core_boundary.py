@@ -17,12 +17,13 @@ class Block:
         return None
 
 sys.meta_path.insert(0, Block())
-import orientation_estimator.core.ekf as ekf
-import orientation_estimator.core.models
-import orientation_estimator.core.euler
-import orientation_estimator.core.discretize
+import orientation_estimator.core as core
+import orientation_estimator.core.kinematics.additive
+import orientation_estimator.core.kinematics.motion
+import orientation_estimator.core.kinematics.euler
+import orientation_estimator.core.kinematics.discretize
 import orientation_estimator.eval.metrics
-f = ekf.OrientationEKF(ekf.EkfParams(use_mag=False))
+f = core.make_filter(core.EkfParams(use_mag=False))
 for i in range(10):
     f.update_imu(0.01 * i, [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])
 bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosbags')]

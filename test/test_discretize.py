@@ -5,7 +5,7 @@ from scipy.integrate import quad_vec, solve_ivp
 from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
-from orientation_estimator.core.discretize import c2d_foh, c2d_zoh, van_loan
+from orientation_estimator.core.kinematics.discretize import c2d_foh, c2d_zoh, van_loan
 
 A = np.array([[0.0, 1.0, 0.0], [-2.0, -0.3, 1.0], [0.0, 0.0, -0.5]])
 B = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 1.0]])

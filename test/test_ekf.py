@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from orientation_estimator.core.ekf import (EkfParams, OrientationEKF, Reject, Status,
-                                            run_batch, unpack_covariance)
-from orientation_estimator.core.quaternion import (quat_angle_between, quat_from_axis_angle,
-                                                   quat_to_matrix)
+from orientation_estimator.core import EkfParams, Reject, Status, run_batch
+from orientation_estimator.core.models.orientation import OrientationEKF, unpack_covariance
+from orientation_estimator.core.rotation import (quat_angle_between, quat_from_axis_angle,
+                                                 quat_to_matrix)
 from orientation_estimator.tools.sim import EARTH_FIELD_ENU, SimConfig, simulate
 
 G = 9.80665
@@ -150,15 +150,15 @@ def test_nan_samples_are_rejected_and_leave_the_state_alone():
     f = OrientationEKF(EkfParams(use_mag=False))
     for k in range(300):
         f.update_imu(0.01 * k, [0.0, 0.0, 0.0], [0.0, 0.0, G])
-    before = f.get_state()
+    before, _ = f.get_state()
     assert not f.update_imu(3.0, [math.nan, 0.0, 0.0], [0.0, 0.0, G])
     assert not f.update_imu(3.0, [0.0, 0.0, 0.0], [0.0, math.inf, G])
     assert not f.update_imu(2.5, [0.0, 0.0, 0.0], [0.0, 0.0, G])       # time backwards
     assert not f.update_imu(2.99, [0.0, 0.0, 0.0], [0.0, 0.0, G])      # duplicate stamp
-    after = f.get_state()
+    after, front = f.get_state()
     assert after.q == before.q and after.P == before.P and after.b == before.b
-    assert after.counters[Reject.NON_FINITE] == 2
-    assert after.counters[Reject.TIME_NOT_INCREASING] == 2
+    assert front.counters[Reject.NON_FINITE] == 2
+    assert front.counters[Reject.TIME_NOT_INCREASING] == 2
     assert not f.update_mag(3.0, [math.nan, 1e-5, 1e-5])
 
 
@@ -171,8 +171,8 @@ def test_gap_realigns_and_recovers():
     assert f.aligned
     a = R.T @ np.array([0.0, 0.0, G])
     f.update_imu(10.0, [0.0, 0.0, 0.0], a)                   # 7 s gap, sensor turned meanwhile
-    assert f.state.status == Status.ALIGNING
-    assert f.state.counters[Reject.GAP] == 1
+    assert f.status == Status.ALIGNING
+    assert f.counters[Reject.GAP] == 1
     for k in range(1, 300):
         f.update_imu(10.0 + 0.01 * k, [0.0, 0.0, 0.0], a)
     assert f.aligned
@@ -198,7 +198,7 @@ def test_state_roundtrip_and_reset():
     assert np.array_equal(g.quaternion(), f.quaternion())
     assert np.array_equal(unpack_covariance(g.state.P), f.covariance())
     f.reset()
-    assert f.state.status == Status.UNINITIALISED
+    assert f.status == Status.UNINITIALISED
 
 
 def test_parameter_validation_names_the_key():

@@ -7,8 +7,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from orientation_estimator.core import euler as eu
-from orientation_estimator.core.quaternion import quat_angle_between, quat_derivative
+from orientation_estimator.core.kinematics import euler as eu
+from orientation_estimator.core.rotation import quat_angle_between, quat_derivative
 
 
 def test_matrix_is_earth_to_body_zyx(rng):

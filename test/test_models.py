@@ -6,8 +6,9 @@ from scipy.integrate import solve_ivp
 
 from conftest import random_quaternion
 from orientation_estimator.core import conventions as cv
-from orientation_estimator.core import models as md
-from orientation_estimator.core.quaternion import quat_to_matrix, xi_matrix
+from orientation_estimator.core.kinematics import motion as md
+from orientation_estimator.core.kinematics import norm as nm
+from orientation_estimator.core.rotation import quat_to_matrix, xi_matrix
 
 
 def num_jac(f, x, eps=1e-6):
@@ -90,7 +91,7 @@ def test_rigid_body_discrete_step_and_jacobian(rng):
 
 
 def test_rigid_body_process_noise_matches_van_loan(rng):
-    from orientation_estimator.core.discretize import van_loan
+    from orientation_estimator.core.kinematics.discretize import van_loan
     x, T = rigid_state(rng), 0.01
     dens = (2.0, 0.7, 3e-4, 2e-6)
     _, _, Qd = md.rigid_body_discrete(x, T, *dens)
@@ -132,7 +133,7 @@ def test_projection_normalises_and_removes_radial_variance(rng):
     x = rigid_state(rng)
     x[cv.Q] *= 1.3
     P = np.eye(22) * 0.01
-    xn, Pn = md.project_quaternion(x, P)
+    xn, Pn = nm.project_quaternion(x, P)
     q = xn[cv.Q]
     assert np.linalg.norm(q) == pytest.approx(1.0)
     assert q @ Pn[cv.Q, cv.Q] @ q == pytest.approx(0.0, abs=1e-15)
@@ -142,7 +143,7 @@ def test_projection_normalises_and_removes_radial_variance(rng):
 def test_virtual_measurement_pulls_norm_to_one(rng):
     x = np.r_[random_quaternion(rng) * 1.01, 0.0, 0.0, 0.0]
     P = np.eye(7) * 1e-2
-    x, P = md.norm_virtual_measurement(x, P, r=1e-9, qslice=slice(0, 4))
+    x, P = nm.norm_virtual_measurement(x, P, r=1e-9, qslice=slice(0, 4))
     # One Gauss-Newton step on |q|² = 1: the 1% norm error drops to second order ...
     assert abs(np.linalg.norm(x[:4]) - 1.0) < 1e-4
     # ... and the variance along q collapses to about r / 4.

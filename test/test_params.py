@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from orientation_estimator.core.ekf import EkfParams
+from orientation_estimator.core import EkfParams
 from orientation_estimator.ros.params import (SCHEMA, ParameterError, defaults, ekf_params,
                                               load_params_file, parse_override, render_yaml,
                                               shipped_params_file)

@@ -55,7 +55,7 @@ def test_sqlite3_bag_and_parameter_override(tmp_path, capsys):
 
 
 def test_offline_equals_core_batch(tmp_path):
-    from orientation_estimator.core.ekf import run_batch
+    from orientation_estimator.core import run_batch
     from orientation_estimator.ros.params import ekf_params
     from orientation_estimator.tools.sim import simulate
     cfg = SimConfig(duration=15.0, seed=4)

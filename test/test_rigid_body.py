@@ -8,11 +8,12 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from bagtools import TS
-from orientation_estimator.core.ekf import MODELS, EkfParams, Reject, make_filter, run_batch
-from orientation_estimator.core.quaternion import quat_angle_between
-from orientation_estimator.core.rate import OrientationRateEKF
-from orientation_estimator.core.rigid_body import RigidBodyEKF, translation_discrete
-from orientation_estimator.core.discretize import van_loan
+from orientation_estimator.core import MODELS, EkfParams, Reject, make_filter, run_batch
+from orientation_estimator.core.rotation import quat_angle_between
+from orientation_estimator.core.models.orientation_rate import OrientationRateEKF
+from orientation_estimator.core.models.common import rotation_noise
+from orientation_estimator.core.models.rigid_body import RigidBodyEKF, translation_discrete
+from orientation_estimator.core.kinematics.discretize import van_loan
 from orientation_estimator.ros.params import ParameterError, load_params_file, validate
 from orientation_estimator.tools.replay import main as replay_main, replay_bag
 from orientation_estimator.tools.sim import SimConfig, simulate
@@ -80,14 +81,14 @@ def test_prediction_with_the_transformed_noise_is_f_p_ft_plus_q():
     p = EkfParams(model='rigid_body', acc_time_constant=0.3, velocity_time_constant=2.0)
     f = make_filter(p)
     dt = 0.005
-    f._discretise(dt)
+    f.discretise(dt)
     rng = np.random.default_rng(1)
     A = rng.normal(size=(21, 21))
     P = A @ A.T
     R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
     F = f._F.copy()
     F[0:3, 3:6] = dt * R
-    qt, qw, qb, c = f._rotation_noise(dt)
+    qt, qw, qb, c = rotation_noise(f.params, f.front.coef, dt)
     F3, Q3 = translation_discrete(dt, 0.3, 2.0, p.jerk_noise_density)
     Q = np.zeros((21, 21))
     Q[0:3, 0:3], Q[3:6, 3:6], Q[6:9, 6:9] = qt * np.eye(3), qw * np.eye(3), qb * np.eye(3)
@@ -117,7 +118,7 @@ def test_navigation_starts_where_the_body_is_once_aligned():
         if k == 2999:
             before = f.position()
         if k == 3000:
-            assert s.counters[3] == 1 and s.status == 1                # GAP, re-aligning
+            assert f.counters[3] == 1 and f.status == 1                # GAP, re-aligning
             assert np.linalg.norm(before) > 0.1
             assert np.allclose(f.position(), before, atol=0.05)
         f.update_mag(t, rec.mag[k])
@@ -144,14 +145,14 @@ def test_rigid_body_gates_an_accelerometer_spike():
             f.update_mag(rec.t[i], rec.mag[i])
             if i == k - 1:
                 e_before = quat_angle_between(f.quaternion(), rec.q_true[i])
-                n_before = f.state.counters[Reject.ACC_GATE]
+                n_before = f.counters[Reject.ACC_GATE]
             if i == k:                     # how much the spike added to the attitude error
                 moved[gate] = np.degrees(quat_angle_between(f.quaternion(), rec.q_true[i])
                                          - e_before)
-                spike_gated = f.state.counters[Reject.ACC_GATE] - n_before
+                spike_gated = f.counters[Reject.ACC_GATE] - n_before
         if gate:
             assert spike_gated == 1
-            assert f.state.counters[Reject.ACC_GATE] < 0.01 * len(rec.t)
+            assert f.counters[Reject.ACC_GATE] < 0.01 * len(rec.t)
     assert moved[30.0] < 0.05 < moved[0.0], moved
 
 

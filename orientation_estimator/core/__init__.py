@@ -1,5 +1,14 @@
-"""ROS-free estimation core: numpy and scipy only (conventions in :mod:`.conventions`)."""
+"""ROS-free estimation core: numpy and scipy only (conventions in :mod:`.conventions`).
 
-from .ekf import MODELS, EkfParams, Reject, Status, make_filter, run_batch
+The public names below are what the ROS layer and the tools use; everything else is internal.
+"""
 
-__all__ = ['MODELS', 'EkfParams', 'Reject', 'Status', 'make_filter', 'run_batch']
+from . import conventions, rotation
+from .batch import BatchResult, run_batch
+from .estimate import Estimate, Health, Reject, Status
+from .filter import Filter
+from .models import FILTERS, make_filter
+from .params import MODELS, EkfParams
+
+__all__ = ['BatchResult', 'EkfParams', 'Estimate', 'FILTERS', 'Filter', 'Health', 'MODELS',
+           'Reject', 'Status', 'conventions', 'make_filter', 'rotation', 'run_batch']

@@ -6,7 +6,7 @@ Every other module points here. The seed is Gustafsson and Hendeby, *Kinematic M
 Convention used everywhere in the code
 --------------------------------------
 * Quaternions are Hamilton, scalar-first ``q = [w, x, y, z]``; the product is
-  :func:`~orientation_estimator.core.quaternion.quat_mul` (``i*j = k``).
+  :func:`~orientation_estimator.core.rotation.quat_mul` (``i*j = k``).
 * ``q_wb`` rotates body vectors into the world: ``v_w = q_wb ⊗ v_b ⊗ q_wb*``, and
   ``R_wb = quat_to_matrix(q_wb)`` with ``v_w = R_wb @ v_b``. This is REP-145's
   "orientation of the IMU frame in the world".
@@ -27,8 +27,8 @@ Slide formula → code
   ``g_b = Q(q_wb)^T g_w = R_bw g_w``.
 * ``q̇ = ½ S(ω) q = ½ S̄(q) ω``: with the slides' ``S`` and ``S̄`` this is exactly
   ``q̇_wb = ½ q_wb ⊗ [0, ω_b]`` (checked entry by entry in the tests), so these formulas are used
-  unchanged: :func:`~orientation_estimator.core.quaternion.omega_matrix` is ``S(ω)`` and
-  :func:`~orientation_estimator.core.quaternion.xi_matrix` is ``S̄(q)``.
+  unchanged: :func:`~orientation_estimator.core.rotation.omega_matrix` is ``S(ω)`` and
+  :func:`~orientation_estimator.core.rotation.xi_matrix` is ``S̄(q)``.
 * The 22-state rigid-body slide writes ``q̇ = -½ S(ω) q``. For ``q_wb`` and body rates that sign
   integrates the rotation backwards; for the earth-to-body quaternion ``q_bw`` the correct rate
   is ``q̇_bw = -½ [0, ω_b] ⊗ q_bw``, a *left* product, which is not ``-½ S(ω) q_bw`` either. We
@@ -47,17 +47,19 @@ Slide formula → code
   matrix rows are those of ``φ̇, θ̇, ψ̇``.
 * Double-integrated quaternion: the extracted ``G(t)`` is garbled; integrating
   ``ω(t+τ) = ω(t) + τ w`` through ``q̇ = ½ S̄(q) ω`` gives ``G = [T²/4 S̄(q); T I₃]``, which is
-  what :func:`~orientation_estimator.core.models.double_integrated_quaternion_discrete` returns.
+  what :func:`.kinematics.motion.double_integrated_quaternion_discrete` returns.
   That ``G`` holds for a gyroscope sampling the rate at the end of the step. The filter
-  :mod:`.rate` (model ``orientation_rate``) is fed MEMS samples, which are the mean rate over
-  the step (what turned ``q``): there the rate change moves the attitude by ``T²``, i.e.
-  ``G = [T²/2 S̄(q); T I₃]``, written for the rotation-vector error as ``[T² R_wb; T I₃]``.
+  :mod:`.models.orientation_rate` (model ``orientation_rate``) is fed MEMS samples, which are
+  the mean rate over the step (what turned ``q``): there the rate change moves the attitude by
+  ``T²``, i.e. ``G = [T²/2 S̄(q); T I₃]``, written for the rotation-vector error as
+  ``[T² R_wb; T I₃]``.
   With the slides' factor the Monte Carlo attitude NEES was 53 (3 expected), with this one 2.9.
 * Error states: every filter perturbs ``q`` multiplicatively (``δθ_w`` first); the additive
   form of the slides (``q`` in R⁴ with projection or a virtual measurement) is
-  :mod:`.additive`, kept for the comparison. The 22-state model's error state has 21 entries
-  (:mod:`.rigid_body`), ordered ``δθ, δω, δb_g, δp, δv, δa, δb_acc`` so that its rotational part
-  matches :mod:`.rate`; the index layout below is the slides' nominal 22-state order.
+  :mod:`.kinematics.additive`, kept for the comparison. The 22-state model's error state has
+  21 entries (:mod:`.models.rigid_body`), ordered ``δθ, δω, δb_g, δp, δv, δa, δb_acc`` so that
+  its rotational part matches :mod:`.models.orientation_rate`; the index layout below is the
+  slides' nominal 22-state order.
 """
 
 # Index layout of the 22-state rigid-body model (slide "Rigid body kinematics").

@@ -14,7 +14,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..tools.bagio import ImuRecording, read_recording
-from ..core.ekf import run_batch
+from ..core import run_batch
 from .metrics import broad_metrics, inclination_within_2sigma
 from ..ros.params import ekf_params
 

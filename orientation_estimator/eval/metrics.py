@@ -10,22 +10,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.rotation import quat_conj_batch, quat_mul_batch
+
 Array = NDArray[np.float64]
-
-
-def quat_mul_batch(p: Array, q: Array) -> Array:
-    """Return the row-wise Hamilton product of two (N, 4) arrays."""
-    p0, p1, p2, p3 = p.T
-    q0, q1, q2, q3 = q.T
-    return np.stack((p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-                     p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-                     p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
-                     p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0), axis=1)
 
 
 def error_quaternion(q_est: Array, q_gt: Array) -> Array:
     """Return ``q_est ⊗ q_gt*`` row-wise, (N, 4)."""
-    conj = q_gt * np.array([1.0, -1.0, -1.0, -1.0])
+    conj = quat_conj_batch(q_gt)
     return quat_mul_batch(np.asarray(q_est, dtype=float), np.asarray(conj, dtype=float))
 
 

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from ..core.ekf import MODELS, EkfParams
+from ..core import MODELS, EkfParams
 
 NODE_NAME = 'orientation_estimator'
 _DEG = math.pi / 180.0

@@ -17,8 +17,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import cdr
-from ..core.ekf import Reject, Status, make_filter
-from ..core.quaternion import quat_to_matrix
+from ..core import Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
 
 WARN_PERIOD = 5.0
@@ -42,19 +41,8 @@ _C_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 _T_NED = np.kron(np.eye(2), _C_NED_ENU)
 """Maps the pose error [δp, δθ] from ENU to NED axes."""
 
-# rigid_body's error-state indices of the odometry's pose [δp, δθ] and twist [δv, δω].
-_POSE_IX = np.ix_([9, 10, 11, 0, 1, 2], [9, 10, 11, 0, 1, 2])
-_TWIST_IX = np.ix_([12, 13, 14, 3, 4, 5], [12, 13, 14, 3, 4, 5])
-
 _S = math.sqrt(0.5)
 _Q_NED_ENU = (0.0, _S, _S, 0.0)   # rotates ENU world vectors into NED
-
-
-def _qmul(p: tuple[float, ...], q: list[float]) -> tuple[float, float, float, float]:
-    p0, p1, p2, p3 = p
-    q0, q1, q2, q3 = q
-    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3, p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1, p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
 
 
 class Pipeline:
@@ -177,11 +165,11 @@ class Pipeline:
         f = self.ekf
         if self.mag_pending:
             self._flush_mag(ns)
-        gaps = f.state.counters[Reject.GAP]
+        gaps = f.counters[Reject.GAP]
         if not f.update_imu((ns - self.epoch_ns) * 1e-9, gyr, acc if use_acc else None):
             self.counts['rejected_by_filter'] += 1
             return None
-        if f.state.counters[Reject.GAP] != gaps:
+        if f.counters[Reject.GAP] != gaps:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
         self.last_imu_ns = ns
         self.imu_out += 1
@@ -239,7 +227,7 @@ class Pipeline:
 
         A magnetometer sample is fused right after the last IMU sample whose stamp is not
         later than its own, whatever order the two topics arrive in: this makes the live node
-        deterministic and equal to ``replay`` and :func:`~.core.ekf.run_batch`.
+        deterministic and equal to ``replay`` and :func:`~..core.run_batch`.
         """
         pend = self.mag_pending
         k = 0
@@ -263,31 +251,23 @@ class Pipeline:
     # -- outputs -------------------------------------------------------------------------------
 
     def _encode(self, m: cdr.ImuIn) -> tuple[bytes, bytes]:
-        s = self.ekf.state
+        e = self.ekf.estimate()
         v = self.values
-        P = s.P
-        c00, c01, c02, c11, c12, c22 = P[0], P[1], P[2], P[6], P[7], P[11]
-        q = s.q
+        c00, c01, c02, c11, c12, c22 = e.attitude_cov
+        q = e.q
         if self.ned:
-            q = _qmul(_Q_NED_ENU, q)
+            q = rotation.mul(_Q_NED_ENU, q)
             # Covariance in NED axes: x↔y swapped, z negated.
             c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
-        if s.status == Status.RUNNING:
+        if e.status == Status.RUNNING:
             ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
         else:
             ocov = (-1.0, c01, c02, c01, c11, c12, c02, c12, c22)
-        w = s.omega
-        if self.model == 'orientation':
-            # The published rate is gyro - bias: gyro noise plus the bias covariance.
-            gv = self.ekf.coef.gyro_var / s.dt
-            gcov = (gv + P[15], P[16], P[17], P[16], gv + P[18], P[19], P[17], P[19],
-                    gv + P[20])
-        else:
-            gcov = self.ekf.rate_covariance_flat()                  # the rate state
-        imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, (w[0], w[1], w[2]), gcov,
-                             m.acc, m.acc_cov)
-        if self.model == 'rigid_body':
-            position, pose_cov, velocity, twist_cov = self._navigation()
+        w = e.rate
+        gcov = e.rate_cov
+        imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, w, gcov, m.acc, m.acc_cov)
+        if e.position is not None:
+            position, pose_cov, velocity, twist_cov = self._navigation(e)
         else:
             u = UNKNOWN_VARIANCE
             position = velocity = (0.0, 0.0, 0.0)
@@ -305,30 +285,26 @@ class Pipeline:
                          0.0, 0.0, 0.0, gcov[6], gcov[7], gcov[8])
         self.last_pose = (position, q)
         odom = cdr.encode_odometry(m.stamp_ns, v['fixed_frame'], v['child_frame'] or m.frame_id,
-                                   position, q, pose_cov, velocity, (w[0], w[1], w[2]),
-                                   twist_cov)
+                                   position, q, pose_cov, velocity, w, twist_cov)
         return imu, odom
 
-    def _navigation(self) -> tuple[tuple[float, ...], ...]:
-        """Return rigid_body's position, pose covariance, body velocity and twist covariance.
+    def _navigation(self, e: Estimate) -> tuple[tuple[float, ...], ...]:
+        """Return the position, pose covariance, body velocity and twist covariance of ``e``.
 
         REP-105 / nav_msgs: the pose (position and orientation) is in ``fixed_frame`` (world
         axes, NED if configured), the twist in the child (IMU) frame: ``v_b = R_wbᵀ v_w``.
         Covariances are the filter's, rotated alike, cross terms included.
         """
-        s = self.ekf.state
-        P = s.P_full
-        x = s.x
-        R = quat_to_matrix(s.q)                                # body → ENU
-        Pp = P[_POSE_IX]                                       # [δp, δθ]
-        p_w = np.array(x[0:3])
+        R = rotation.quat_to_matrix(e.q)                       # body → ENU
+        Pp = e.pose_cov                                        # [δp, δθ]
+        p_w = np.array(e.position)
         if self.ned:
             Pp = _T_NED @ Pp @ _T_NED.T
             p_w = _C_NED_ENU @ p_w
         B = self._twist_map                                    # [δv_w, δω] → [δv_b, δω]
         B[:3, :3] = R.T
-        Pt = B @ P[_TWIST_IX] @ B.T
-        v_b = R.T @ np.array(x[3:6])
+        Pt = B @ e.twist_cov @ B.T
+        v_b = R.T @ np.array(e.velocity)
         return (tuple(p_w.tolist()), tuple(Pp.ravel().tolist()), tuple(v_b.tolist()),
                 tuple(Pt.ravel().tolist()))
 
@@ -336,30 +312,30 @@ class Pipeline:
 
     def summary(self) -> dict[str, Any]:
         """Return the numbers the diagnostics report (counts, state, biases, NIS)."""
-        s = self.ekf.state
+        h = self.ekf.health()
+        b = h.gyro_bias
         out: dict[str, Any] = {
-            'status': Status(s.status).name.lower(),
+            'status': h.status.name.lower(),
             'imu_in': self.imu_in, 'imu_out': self.imu_out,
             'mag_in': self.mag_in, 'mag_used': self.mag_used,
-            'at_rest': s.at_rest,
-            'gyro_bias_x': s.b[0], 'gyro_bias_y': s.b[1], 'gyro_bias_z': s.b[2],
+            'at_rest': h.at_rest,
+            'gyro_bias_x': b[0], 'gyro_bias_y': b[1], 'gyro_bias_z': b[2],
             # (rigid_body computes the accelerometer NIS only when acc_gate_chi2 gates it)
-            'acc_nis_mean': (s.acc_nis_sum / s.acc_updates if s.acc_updates and s.acc_nis_sum
+            'acc_nis_mean': (h.acc_nis_sum / h.acc_updates if h.acc_updates and h.acc_nis_sum
                              else float('nan')),
-            'mag_nis_mean': s.mag_nis_sum / s.mag_updates if s.mag_updates else float('nan'),
-            'mag_reference_norm': s.mag_ref_norm, 'mag_reference_dip': s.mag_ref_dip,
+            'mag_nis_mean': h.mag_nis_sum / h.mag_updates if h.mag_updates else float('nan'),
+            'mag_reference_norm': h.mag_reference_norm,
+            'mag_reference_dip': h.mag_reference_dip,
         }
         out['model'] = self.model
-        if self.model == 'rigid_body':
-            x = s.x
+        if h.navigating is not None:
             # navigating: aligned once, so the position integrates (held at 0 until then)
-            out.update({'navigating': s.navigating,
-                        'acc_bias_x': x[9], 'acc_bias_y': x[10], 'acc_bias_z': x[11],
-                        'speed': math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2),
-                        'position_std': math.sqrt(max(0.0, float(
-                            s.P_full[9, 9] + s.P_full[10, 10] + s.P_full[11, 11])))})
+            ab = h.acc_bias
+            out.update({'navigating': h.navigating,
+                        'acc_bias_x': ab[0], 'acc_bias_y': ab[1], 'acc_bias_z': ab[2],
+                        'speed': h.speed, 'position_std': h.position_std})
         for r in Reject:
-            out['filter_' + r.name.lower()] = s.counters[r]
+            out['filter_' + r.name.lower()] = h.counters[r]
         for k, n in sorted(self.counts.items()):
             out['dropped_' + k] = n
         return out

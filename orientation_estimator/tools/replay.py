@@ -133,14 +133,14 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
             if conn.id == imu_id:
                 out_msgs = pipe.on_imu(raw)
                 if out_msgs is not None:
-                    s = pipe.ekf.state
+                    e = pipe.ekf.estimate()
                     res.stamps_ns.append(pipe.last_imu_ns)
-                    res.q.append(tuple(s.q))
-                    P = s.P
-                    res.cov_xy.append((P[0], P[1], P[6]))
-                    res.aligned.append(pipe.ekf.aligned)
+                    res.q.append(e.q)
+                    c = e.attitude_cov
+                    res.cov_xy.append((c[0], c[1], c[3]))
+                    res.aligned.append(e.aligned)
                     if nav:
-                        if s.origin_t == s.t:
+                        if e.origin_t == e.t:
                             res.position_origin = len(res.position)
                         res.position.append(pipe.last_pose[0])
                     if writer is not None:
@@ -234,7 +234,7 @@ def plot(res: ReplayResult, path: str | Path, use_mag: bool) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from ..core.euler import euler_from_quat
+    from ..core.kinematics.euler import euler_from_quat
     from ..eval.metrics import error_angles, remove_heading_offset
 
     st = np.array(res.stamps_ns, dtype=np.int64)

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.conventions import GRAVITY
-from ..core.quaternion import quat_to_matrix, quat_zoh_step
+from ..core.rotation import quat_to_matrix, quat_zoh_step
 
 Array = NDArray[np.float64]
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.quaternion import quat_to_matrix
+from ..core.rotation import quat_to_matrix
 from .sim import SimConfig, SimRecording, simulate
 
 T0_NS = 1_700_000_000_000_000_000

@@ -1,8 +1,8 @@
 r"""The slides' quaternion EKF: ``q`` itself in the state, its norm kept by the slides' means.
 
 The norm is kept by projection or by a virtual measurement (slide "Unit quaternions"). Kept to
-compare with the default multiplicative filter (:mod:`.ekf`); ``bench/norm_handling.py`` runs
-both on BROAD.
+compare with the default multiplicative filter (:mod:`..models.orientation`);
+``bench/norm_handling.py`` runs both on BROAD.
 
 State ``x = [q (4), b_g (3)]``, covariance 7×7 (numpy). Prediction with the gyroscope as input:
 :math:`q_{k+1} = \Phi(\omega) q_k`, :math:`F = \begin{bmatrix}\Phi & -\tfrac T2 \bar S(q)\\
@@ -19,9 +19,11 @@ import math
 
 import numpy as np
 
-from .ekf import EkfParams, OrientationEKF, Status
-from .models import norm_virtual_measurement, project_quaternion
-from .quaternion import omega_matrix, quat_to_matrix, skew, xi_matrix
+from .norm import norm_virtual_measurement, project_quaternion
+from ..estimate import Status
+from ..models.orientation import OrientationEKF
+from ..params import EkfParams
+from ..rotation import omega_matrix, quat_to_matrix, skew, xi_matrix
 
 NORM_METHODS = ('projection', 'virtual_measurement')
 
@@ -79,8 +81,7 @@ class AdditiveQuaternionEKF:
             return
         self.t = t
         rs = self._rest
-        rs.state.b = list(self.x[4:])
-        rs.detect_rest(dt, *gyr, *acc)
+        rs.front.detect_rest(dt, *gyr, *acc, list(self.x[4:]))
         w = gyr - self.x[4:]
         half = 0.5 * dt * np.linalg.norm(w)
         sinc = math.sin(half) / half if half > 1e-8 else 1.0
@@ -103,7 +104,7 @@ class AdditiveQuaternionEKF:
                 u[:2] *= math.atan2(sh, u[2]) / sh
         ra = p.acc_noise_density ** 2 / (dt * p.gravity ** 2)
         self._update(self._Hq()[:2], np.array([u[1], -u[0]]), ra)
-        if rs.state.at_rest:
+        if rs.front.state.at_rest:
             H = np.zeros((3, 7))
             H[:, 4:] = np.eye(3)
             self._update(H, gyr - self.x[4:], p.rest_bias_noise_density ** 2 / dt)
@@ -119,7 +120,7 @@ class AdditiveQuaternionEKF:
         h = math.hypot(m[0], m[1])
         if h < 1e-9:
             return
-        dt = 0.0035 if not math.isfinite(self.t) else max(1e-4, self._rest.state.dt)
+        dt = 0.0035 if not math.isfinite(self.t) else max(1e-4, self._rest.front.state.dt)
         r = self.p.mag_noise_density ** 2 / (dt * h * h)
         self._update(self._Hq()[2:3], np.array([math.atan2(m[0], m[1])]), r)
 

@@ -1,10 +1,9 @@
-r"""Motion and sensor models of the seed slides, with their Jacobians (see :mod:`.conventions`).
+r"""Motion and sensor models of the seed slides, with their Jacobians (see :mod:`..conventions`).
 
 * the double-integrated quaternion ``(q, ω)`` (slide "Double integrated quaternion");
 * the 22-state rigid body ``(p, v, a, q, ω, b_acc, b_gyro)`` (slide "Rigid body kinematics"),
-  index slices in :mod:`.conventions`;
-* accelerometer, magnetometer and gyroscope models (slide "Sensor model for kinematic model");
-* the unit-norm constraint as projection or as a virtual measurement (slide "Unit quaternions").
+  index slices in :mod:`..conventions`;
+* accelerometer, magnetometer and gyroscope models (slide "Sensor model for kinematic model").
 """
 
 from __future__ import annotations
@@ -12,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import conventions as cv
-from .quaternion import (omega_matrix, quat_normalize, quat_to_matrix, quat_zoh_step, skew,
-                         xi_matrix)
+from .. import conventions as cv
+from ..rotation import omega_matrix, quat_to_matrix, quat_zoh_step, skew, xi_matrix
 
 Array = NDArray[np.float64]
 
@@ -196,43 +194,3 @@ def rigid_body_measurement(x: ArrayLike, g_w: ArrayLike, m_w: ArrayLike) -> tupl
     H[3:6, cv.B_GYRO] = np.eye(3)
     H[6:9, cv.Q] = rotate_transpose_jacobian(q, m_w)
     return y, H
-
-
-# --- the unit-norm constraint -----------------------------------------------------------------
-
-def project_quaternion(x: ArrayLike, P: ArrayLike, qslice: slice = cv.Q) -> tuple[Array, Array]:
-    r"""Normalise the quaternion part of ``x`` and map the covariance through the projection.
-
-    :math:`q \leftarrow q/\|q\|`, :math:`P \leftarrow J P J^T` with
-    :math:`J = (I_4 - \hat q\hat q^T)/\|q\|` on the quaternion block (slide "Unit quaternions").
-    """
-    x = np.array(x, dtype=float)
-    P = np.array(P, dtype=float)
-    q = x[qslice]
-    n = float(np.linalg.norm(q))
-    qn = quat_normalize(q)
-    J = np.eye(len(x))
-    J[qslice, qslice] = (np.eye(4) - np.outer(qn, qn)) / n
-    x[qslice] = qn
-    P = J @ P @ J.T
-    return x, 0.5 * (P + P.T)
-
-
-def norm_virtual_measurement(x: ArrayLike, P: ArrayLike, r: float = 1e-6,
-                             qslice: slice = cv.Q) -> tuple[Array, Array]:
-    r"""Apply the virtual measurement :math:`1 = q^T q + e,\ e \sim N(0, r)` by one EKF update.
-
-    ``H = 2 q^T`` on the quaternion block (slide "Unit quaternions"). A small ``r`` pulls the
-    norm to 1 and removes the covariance along ``q``; ``r`` is dimensionless.
-    """
-    x = np.array(x, dtype=float)
-    P = np.array(P, dtype=float)
-    q = x[qslice]
-    H = np.zeros(len(x))
-    H[qslice] = 2.0 * q
-    s = float(H @ P @ H) + r
-    K = P @ H / s
-    x = x + K * (1.0 - float(q @ q))
-    IKH = np.eye(len(x)) - np.outer(K, H)
-    P = IKH @ P @ IKH.T + r * np.outer(K, K)
-    return x, 0.5 * (P + P.T)

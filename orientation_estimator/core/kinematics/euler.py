@@ -1,4 +1,4 @@
-r"""Euler angles by the slides' xyz rule, ``Q = Qx(φ) Qy(θ) Qz(ψ)`` (see :mod:`.conventions`).
+r"""Euler angles by the slides' xyz rule, ``Q = Qx(φ) Qy(θ) Qz(ψ)`` (see :mod:`..conventions`).
 
 Angles ``(φ, θ, ψ)`` = (roll, pitch, yaw) in rad. ``Q`` is the earth-to-body matrix, so
 ``R_wb = Q^T = Rz(ψ) Ry(θ) Rx(φ)``. Pitch lies in [-π/2, π/2]; at θ = ±π/2 (gimbal lock) roll and
@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .quaternion import quat_from_matrix, quat_to_matrix
+from ..rotation import quat_from_matrix, quat_to_matrix
 
 Array = NDArray[np.float64]
 

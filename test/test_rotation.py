@@ -8,7 +8,7 @@ from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
 from conftest import random_quaternion
-from orientation_estimator.core import quaternion as qm
+from orientation_estimator.core import rotation as qm
 
 
 def to_scipy(q):

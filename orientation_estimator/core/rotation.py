@@ -1,12 +1,16 @@
-r"""Unit-quaternion algebra, Hamilton, scalar-first ``[w, x, y, z]`` (see :mod:`.conventions`).
+r"""The one quaternion module: Hamilton, scalar-first ``[w, x, y, z]`` (see :mod:`.conventions`).
 
-Functions take and return numpy arrays of shape (4,) (quaternions) or (3,) (vectors); they are
-the reference implementations. The EKF's hot path re-implements a few of them on Python floats.
+Three forms of the same algebra: the reference functions on numpy arrays of shape (4,) and (3,)
+(``quat_*``), the scalar forms on Python floats that the filters' hot paths call (:func:`inject`,
+:func:`zoh_step`, :func:`rotation_rows`, :func:`mul`), and row-wise forms on (N, 4) arrays
+(``*_batch``). Where a hot path writes a formula out inline instead, ``test_rotation.py`` holds
+that copy against this module.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -118,7 +122,8 @@ def quat_to_matrix(q: ArrayLike) -> Array:
 
     Slide "Quaternion orientation in 3D", first (homogeneous) form, e.g.
     :math:`Q_{11} = q_0^2 + q_1^2 - q_2^2 - q_3^2`; equal to the second form for unit ``q`` and to
-    ``v ↦ q ⊗ v ⊗ q*`` for any ``q``, which is what the Jacobians in :mod:`.models` differentiate.
+    ``v ↦ q ⊗ v ⊗ q*`` for any ``q``, which is what the Jacobians in :mod:`.kinematics.motion`
+    differentiate.
     """
     q0, q1, q2, q3 = np.asarray(q, dtype=float)
     return np.array([
@@ -221,3 +226,89 @@ def quat_angle_between(p: ArrayLike, q: ArrayLike) -> float:
     """Return the rotation angle (rad, in [0, π]) of ``p ⊗ q*``, independent of the signs."""
     d = abs(float(np.dot(np.asarray(p, dtype=float), np.asarray(q, dtype=float))))
     return 2.0 * math.acos(min(1.0, d))
+
+
+# --- scalar forms (Python floats, for the hot paths) ------------------------------------------
+
+def mul(p: Sequence[float], q: Sequence[float]) -> tuple[float, float, float, float]:
+    """Return the Hamilton product ``p ⊗ q`` of two 4-sequences of floats."""
+    p0, p1, p2, p3 = p
+    q0, q1, q2, q3 = q
+    return (p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3, p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1, p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0)
+
+
+def inject(q0: float, q1: float, q2: float, q3: float,
+           dx: float, dy: float, dz: float) -> tuple[float, float, float, float]:
+    """Return ``Exp(δθ) ⊗ q`` (world-frame correction), first-order exponential, normalised."""
+    hx, hy, hz = 0.5 * dx, 0.5 * dy, 0.5 * dz
+    r0 = q0 - hx * q1 - hy * q2 - hz * q3
+    r1 = q1 + hx * q0 + hy * q3 - hz * q2
+    r2 = q2 - hx * q3 + hy * q0 + hz * q1
+    r3 = q3 + hx * q2 - hy * q1 + hz * q0
+    n = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+    return r0 * n, r1 * n, r2 * n, r3 * n
+
+
+def zoh_step(q: Sequence[float], wx: float, wy: float, wz: float,
+             dt: float) -> tuple[float, float, float, float]:
+    r"""Return the closed-form ZOH step :math:`q \otimes \mathrm{Exp}(\omega\,dt)` (normalised).
+
+    Slide "Sampled form of quaternion dynamics"; ``ω`` (rad/s, body) held over ``dt`` (s). The
+    default model's hot path inlines the same step (held against this by the tests).
+    """
+    q0, q1, q2, q3 = q
+    nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+    half = 0.5 * dt * nw
+    if half > 1e-8:
+        c = math.cos(half)
+        k = math.sin(half) / nw
+    else:
+        c = 1.0 - 0.5 * half * half
+        k = 0.5 * dt
+    rx, ry, rz = k * wx, k * wy, k * wz
+    r0 = q0 * c - q1 * rx - q2 * ry - q3 * rz
+    r1 = q0 * rx + q1 * c + q2 * rz - q3 * ry
+    r2 = q0 * ry - q1 * rz + q2 * c + q3 * rx
+    r3 = q0 * rz + q1 * ry - q2 * rx + q3 * c
+    n = 1.0 / math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+    return r0 * n, r1 * n, r2 * n, r3 * n
+
+
+def rotation_rows(q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
+    """Return ``R_wb`` of a unit quaternion, row-major (9 floats)."""
+    return (q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3),
+            2 * (q1 * q3 + q0 * q2), 2 * (q1 * q2 + q0 * q3),
+            q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
+            2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
+            q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+
+
+def from_up(ax: float, ay: float, az: float) -> list[float]:
+    """Return the shortest rotation (unit ``q_wb``) taking the body vector ``a`` onto world +z."""
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    ux, uy, uz = ax / n, ay / n, az / n
+    # q = [1 + uz, uy, -ux, 0], normalised; a turn about x when a points down.
+    if uz > -0.999999:
+        q = [1.0 + uz, uy, -ux, 0.0]
+    else:
+        q = [0.0, 1.0, 0.0, 0.0]
+    qn = math.sqrt(sum(x * x for x in q))
+    return [x / qn for x in q]
+
+
+# --- row-wise forms on (N, 4) arrays ----------------------------------------------------------
+
+def quat_mul_batch(p: Array, q: Array) -> Array:
+    """Return the row-wise Hamilton product of two (N, 4) arrays."""
+    p0, p1, p2, p3 = p.T
+    q0, q1, q2, q3 = q.T
+    return np.stack((p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
+                     p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
+                     p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
+                     p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0), axis=1)
+
+
+def quat_conj_batch(q: Array) -> Array:
+    """Return the row-wise conjugates of an (N, 4) array."""
+    return q * np.array([1.0, -1.0, -1.0, -1.0])

@@ -1,0 +1,50 @@
+r"""What the models with a rate state share (``orientation_rate``, ``rigid_body``): functions.
+
+Both start an IMU step alike (:func:`propagate_attitude`: the front end's checks and stand-still
+detector, ``q`` stepped with the rate state held) and model the angular acceleration alike
+(:func:`rotation_noise`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from numpy.typing import ArrayLike
+
+from ..params import EkfCoefficients, EkfParams
+from ..rotation import rotation_rows, zoh_step
+
+
+def rotation_noise(p: EkfParams, co: EkfCoefficients, dt: float
+                   ) -> tuple[float, float, float, float]:
+    r"""Return ``Q_θθ, Q_ωω, Q_bb`` (per axis) and ``c`` with ``Q_θω = c R_wb`` for ``dt``.
+
+    Angular acceleration ``v`` (density σ) through ``G = [T² R_wb; T I]`` (the mean-rate
+    gyroscope, see :mod:`.orientation_rate`): :math:`Q_{θθ} = σ^2T^3,\ Q_{θω} = σ^2T^2 R,\
+    Q_{ωω} = σ^2T`; random walk on the gyroscope bias.
+    """
+    sa = p.angular_acc_noise_density ** 2
+    return sa * dt ** 3, sa * dt, co.bias_var * dt, sa * dt * dt
+
+
+def propagate_attitude(f: Any, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> Any:
+    """Start an IMU step of ``f``: checks, stand-still detector, ``q`` stepped with the rate.
+
+    Returns ``(checked sample, (wx, wy, wz), q, R_wb rows)``, the sample being
+    ``(dt, gx, gy, gz, ax, ay, az, |acc|²)`` as from :meth:`.FrontEnd.accept_imu`, whose bool
+    result is returned instead when the sample ends there. ``f.state.q`` is not written; a new
+    ``dt`` calls ``f.discretise(dt)`` first.
+    """
+    fe = f.front
+    r = fe.accept_imu(f, t, gyr, acc)
+    if r.__class__ is bool:
+        return r
+    dt, gx, gy, gz, ax, ay, az, _ = r
+    s = f.state
+    fe.state.t = t
+    fe.detect_rest(dt, gx, gy, gz, ax, ay, az, s.b)
+    if not abs(dt - f.dt_cached) < 1e-9:          # sample times jitter in ns only
+        f.discretise(dt)
+    w = s.omega
+    q = zoh_step(s.q, w[0], w[1], w[2], dt)
+    return r, (w[0], w[1], w[2]), q, rotation_rows(*q)
