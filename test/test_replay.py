@@ -94,10 +94,41 @@ def test_errors_are_clear(tmp_path, capsys):
     assert 'exists' in capsys.readouterr().err
 
 
-def test_output_imu_bytes_decode():
-    res = replay_bag(SAMPLE)
-    assert res.imu_out == len(res.q)
-    # The encoder's orientation equals the state (checked through a round trip).
-    raw = cdr.encode_imu(1, 'x', res.q[-1], (0.0,) * 9, (0.0,) * 3, (0.0,) * 9, (0.0,) * 3,
-                         (0.0,) * 9)
-    assert cdr.decode_imu_orientation(raw)[1] == tuple(res.q[-1])
+def test_output_bag_equals_the_core_run_on_the_same_input(tmp_path):
+    # The messages written to the output bag, read back with rosbags' own deserialiser, carry
+    # what run_batch (no Pipeline, no encoder) computes on the same samples.
+    from orientation_estimator.core import EkfParams, Status, run_batch
+    from orientation_estimator.tools.sim import simulate
+    cfg = SimConfig(duration=12.0, seed=6)
+    bag = write_sim_bag(tmp_path / 'sim', cfg)
+    out = tmp_path / 'out'
+    assert main([str(bag), '--output', str(out), '--no-progress']) == 0
+    with AnyReader([out], default_typestore=TS) as r:
+        imu = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()
+               if c.topic == '/imu/data']
+        odom = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()
+                if c.topic == '/odometry/imu']
+    rec = simulate(cfg)
+    ns = np.round(rec.t * 1e9).astype(np.int64)
+    t = (ns - ns[0]) * 1e-9
+    ref = run_batch(EkfParams(), t, rec.gyr, rec.acc, t, rec.mag)
+    assert len(imu) == len(odom) == len(t)
+    q = np.array([(m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z)
+                  for m in imu])
+    assert np.array_equal(q, ref.q)
+    cov = np.array([m.orientation_covariance for m in imu]).reshape(-1, 3, 3)
+    running = ref.status == Status.RUNNING
+    assert running[-1] and not running[0]
+    assert np.array_equal(cov[running], ref.cov[running])
+    assert np.all(cov[~running, 0, 0] == -1.0)
+    w = np.array([(m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z)
+                  for m in imu])
+    assert np.array_equal(w, ref.omega)
+    qo = np.array([(m.pose.pose.orientation.w, m.pose.pose.orientation.x,
+                    m.pose.pose.orientation.y, m.pose.pose.orientation.z) for m in odom])
+    assert np.array_equal(qo, ref.q)
+    wo = np.array([(m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z)
+                   for m in odom])
+    assert np.array_equal(wo, ref.omega)
+    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in imu])
+    assert np.array_equal(stamps - stamps[0], ns - ns[0])
