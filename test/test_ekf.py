@@ -230,12 +230,42 @@ def test_stationary_poses_ned_through_the_pipeline(pose):
     from orientation_estimator.ros.pipeline import Pipeline
     q_enu = np.array(POSES[pose])
     t, gyr, acc, (_, mag) = stationary(q_enu, n=1500)
-    p = Pipeline({'world_frame': 'ned'})
-    out = None
-    for k in range(len(t)):
-        ns = 1_700_000_000_000_000_000 + int(t[k] * 1e9)
-        out = p.on_imu(imu_raw(ns, 'imu', gyr[k], acc[k])) or out
-        p.on_mag(mag_raw(ns, 'imu', mag[k]))
-    _, q, cov = cdr.decode_imu_orientation(out[0])
+    outs = {}
+    for frame in ('enu', 'ned'):
+        p = Pipeline({'world_frame': frame})
+        out = None
+        for k in range(len(t)):
+            ns = 1_700_000_000_000_000_000 + int(t[k] * 1e9)
+            out = p.on_imu(imu_raw(ns, 'imu', gyr[k], acc[k])) or out
+            p.on_mag(mag_raw(ns, 'imu', mag[k]))
+        outs[frame] = cdr.decode_imu_orientation(out[0])
+    _, q, cov = outs['ned']
     assert math.degrees(quat_angle_between(q, NED_POSES[pose])) < 0.05
-    assert cov[0] > 0
+    # The covariance about NED's axes is the ENU one with x and y swapped and z negated:
+    # C_ned = T C_enu Tᵀ, T = [[0, 1, 0], [1, 0, 0], [0, 0, -1]] (exact: a signed permutation).
+    C_enu = np.reshape(outs['enu'][2], (3, 3))
+    T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    assert np.array_equal(np.reshape(cov, (3, 3)), T @ C_enu @ T.T) and C_enu[0, 0] > 0
+
+
+def test_ned_covariance_is_the_enu_one_in_ned_axes_while_moving():
+    # In motion the tilt and heading errors correlate, so a sign slip in the swap shows.
+    from bagtools import imu_raw, mag_raw
+    from orientation_estimator.ros import cdr
+    from orientation_estimator.ros.pipeline import Pipeline
+    rec = simulate(SimConfig(duration=12.0, seed=5))
+    T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    pipes = {f: Pipeline({'world_frame': f}) for f in ('enu', 'ned')}
+    n = 0
+    for k in range(len(rec.t)):
+        ns = 1_700_000_000_000_000_000 + int(round(rec.t[k] * 1e9))
+        out = {f: p.on_imu(imu_raw(ns, 'imu', rec.gyr[k], rec.acc[k])) for f, p in pipes.items()}
+        for p in pipes.values():
+            p.on_mag(mag_raw(ns, 'imu', rec.mag[k]))
+        enu, ned = (np.reshape(cdr.decode_imu_orientation(out[f][0])[2], (3, 3))
+                    for f in ('enu', 'ned'))
+        if enu[0, 0] < 0:                              # not aligned yet: -1 marks it
+            continue
+        assert np.array_equal(ned, T @ enu @ T.T)
+        n += abs(enu[0, 2]) > 1e-9 and abs(enu[1, 2]) > 1e-9
+    assert n > 500

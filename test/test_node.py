@@ -13,6 +13,7 @@ import signal
 import time
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 import pytest
 
 from bagtools import imu_raw, mag_raw
@@ -34,7 +35,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu, MagneticField  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from orientation_estimator.ros.node import OrientationEstimatorNode, StartupError  # noqa: E402
+from orientation_estimator.ros.node import (QUEUE_DEPTH, OrientationEstimatorNode,  # noqa: E402
+                                            StartupError)
 
 pytestmark = pytest.mark.ros
 
@@ -266,8 +268,19 @@ def test_reset_service_and_burst(tmp_path):
         stream = [x for x in good_stream(3000, rate=1000.0) if x[0] == 'imu']
         for _, raw in stream:                           # a burst, faster than the filter
             h.pub_imu.publish(raw)
-        h.wait(lambda: h.node.pipeline.imu_in >= 3000, 10)
-        assert h.node.pipeline.imu_in > 0
+        pl = h.node.pipeline
+        # The node's input queue keeps the newest QUEUE_DEPTH messages of the burst; each
+        # message taken is answered, in stamp order, with the bytes the Pipeline gives offline
+        # for the same messages, to the last bit.
+        h.wait(lambda: False, 1.0)                      # let every queued message through
+        n = len(h.out)
+        assert QUEUE_DEPTH // 2 <= n <= QUEUE_DEPTH and pl.imu_in == pl.imu_out == n
+        stamps = [cdr.decode_imu(bytes(m)).stamp_ns for m in h.out]
+        by_stamp = {cdr.decode_imu(raw).stamp_ns: raw for _, raw in stream}
+        assert stamps == sorted(stamps) and set(stamps) <= set(by_stamp)
+        ref = Pipeline(pl.values)
+        assert [ref.on_imu(by_stamp[t])[0] for t in stamps] == [bytes(m) for m in h.out]
+        assert pl.ekf.estimate() == ref.ekf.estimate()
         fut = cli.call_async(Trigger.Request())
         assert h.wait(fut.done, 5)
         assert fut.result().success
@@ -386,7 +399,30 @@ def test_every_model_runs_live_and_equals_offline(tmp_path, model):
     assert [bytes(x) for x in odom] == offline          # the same bytes, to the last bit
     last = TS.deserialize_cdr(bytes(odom[-1]), 'nav_msgs/msg/Odometry')
     pc = np.reshape(last.pose.covariance, (6, 6))
+    tc = np.reshape(last.twist.covariance, (6, 6))
+    e = pipe.ekf.estimate()
+    o = last.pose.pose.orientation
+    assert (o.w, o.x, o.y, o.z) == e.q
+    R_wb = Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()       # scipy: an oracle
+    v = last.twist.twist
     if model == 'rigid_body':
-        assert 0 < pc[0, 0] < 1e3                        # position estimated
+        # Pose in the world frame, twist in the body frame (REP-105): v_b = R_wbᵀ v_w, and
+        # the twist covariance [δv_b, δω] = B [δv_w, δω] Bᵀ with B = diag(R_wbᵀ, I).
+        p = last.pose.pose.position
+        assert (p.x, p.y, p.z) == e.position and np.linalg.norm(e.position) > 0.01
+        assert np.allclose([v.linear.x, v.linear.y, v.linear.z], R_wb.T @ e.velocity,
+                           rtol=0, atol=1e-12)
+        assert np.linalg.norm(e.velocity) > 0.01
+        assert np.array_equal(pc, e.pose_cov)
+        B = np.eye(6)
+        B[:3, :3] = R_wb.T
+        assert np.allclose(tc, B @ e.twist_cov @ B.T, rtol=1e-9, atol=0)
+        assert not np.allclose(tc[:3, :3], e.twist_cov[:3, :3], rtol=1e-3, atol=0)
     else:
-        assert pc[0, 0] == 1e6                           # not estimated
+        assert pc[0, 0] == pc[1, 1] == pc[2, 2] == tc[0, 0] == 1e6      # not estimated
+        assert (v.linear.x, v.linear.y, v.linear.z) == (0.0, 0.0, 0.0)
+        c = e.attitude_cov
+        assert np.array_equal(pc[3:, 3:], [[c[0], c[1], c[2]], [c[1], c[3], c[4]],
+                                           [c[2], c[4], c[5]]])
+        assert np.array_equal(tc[3:, 3:].ravel(), e.rate_cov)
+    assert (v.angular.x, v.angular.y, v.angular.z) == e.rate
