@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
+from orientation_estimator.core import codegen
 from orientation_estimator.core.codegen import gen_heading, gen_sequence, packed_index
+from orientation_estimator.core.models import rate_predict, rate_updates
 from orientation_estimator.core.models.orientation_rate import OrientationRateEKF
 
 N = 9
@@ -96,3 +98,36 @@ def test_rate_filter_covariance_stays_symmetric_positive_definite():
     C = f.full_covariance()
     assert np.allclose(C, C.T) and np.linalg.eigvalsh(C).min() > 0
     assert np.allclose(f.rate_covariance(), C[3:6, 3:6])
+
+
+def test_the_checked_in_kernels_are_what_the_generator_writes():
+    # `python orientation_estimator/core/codegen.py` regenerates models/rate_*.py
+    for module in codegen.RATE_MODULES:
+        assert (codegen.rate_module_path(module).read_text()
+                == codegen.render_rate_module(module)), module
+    assert codegen.main(['--check']) == 0
+
+
+def test_the_checked_in_kernels_compute_what_their_specification_says(P):
+    rng = np.random.default_rng(5)
+    R = tuple(np.linalg.qr(rng.normal(size=(3, 3)))[0].ravel())
+    D = tuple(rng.normal(size=N) * 0.01)
+    args = {'predict_gyro': ((0.1, -0.2, 0.05), 0.3, R, 0.004, (1e-3,) * 6),
+            'tilt': ((0.01, -0.02), 0.1), 'still': ((0.1, 0.0, -0.1), 0.2)}
+    for name, rows, predict in codegen.RATE_KERNELS:
+        spec = gen_sequence(N, name, rows, predict)
+        got = getattr(rate_predict if name == 'predict_gyro' else rate_updates, name)(
+            pack(P), D, *args[name])
+        assert got == spec(pack(P), D, *args[name])
+        if name == 'tilt':                             # and that spec is the Kalman update
+            H = np.zeros((2, N))
+            H[0, 0] = H[1, 1] = 1.0
+            S = H @ P @ H.T + 0.1 * np.eye(2)
+            K = P @ H.T @ np.linalg.inv(S)
+            z = np.array(args['tilt'][0]) - H @ np.array(D)
+            assert np.allclose(unpack(got[0]), P - K @ H @ P, rtol=1e-10, atol=1e-12)
+            assert np.allclose(got[1], np.array(D) + K @ z, rtol=1e-10, atol=1e-12)
+    h, hph = rate_updates.heading_prior(pack(P), 0.3, -1.2)
+    prior, fuse = gen_heading(N, (0, 1))
+    assert (h, hph) == prior(pack(P), 0.3, -1.2)
+    assert rate_updates.heading_fuse(pack(P), h, 0.7) == fuse(pack(P), h, 0.7)

@@ -8,7 +8,6 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Writer
 
 from bagtools import TS, write_sim_bag
-from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
 from orientation_estimator.tools.replay import main, replay_bag
 from orientation_estimator.tools.sim import SimConfig
