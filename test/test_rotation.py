@@ -129,3 +129,73 @@ def test_integrating_body_rate_matches_scipy():
     expected = Rotation.from_quat([q0[1], q0[2], q0[3], q0[0]]) * Rotation.from_rotvec(w * 1.0)
     e = expected.as_quat()
     assert qm.quat_angle_between(q, [e[3], e[0], e[1], e[2]]) < 1e-10
+
+
+# --- the hot paths' inlined copies, held against this module ----------------------------------
+
+def _aligned_orientation_filter(**kw):
+    from orientation_estimator.core import EkfParams
+    from orientation_estimator.core.models.orientation import OrientationEKF
+    f = OrientationEKF(EkfParams(rest_min_duration=100.0, **kw))     # no bias read-off
+    q = qm.quat_from_axis_angle([0.3, -0.5, 0.8], 1.1)
+    acc = qm.quat_to_matrix(q).T @ np.array([0.0, 0.0, 9.80665])
+    for k in range(300):
+        f.update_imu(0.005 * k, [0.0, 0.0, 0.0], acc)
+    return f, acc
+
+
+def test_orientation_models_inlined_zoh_step_is_zoh_step():
+    f, _ = _aligned_orientation_filter(use_mag=False)
+    gyr = [0.7, -1.3, 0.4]
+    f.state.q = list(qm.quat_from_axis_angle([0.2, 0.4, -0.9], 2.0))   # every component ≠ 0
+    q0, b = list(f.state.q), f.state.b
+    t0 = f.front.state.t
+    t = t0 + 0.005
+    assert f.update_imu(t, gyr, None)                    # gyroscope only: no correction
+    w = [g - bi for g, bi in zip(gyr, b)]
+    assert f.state.q == list(qm.zoh_step(q0, *w, t - t0))
+
+
+def test_orientation_models_inlined_rotation_rows_are_rotation_rows():
+    f, acc = _aligned_orientation_filter(use_mag=False)
+    seen = []
+    orig = f.front.tilt_innovation
+    f.front.tilt_innovation = lambda *a: seen.append(a[6:]) or orig(*a)
+    gyr = [0.7, -1.3, 0.4]
+    q0, b = list(f.state.q), f.state.b
+    t0 = f.front.state.t
+    f.update_imu(t0 + 0.005, gyr, acc)
+    q1 = qm.zoh_step(q0, *[g - bi for g, bi in zip(gyr, b)], (t0 + 0.005) - t0)
+    assert np.allclose(seen[0], qm.rotation_rows(*q1), rtol=0, atol=1e-15)
+    assert np.allclose(np.reshape(seen[0], (3, 3)), qm.quat_to_matrix(q1), rtol=0, atol=1e-15)
+
+
+def test_front_ends_inlined_field_rotation_is_quat_to_matrix():
+    f, _ = _aligned_orientation_filter(mag_reference_time=100.0)
+    mag = np.array([12e-6, -20e-6, -41e-6])
+    m_w = qm.quat_to_matrix(f.state.q) @ mag
+    assert f.update_mag(f.front.state.t, mag)            # the first sample of the reference
+    s = f.front.state
+    assert math.isclose(s.mag_ref_dip, math.atan2(-m_w[2], math.hypot(m_w[0], m_w[1])),
+                        rel_tol=0, abs_tol=1e-15)
+    assert math.isclose(s.mag_ref_norm, float(np.linalg.norm(mag)), rel_tol=1e-15)
+
+
+def test_scalar_and_batch_forms_equal_the_reference(rng):
+    from conftest import random_quaternion
+    p, q = random_quaternion(rng), random_quaternion(rng)
+    assert np.allclose(qm.mul(p, q), qm.quat_mul(p, q), rtol=0, atol=1e-16)
+    d = rng.normal(size=3) * 1e-3
+    approx = qm.quat_mul(qm.quat_from_rotvec(d), q)
+    assert np.allclose(qm.inject(*q, *d), approx / np.linalg.norm(approx), atol=1e-9)
+    w = rng.normal(size=3)
+    assert np.allclose(qm.zoh_step(q, *w, 0.01), qm.quat_zoh_step(q, w, 0.01), atol=1e-15)
+    assert np.allclose(np.reshape(qm.rotation_rows(*q), (3, 3)), qm.quat_to_matrix(q),
+                       atol=1e-15)
+    P, Q = np.array([p, q, -p]), np.array([q, p, q])
+    assert np.allclose(qm.quat_mul_batch(P, Q), [qm.quat_mul(a, b) for a, b in zip(P, Q)],
+                       atol=1e-16)
+    assert np.array_equal(qm.quat_conj_batch(P), [qm.quat_conj(a) for a in P])
+    a = rng.normal(size=3)
+    up = qm.quat_to_matrix(qm.from_up(*a)) @ (a / np.linalg.norm(a))
+    assert np.allclose(up, [0.0, 0.0, 1.0], atol=1e-15)
