@@ -81,7 +81,7 @@ def split(t, gyr, acc, mag, use_mag, values, runs: int = 3):
     best_rest = best_moving = float('inf')
     for _ in range(runs):
         f = make_filter(ekf_params({**values, 'use_mag': use_mag}))
-        up_imu, up_mag, s = f.update_imu, f.update_mag, f.state
+        up_imu, up_mag, s = f.update_imu, f.update_mag, f.front.state
         sums, counts = [0.0, 0.0], [0, 0]
         for k in range(len(t)):
             rest = int(s.at_rest)

@@ -41,7 +41,7 @@ def inner(bag: str, model: str, use_mag: bool, start: int, n: int) -> None:
     t = t[:n].tolist()
     gyr, acc, mag = (x[:n].tolist() for x in (rec.gyr, rec.acc, rec.mag))
     f = make_filter(ekf_params({**model_values(model), 'use_mag': use_mag}))
-    s = f.state
+    s = f.front.state
     rest = 0
     for k in range(len(t)):
         if k >= start:

@@ -88,11 +88,10 @@ def run(model: str, cfg: SimConfig, extra: dict | None = None) -> tuple[np.ndarr
         f.update_imu(tl[k], gyr[k], acc[k])
         s = f.state
         qs[k] = s.q
-        P = s.P
-        covs[k] = ((P[0], P[1], P[2]), (P[1], P[6], P[7]), (P[2], P[7], P[11]))
-        status[k] = s.status
+        covs[k] = f.attitude_cov_rows()
+        status[k] = f.status
         if model == 'rigid_body':
-            navs.append((s.x[0:6], s.P_full[np.ix_(nav_idx, nav_idx)]))
+            navs.append((s.x[0:6], s.P[np.ix_(nav_idx, nav_idx)]))
         f.update_mag(tl[k], mag[k])
     cost = (time.perf_counter() - t0) / n * 1e6
     d = attitude_error(qs, rec.q_true)
