@@ -72,6 +72,7 @@ class Pipeline:
         self.mag_pending: list[tuple[int, tuple[float, float, float]]] = []
         self.last_pose: tuple[tuple[float, ...], tuple[float, ...]] = (
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+        self.last_estimate: Estimate | None = None     # of the last published sample
         self.imu_in = 0
         self.imu_out = 0
         self.mag_in = 0
@@ -251,7 +252,7 @@ class Pipeline:
     # -- outputs -------------------------------------------------------------------------------
 
     def _encode(self, m: cdr.ImuIn) -> tuple[bytes, bytes]:
-        e = self.ekf.estimate()
+        self.last_estimate = e = self.ekf.estimate()
         v = self.values
         c00, c01, c02, c11, c12, c22 = e.attitude_cov
         q = e.q

@@ -133,7 +133,7 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
             if conn.id == imu_id:
                 out_msgs = pipe.on_imu(raw)
                 if out_msgs is not None:
-                    e = pipe.ekf.estimate()
+                    e = pipe.last_estimate                  # of this message's outputs
                     res.stamps_ns.append(pipe.last_imu_ns)
                     res.q.append(e.q)
                     c = e.attitude_cov
