@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import sys
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -68,18 +69,19 @@ def batch_entry(r: Any) -> dict[str, Any]:
     }
 
 
-def _broad_inputs() -> Iterator[tuple[str, tuple]]:
+@lru_cache(maxsize=None)
+def _broad_inputs(name: str) -> tuple:
     from orientation_estimator.tools.bagio import read_recording
-    for name in BROAD_TRIALS:
-        rec = read_recording(BROAD / name)
-        n = min(BROAD_SAMPLES, len(rec.stamps_ns))
-        ns = rec.stamps_ns[:n]
-        t0 = ns[0]
-        keep = rec.mag_stamps_ns < (ns[-1] + 1)
-        yield f'broad/{name}', ((ns - t0) * 1e-9, rec.gyr[:n], rec.acc[:n],
-                                (rec.mag_stamps_ns[keep] - t0) * 1e-9, rec.mag[keep])
+    rec = read_recording(BROAD / name)
+    n = min(BROAD_SAMPLES, len(rec.stamps_ns))
+    ns = rec.stamps_ns[:n]
+    t0 = ns[0]
+    keep = rec.mag_stamps_ns < (ns[-1] + 1)
+    return ((ns - t0) * 1e-9, rec.gyr[:n], rec.acc[:n], (rec.mag_stamps_ns[keep] - t0) * 1e-9,
+            rec.mag[keep])
 
 
+@lru_cache(maxsize=None)
 def _sample_inputs() -> tuple:
     from orientation_estimator.tools.bagio import read_recording
     rec = read_recording(SAMPLE)
@@ -88,6 +90,7 @@ def _sample_inputs() -> tuple:
             rec.mag)
 
 
+@lru_cache(maxsize=None)
 def _sim_inputs(gap: bool = False) -> tuple:
     from orientation_estimator.tools.sim import SimConfig, simulate
     rec = simulate(SimConfig(duration=40.0, seed=7, translation=0.3))
@@ -102,19 +105,20 @@ def batch_cases(with_broad: bool) -> Iterator[tuple[str, Callable[[], dict[str, 
     """Yield ``(key, compute)`` for every recorded ``run_batch`` output."""
     from orientation_estimator.core import EkfParams, run_batch
 
-    def case(inputs: tuple, model: str, use_mag: bool, extra: dict[str, Any]
+    def case(inputs: Callable[[], tuple], model: str, use_mag: bool, extra: dict[str, Any]
              ) -> Callable[[], dict[str, Any]]:
         def compute() -> dict[str, Any]:
             p = EkfParams.from_dict({'model': model, 'use_mag': use_mag, **extra})
-            return batch_entry(run_batch(p, *inputs))
+            return batch_entry(run_batch(p, *inputs()))
         return compute
 
-    sources: list[tuple[str, tuple, dict[str, dict[str, Any]]]] = []
+    sources: list[tuple[str, Callable[[], tuple], dict[str, dict[str, Any]]]] = []
     if with_broad:
-        sources += [(k, v, {'default': {}}) for k, v in _broad_inputs()]
-    sources.append(('sample', _sample_inputs(), {'default': {}}))
-    sources.append(('sim', _sim_inputs(), SIM_VARIANTS))
-    sources.append(('sim_gap', _sim_inputs(gap=True), {'default': {}}))
+        sources += [(f'broad/{name}', partial(_broad_inputs, name), {'default': {}})
+                    for name in BROAD_TRIALS]
+    sources.append(('sample', _sample_inputs, {'default': {}}))
+    sources.append(('sim', _sim_inputs, SIM_VARIANTS))
+    sources.append(('sim_gap', partial(_sim_inputs, True), {'default': {}}))
     for src, inputs, variants in sources:
         for vname, extra in variants.items():
             for model in MODELS:
