@@ -35,13 +35,17 @@ from dataclasses import dataclass, field
 from operator import itemgetter
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import rate_predict, rate_updates
 from .common import propagate_attitude, rotation_noise
 from ..codegen import packed_index
 from ..estimate import Estimate, Reject, Status
 from ..filter import Filter
+from ..params import EkfParams
 from ..rotation import from_up, inject
+
+Vec3 = tuple[float, float, float]
 
 THETA = slice(0, 3)
 OMEGA = slice(3, 6)
@@ -82,11 +86,11 @@ class OrientationRateEKF(Filter):
 
     state: RateState
 
-    def __init__(self, params=None) -> None:
+    def __init__(self, params: EkfParams | None = None) -> None:
         self.dt_cached = math.nan
         super().__init__(params)
 
-    def set_params(self, params) -> None:
+    def set_params(self, params: EkfParams) -> None:
         """Apply new parameters (see :meth:`.Filter.set_params`)."""
         super().set_params(params)
         self.dt_cached = math.nan            # the cached discretisation is stale
@@ -104,20 +108,20 @@ class OrientationRateEKF(Filter):
     def _initial_state(self) -> RateState:
         return RateState(b=list(self.params.gyro_bias_init), P=self._initial_full())
 
-    def align(self, t, gyr, acc) -> None:
+    def align(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """Attitude from the first accelerometer sample, rate from the gyroscope; wide P."""
         s = self.state
         s.q = from_up(*acc)
         s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
         s.P = self._initial_full()
 
-    def realign(self, t, gyr, acc) -> None:
+    def realign(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """After a gap: keep q and the bias (and its variance), widen the rest."""
         s = self.state
         s.P = self._initial_full(keep=s.P)
         s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
 
-    def _initial_full(self, keep=None) -> tuple[float, ...]:
+    def _initial_full(self, keep: tuple[float, ...] | None = None) -> tuple[float, ...]:
         p = self.params
         d = np.zeros(ERROR_STATES)
         d[THETA] = (p.init_tilt_std ** 2, p.init_tilt_std ** 2, p.init_heading_std ** 2)
@@ -177,7 +181,7 @@ class OrientationRateEKF(Filter):
         s.b = [b[0] + d6 * g, b[1] + d7 * g, b[2] + d8 * g]
         return d2 * g
 
-    def update_imu(self, t, gyr, acc) -> bool:
+    def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> bool:
         """Process one IMU sample (see :meth:`.Filter.update_imu`)."""
         r = propagate_attitude(self, t, gyr, acc)
         if r.__class__ is bool:

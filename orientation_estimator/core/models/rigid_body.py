@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.linalg.lapack import dposv as _dposv
 
@@ -43,6 +44,8 @@ from ..filter import Filter
 from ..kinematics.discretize import van_loan
 from ..params import EkfParams
 from ..rotation import from_up, inject
+
+Vec3 = tuple[float, float, float]
 
 THETA = slice(0, 3)
 OMEGA = slice(3, 6)
@@ -187,7 +190,7 @@ class RigidBodyEKF(Filter):
     def _initial_state(self) -> RigidBodyState:
         return RigidBodyState(b=list(self.params.gyro_bias_init), P=self._initial_full())
 
-    def align(self, t, gyr, acc) -> None:
+    def align(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """Attitude from the first accelerometer sample, rate from the gyroscope; wide P."""
         s = self.state
         s.q = from_up(*acc)
@@ -195,7 +198,7 @@ class RigidBodyEKF(Filter):
         s.x = [0.0] * 12
         s.P = self._initial_full()
 
-    def realign(self, t, gyr, acc) -> None:
+    def realign(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """After a gap: keep the nominal state and the biases' and position's variances."""
         s = self.state
         s.P = self._initial_full(keep=s.P)
@@ -225,7 +228,7 @@ class RigidBodyEKF(Filter):
 
     # -- the filter ----------------------------------------------------------------------------
 
-    def update_imu(self, t, gyr, acc) -> bool:
+    def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> bool:
         """Process one IMU sample (see :meth:`.Filter.update_imu`)."""
         r = propagate_attitude(self, t, gyr, acc)
         if r.__class__ is bool:
