@@ -165,3 +165,35 @@ def decode_imu_orientation(buf: bytes) -> tuple[int, Orientation, tuple[float, .
     off = 4 + _align(pos, 8)
     v = _IMU_BODY.unpack_from(buf, off)
     return sec * 1_000_000_000 + nsec, (v[3], v[0], v[1], v[2]), v[4:13]
+
+
+_QUAT = struct.Struct('<4d')
+
+GROUND_TRUTH_TYPES = ('geometry_msgs/msg/QuaternionStamped', 'geometry_msgs/msg/PoseStamped',
+                      'nav_msgs/msg/Odometry', 'sensor_msgs/msg/Imu')
+"""Message types an orientation ground truth can come as (:func:`decode_orientation`)."""
+
+
+def decode_orientation(buf: bytes, msgtype: str) -> tuple[int, Orientation]:
+    """Return ``(header stamp ns, q [w, x, y, z])`` of a serialised ground-truth message.
+
+    ``msgtype`` is one of :data:`GROUND_TRUTH_TYPES`: the quaternion of a QuaternionStamped,
+    the pose orientation of a PoseStamped or an Odometry, the orientation of an Imu.
+    """
+    sec, nsec, _, pos = _read_header(buf)
+    if msgtype == 'geometry_msgs/msg/PoseStamped':
+        pos = _align(pos, 8) + 24                       # after the position (3 float64)
+    elif msgtype == 'nav_msgs/msg/Odometry':
+        pos = _align(pos, 4)                            # child_frame_id
+        if pos + 8 > len(buf):
+            raise CdrError('nav_msgs/Odometry too short')
+        (n,) = struct.unpack_from('<I', buf, 4 + pos)
+        pos = _align(pos + 4 + n, 8) + 24
+    elif msgtype not in GROUND_TRUTH_TYPES:
+        raise CdrError(f'{msgtype} carries no ground-truth orientation; expected one of '
+                       f'{", ".join(GROUND_TRUTH_TYPES)}')
+    off = 4 + _align(pos, 8)
+    if off + 32 > len(buf):
+        raise CdrError(f'{msgtype} too short: {len(buf)} bytes')
+    x, y, z, w = _QUAT.unpack_from(buf, off)
+    return sec * 1_000_000_000 + nsec, (w, x, y, z)

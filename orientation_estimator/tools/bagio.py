@@ -12,14 +12,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..ros.cdr import decode_imu, decode_mag
+from ..ros.cdr import GROUND_TRUTH_TYPES, CdrError, decode_imu, decode_mag, decode_orientation
 
 Array = NDArray[np.float64]
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 MAG_TYPE = 'sensor_msgs/msg/MagneticField'
-GT_TYPES = ('geometry_msgs/msg/QuaternionStamped', 'geometry_msgs/msg/PoseStamped',
-            'nav_msgs/msg/Odometry')
+GT_TYPES = GROUND_TRUTH_TYPES
+"""Ground-truth orientation types: QuaternionStamped, PoseStamped, Odometry, Imu."""
 
 
 class BagError(RuntimeError):
@@ -41,6 +41,8 @@ class ImuRecording:
     movement_intervals: list[tuple[float, float]] | None = None    # s, closed
     stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mag_stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    gt_stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    path: Path | None = None
 
     def movement_mask(self, t: Array) -> Array:
         """Return which of the times ``t`` lie in a movement interval (all, without sidecar)."""
@@ -63,18 +65,14 @@ class ImuRecording:
         return out
 
 
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
 def gt_quaternion(msg, msgtype: str) -> tuple[float, float, float, float]:
     """Return ``(w, x, y, z)`` of a deserialised ground-truth message (one of GT_TYPES)."""
-    if msgtype == GT_TYPES[0]:
+    if msgtype == 'geometry_msgs/msg/QuaternionStamped':
         o = msg.quaternion
-    elif msgtype == GT_TYPES[1]:
-        o = msg.pose.orientation
+    elif msgtype in ('geometry_msgs/msg/PoseStamped', 'nav_msgs/msg/Odometry'):
+        o = msg.pose.orientation if msgtype.startswith('geometry') else msg.pose.pose.orientation
     else:
-        o = msg.pose.pose.orientation
+        o = msg.orientation
     return o.w, o.x, o.y, o.z
 
 
@@ -110,8 +108,13 @@ def open_bag(path: str | Path):
     return reader
 
 
-def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str):
-    """Return the ``(imu, mag or None, ground truth or None)`` connections, checking types."""
+def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str,
+                      require_gt: bool = False):
+    """Return the ``(imu, mag or None, ground truth or None)`` connections, checking types.
+
+    With ``require_gt`` a missing ground-truth topic, or one of a type without an orientation,
+    is a :class:`BagError`; otherwise it is ignored.
+    """
     conns = {c.topic: c for c in reader.connections}
     where = reader.paths[0]
     if imu_topic not in conns:
@@ -122,18 +125,31 @@ def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str):
             raise BagError(f'topic {topic!r} in {where} has type {conns[topic].msgtype}, '
                            f'expected {want}')
     gt = conns.get(gt_topic)
+    if require_gt:
+        if gt is None:
+            raise BagError(f'bag {where} has no ground-truth topic {gt_topic!r}; topics: '
+                           f'{sorted(conns)}')
+        if gt.msgtype not in GT_TYPES:
+            raise BagError(f'ground-truth topic {gt_topic!r} in {where} has type {gt.msgtype}, '
+                           f'expected one of {", ".join(GT_TYPES)}')
     return conns[imu_topic], conns.get(mag_topic), (
         gt if gt is not None and gt.msgtype in GT_TYPES else None)
 
 
 def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
                    mag_topic: str = '/imu/mag',
-                   gt_topic: str = '/ground_truth/orientation') -> ImuRecording:
-    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays)."""
+                   gt_topic: str = '/ground_truth/orientation',
+                   require_gt: bool = False) -> ImuRecording:
+    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays).
+
+    The ground truth may be any of :data:`GT_TYPES` (``require_gt``: see
+    :func:`input_connections`).
+    """
     p = bag_path(path)
     reader = open_bag(p)
     try:
-        c_imu, c_mag, c_gt = input_connections(reader, imu_topic, mag_topic, gt_topic)
+        c_imu, c_mag, c_gt = input_connections(reader, imu_topic, mag_topic, gt_topic,
+                                               require_gt)
         wanted = [c for c in (c_imu, c_mag, c_gt) if c is not None]
         imu, mag, gt = [], [], []
         frame_id = ''
@@ -147,8 +163,10 @@ def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
                 mm = decode_mag(raw)
                 mag.append((mm.stamp_ns, *mm.mag))
                 continue
-            msg = reader.deserialize(raw, conn.msgtype)
-            gt.append((_stamp(msg), *gt_quaternion(msg, conn.msgtype)))
+            try:
+                gt.append(decode_orientation(raw, conn.msgtype))
+            except CdrError as exc:
+                raise BagError(f'{p}: ground truth on {conn.topic}: {exc}') from exc
     finally:
         reader.close()
     if not imu:
@@ -157,10 +175,12 @@ def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
     stamps_ns = np.array([r[0] for r in imu], dtype=np.int64)
     mag_ns = np.array([r[0] for r in mag], dtype=np.int64)
     a_mag = np.array(mag, dtype=float).reshape(-1, 4)
-    a_gt = np.array(gt, dtype=float).reshape(-1, 5)
+    gt_ns = np.array([r[0] for r in gt], dtype=np.int64)
+    q_gt = np.array([r[1] for r in gt], dtype=float).reshape(-1, 4)
     rec = ImuRecording(t_imu=stamps_ns * 1e-9, gyr=a_imu[:, 1:4], acc=a_imu[:, 4:7],
-                       t_mag=mag_ns * 1e-9, mag=a_mag[:, 1:4], t_gt=a_gt[:, 0], q_gt=a_gt[:, 1:5],
-                       frame_id=frame_id, stamps_ns=stamps_ns, mag_stamps_ns=mag_ns)
+                       t_mag=mag_ns * 1e-9, mag=a_mag[:, 1:4], t_gt=gt_ns * 1e-9, q_gt=q_gt,
+                       frame_id=frame_id, stamps_ns=stamps_ns, mag_stamps_ns=mag_ns,
+                       gt_stamps_ns=gt_ns, path=p)
     side = find_sidecar(p)
     if side is not None:
         meta = json.loads(side.read_text())
