@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
-from scipy.spatial.transform import Rotation
 
 from orientation_estimator.ros import cdr
 

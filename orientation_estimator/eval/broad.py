@@ -14,7 +14,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..tools.bagio import ImuRecording, read_recording
-from ..core.ekf import run_batch
+from ..core.ekf import Status, run_batch
 from .metrics import broad_metrics, inclination_within_2sigma
 from ..ros.params import ekf_params
 
@@ -35,15 +35,20 @@ def relative_times(rec: ImuRecording) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Ours:
-    """This package's estimator with given parameters (defaults elsewhere); picklable."""
+    """This package's estimator with given parameters (defaults elsewhere); picklable.
+
+    After a call, :attr:`aligned` (N,) tells which samples the node would have published.
+    """
 
     def __init__(self, values: Mapping[str, Any] | None = None) -> None:
         self.values = dict(values or {})
+        self.aligned = np.zeros(0, dtype=bool)
 
     def __call__(self, rec: ImuRecording, use_mag: bool) -> tuple[np.ndarray, np.ndarray]:
         t, tm = relative_times(rec)
         r = run_batch(ekf_params({**self.values, 'use_mag': use_mag}), t, rec.gyr, rec.acc,
                       tm, rec.mag)
+        self.aligned = r.status == Status.RUNNING
         return r.q, r.cov[:, :2, :2]
 
 

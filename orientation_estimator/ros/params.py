@@ -169,6 +169,72 @@ BY_NAME = {p.name: p for p in SCHEMA}
 EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}
 
 
+@dataclass(frozen=True)
+class SearchRange:
+    """Where ``tune`` searches one tunable: ``[low, high]`` (log-uniform if ``log``) or choices.
+
+    ``models`` are the models that read it; ``needs_mag`` marks magnetometer settings (9D).
+    """
+
+    low: float = 0.0
+    high: float = 0.0
+    log: bool = False
+    models: tuple[str, ...] = MODELS
+    needs_mag: bool = False
+    choices: tuple[Any, ...] | None = None
+
+
+_RATE_RB = ('orientation_rate', 'rigid_body')
+_RB = ('rigid_body',)
+SEARCH_SPACE: dict[str, SearchRange] = {
+    'gyro_noise_density': SearchRange(1e-4, 1e-1, True),
+    'gyro_bias_random_walk': SearchRange(1e-7, 1e-2, True),
+    'gyro_bias_init_std': SearchRange(1e-4, 1e-1, True),
+    'gyro_scale_noise': SearchRange(0.0, 0.05),
+    'acc_noise_density': SearchRange(1e-3, 10.0, True),
+    'acc_norm_tolerance': SearchRange(0.5, 1000.0, True),
+    'acc_gate_chi2': SearchRange(0.0, 50.0),
+    'acc_lowpass_tau': SearchRange(0.0, 5.0),
+    'gravity': SearchRange(9.76, 9.84),
+    'mag_noise_density': SearchRange(1e-8, 1e-4, True, needs_mag=True),
+    'mag_norm_tolerance': SearchRange(0.01, 1.0, True, needs_mag=True),
+    'mag_dip_tolerance': SearchRange(0.01, 1.0, True, needs_mag=True),
+    'mag_heading_gate': SearchRange(0.0, math.pi, needs_mag=True),
+    'mag_gate_timeout': SearchRange(0.0, 60.0, needs_mag=True),
+    'mag_disturbance_hold': SearchRange(0.0, 10.0, needs_mag=True),
+    'mag_reference_time': SearchRange(0.1, 10.0, True, needs_mag=True),
+    'rest_gyro_threshold': SearchRange(1e-3, 0.2, True),
+    'rest_acc_threshold': SearchRange(0.01, 2.0, True),
+    'rest_min_duration': SearchRange(0.0, 5.0),
+    'rest_filter_tau': SearchRange(0.01, 2.0, True),
+    'rest_bias_noise_density': SearchRange(1e-4, 1e-1, True),
+    'init_tilt_std': SearchRange(0.01, 1.0, True),
+    'init_heading_std': SearchRange(0.01, math.pi, True),
+    'angular_acc_noise_density': SearchRange(0.1, 1000.0, True, _RATE_RB),
+    'rest_rate_std': SearchRange(1e-4, 0.1, True, _RATE_RB),
+    'rest_updates': SearchRange(models=_RATE_RB, choices=(True, False)),
+    'jerk_noise_density': SearchRange(0.1, 1000.0, True, _RB),
+    'acc_time_constant': SearchRange(0.01, 10.0, True, _RB),
+    'velocity_time_constant': SearchRange(0.1, 100.0, True, _RB),
+    'acc_bias_random_walk': SearchRange(1e-6, 1e-2, True, _RB),
+    'acc_bias_init_std': SearchRange(1e-3, 1.0, True, _RB),
+    'rest_velocity_std': SearchRange(1e-4, 0.1, True, _RB),
+}
+"""The search space of ``tune``: every tunable except those in :data:`NOT_SEARCHED`."""
+
+NOT_SEARCHED: dict[str, str] = {
+    'mag_reference_norm': 'a property of the site, learned while aligning',
+    'mag_reference_dip': 'a property of the site, learned while aligning',
+    'aligned_tilt_std': 'decides which samples are published, hence scored',
+    'aligned_heading_std': 'decides which samples are published, hence scored',
+    'max_dt': 'gap handling of the driver, not accuracy',
+    'gyro_bias_init': 'calibration (calibrate)', 'acc_offset': 'calibration (calibrate)',
+    'acc_matrix': 'calibration (calibrate)', 'mag_hard_iron': 'calibration (calibrate)',
+    'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
+}
+"""Tunables ``tune`` leaves alone, and why."""
+
+
 class ParameterError(ValueError):
     """A parameter file or value that cannot be used; the message names the key."""
 

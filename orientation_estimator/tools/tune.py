@@ -1,113 +1,399 @@
-"""``tune``: search the tunable parameters for the one set that minimises the mean RMSE.
+"""``tune``: search the tunable parameters with Optuna for the set with the lowest RMSE.
 
-    tune BROAD_FOLDER [--budget 600] [--mode both] [--holdout] [--output tuned.yaml]
+    tune BAG_OR_FOLDER... [--validation BAG...] [--storage URL] [--study NAME] [--trials 100]
+        [--jobs K] [--model orientation] [--mode both] [--params NAME ...] [--output tuned.yaml]
+        [--plot PREFIX]
 
-The search is coordinate descent in log space: each tunable in :data:`TUNABLES` is tried
-multiplied and divided by a step factor (1.4, then 1.2, then 1.1 once no move helps); a move is
-kept when it lowers the objective, the mean over trials of the total RMSE (deg; 9D, 6D, or
-their average). It stops when the budget (s) is spent or the smallest step helps no more. With
-``--holdout`` the trials are split in two halves (alternating by name): the search sees only
-the first, and both the starting and the tuned parameters are then scored on the second.
+A study lives in an Optuna storage (default the SQLite file ``tune.db`` here; a path ending in
+``.journal`` is a journal file; any URL Optuna accepts, e.g. PostgreSQL): started twice with the
+same storage and study name, ``tune`` works on one study, on one machine or several. The
+search space is :data:`~orientation_estimator.ros.params.SEARCH_SPACE` (every tunable the model
+reads; magnetometer settings only with 9D), or ``--params``. The objective is the mean over the
+training bags of the total RMSE (deg; 9D, 6D or their mean), scored as
+:mod:`orientation_estimator.eval.groundtruth` does; after each bag the running mean is reported
+so that clearly worse trials are pruned. Bags are held out for validation (every other one, or
+``--validation``); both scores are reported, never the training score alone.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import socket
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..eval.broad import evaluate, mean_over_trials, ours, trial_dirs
-from ..ros.params import BY_NAME, check_value, defaults, load_params_file, render_yaml
+import numpy as np
 
-TUNABLES = ('gyro_noise_density', 'gyro_scale_noise', 'gyro_bias_random_walk',
-            'acc_noise_density', 'acc_lowpass_tau', 'mag_noise_density')
-STEPS = (1.4, 1.2, 1.1)
+from .bagio import BagError, ImuRecording, read_recording
+from .replay import absolute_topic, expand_bags
+from ..eval import groundtruth
+from ..eval.broad import Ours
+from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_params_file,
+                          render_yaml, validate)
 
-
-def objective(folder: Path, values: dict[str, Any], trials: list[Path], mode: str) -> float:
-    """Return the mean total RMSE (deg) over ``trials`` for ``mode`` ('9D', '6D', 'both')."""
-    modes = {'9D': (True,), '6D': (False,), 'both': (True, False)}[mode]
-    res = evaluate(folder, ours(values), modes=modes, trials=trials)
-    vals = [mean_over_trials(res, m, 'total') for m in (('9D', '6D') if mode == 'both'
-                                                        else (mode,))]
-    return sum(vals) / len(vals)
+DEFAULT_STORAGE = 'sqlite:///tune.db'
+MODES = {'9D': (True,), '6D': (False,), 'both': (True, False)}
 
 
-def search(folder: Path, start: dict[str, Any], trials: list[Path], mode: str, budget: float,
-           progress: bool = True, log=print) -> tuple[dict[str, Any], float, float]:
-    """Return ``(best values, best objective, starting objective)``."""
-    t_end = time.monotonic() + budget
-    best = dict(start)
-    f0 = f_best = objective(folder, best, trials, mode)
-    log(f'start: {f_best:.4f}°')
-    evals = 1
-    for step in STEPS:
-        improved = True
-        while improved and time.monotonic() < t_end:
-            improved = False
-            for name in TUNABLES:
-                for fac in (step, 1.0 / step):
-                    if time.monotonic() >= t_end:
-                        break
-                    cand = dict(best)
-                    v = best[name] * fac if best[name] > 0 else 1e-4
-                    spec = BY_NAME[name]
-                    cand[name] = min(max(v, spec.low), spec.high)
-                    check_value(name, cand[name])
-                    f = objective(folder, cand, trials, mode)
-                    evals += 1
-                    if progress and sys.stderr.isatty():
-                        left = max(t_end - time.monotonic(), 0)
-                        sys.stderr.write(f'\r{evals} evaluations, best {f_best:.4f}°, '
-                                         f'{left:.0f} s left   ')
-                        sys.stderr.flush()
-                    if f < f_best - 1e-4:
-                        best, f_best, improved = cand, f, True
-                        log(f'{name} = {cand[name]:.4g}: {f:.4f}°')
-                        break
-    if progress and sys.stderr.isatty():
-        sys.stderr.write('\n')
-    return best, f_best, f0
+@dataclass
+class Setup:
+    """What defines a study's objective (kept in the study; workers must agree)."""
+
+    train: list[str]
+    validation: list[str]
+    model: str
+    mode: str
+    params: list[str]
+    start: dict[str, Any]
+    gt_topic: str
+    align: str
+    imu_topic: str = '/imu/data_raw'
+    mag_topic: str = '/imu/mag'
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def identity(self) -> dict[str, Any]:
+        """Return the settings two workers on one study must share."""
+        return {'train': self.train, 'model': self.model, 'mode': self.mode,
+                'params': sorted(self.params), 'gt_topic': self.gt_topic, 'align': self.align}
+
+
+def search_names(model: str, mode: str, only: Sequence[str] | None = None) -> list[str]:
+    """Return the tunables searched for ``model`` and ``mode`` (``only``: a checked subset)."""
+    names = [n for n, r in SEARCH_SPACE.items()
+             if model in r.models and not (r.needs_mag and mode == '6D')]
+    if only:
+        bad = [n for n in only if n not in SEARCH_SPACE]
+        if bad:
+            raise ParameterError(f'not in the search space: {", ".join(bad)} (searchable: '
+                                 f'{", ".join(SEARCH_SPACE)})')
+        names = [n for n in only if n in names] + [n for n in only if n not in names]
+    return names
+
+
+def suggest(trial, names: Sequence[str]) -> dict[str, Any]:
+    """Return the trial's values of ``names``, drawn from :data:`SEARCH_SPACE`."""
+    out: dict[str, Any] = {}
+    for n in names:
+        r = SEARCH_SPACE[n]
+        if r.choices is not None:
+            out[n] = trial.suggest_categorical(n, list(r.choices))
+        else:
+            out[n] = trial.suggest_float(n, r.low, r.high, log=r.log)
+    return out
+
+
+class Data:
+    """The bags of a study, read once per process, and the objective on them."""
+
+    def __init__(self, setup: Setup) -> None:
+        self.setup = setup
+        self.cache: dict[str, ImuRecording] = {}
+
+    def recording(self, path: str) -> ImuRecording:
+        """Return the recording of one bag (read on first use)."""
+        rec = self.cache.get(path)
+        if rec is None:
+            s = self.setup
+            rec = read_recording(path, s.imu_topic, s.mag_topic, s.gt_topic, require_gt=True)
+            if len(rec.gt_stamps_ns) == 0:
+                raise BagError(f'{path}: no ground-truth messages on {s.gt_topic}')
+            self.cache[path] = rec
+        return rec
+
+    def bag_error(self, path: str, values: dict[str, Any]) -> float:
+        """Return the total RMSE (deg) of one bag, averaged over the study's modes."""
+        rec = self.recording(path)
+        est = Ours(values)
+        errs = []
+        for use_mag in MODES[self.setup.mode]:
+            q, _ = est(rec, use_mag)
+            mask = rec.movement_mask(rec.t_imu) & est.aligned
+            gt = groundtruth.GroundTruth(rec.gt_stamps_ns, rec.q_gt)
+            m = groundtruth.score(rec.stamps_ns, q, gt, mask, use_mag, self.setup.align)
+            # Nothing scored (the filter never aligned): the worst error there is.
+            errs.append(m['total'] if math.isfinite(m['total']) else 180.0)
+        return float(np.mean(errs))
+
+    def mean_error(self, bags: Sequence[str], values: dict[str, Any], trial=None) -> float:
+        """Return the mean over ``bags``; report each running mean to ``trial`` for pruning."""
+        import optuna
+
+        errs = []
+        for k, b in enumerate(bags):
+            errs.append(self.bag_error(b, values))
+            if trial is not None:
+                trial.report(float(np.mean(errs)), k)
+                if trial.should_prune():
+                    raise optuna.TrialPruned(f'pruned after {k + 1} of {len(bags)} bags')
+        return float(np.mean(errs))
+
+    def objective(self, trial) -> float:
+        """Return the mean training error of the trial's parameters."""
+        import optuna
+
+        trial.set_user_attr('worker', f'{socket.gethostname()}:{os.getpid()}')
+        values = {**self.setup.start, **suggest(trial, self.setup.params)}
+        try:
+            validate(values)
+        except ParameterError as exc:
+            raise optuna.TrialPruned(f'invalid parameters: {exc}') from exc
+        return self.mean_error(self.setup.train, values, trial)
+
+
+def open_storage(url: str):
+    """Return an Optuna storage for ``url`` (a ``.journal`` path, or any RDB URL)."""
+    import optuna
+    from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+    if '://' not in url:
+        if url.endswith('.journal'):
+            return JournalStorage(JournalFileBackend(url))
+        raise ParameterError(f'storage {url!r}: expected a URL (sqlite:///FILE.db, '
+                             'postgresql://...) or a FILE.journal path')
+    from sqlalchemy.exc import SQLAlchemyError
+
+    kw = {'connect_args': {'timeout': 120}} if url.startswith('sqlite') else {}
+    for attempt in range(10):
+        try:
+            return optuna.storages.RDBStorage(url, engine_kwargs=kw)
+        except SQLAlchemyError:
+            # Two workers creating one new database race on its schema: the loser retries.
+            if attempt == 9:
+                raise
+            time.sleep(0.1 * (attempt + 1))
+
+
+def make_sampler(name: str, seed: int | None):
+    """Return the Optuna sampler ``tpe``, ``random`` or ``cmaes`` (needs the cmaes package)."""
+    import optuna
+
+    if name == 'tpe':
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=8)
+    if name == 'random':
+        return optuna.samplers.RandomSampler(seed=seed)
+    return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
+
+
+def load_study(storage_url: str, name: str, setup: Setup, sampler: str, seed: int | None,
+               prune: bool):
+    """Create or open the study; refuse one whose objective is not ``setup``'s."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    pruner = (optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0)
+              if prune else optuna.pruners.NopPruner())
+    study = optuna.create_study(storage=open_storage(storage_url), study_name=name,
+                                direction='minimize', load_if_exists=True,
+                                sampler=make_sampler(sampler, seed), pruner=pruner)
+    mine = setup.identity()
+    theirs = study.user_attrs.get('setup')
+    if theirs is None:
+        study.set_user_attr('setup', mine)
+    elif theirs != mine:
+        diff = sorted(k for k in mine if theirs.get(k) != mine[k])
+        raise ParameterError(f'study {name!r} in {storage_url} was started with other '
+                             f'{", ".join(diff)}; use another --study (or the same settings)')
+    return study
+
+
+def _worker(job: tuple[str, str, Setup, str, int | None, bool, int, float | None]) -> int:
+    storage, name, setup, sampler, seed, prune, n_trials, timeout = job
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = load_study(storage, name, setup, sampler, seed, prune)
+    data = Data(setup)
+    study.optimize(data.objective, n_trials=n_trials, timeout=timeout, catch=(BagError,))
+    return n_trials
+
+
+def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
+              sampler: str = 'tpe', seed: int | None = None, prune: bool = True,
+              timeout: float | None = None, progress=None):
+    """Add ``trials`` trials to the study with ``jobs`` processes; return the study."""
+    from multiprocessing import get_context
+
+    import optuna
+
+    study = load_study(storage, name, setup, sampler, seed, prune)
+    if not study.trials:
+        study.enqueue_trial({n: setup.start[n] for n in setup.params}, skip_if_exists=True,
+                            user_attrs={'start': True})
+    jobs = max(1, min(jobs, trials))
+    share = [trials // jobs + (k < trials % jobs) for k in range(jobs)]
+    work = [(storage, name, setup, sampler, None if seed is None else seed + k, prune, n,
+             timeout) for k, n in enumerate(share)]
+    if jobs == 1:
+        cb = [progress] if progress is not None else None
+        data = Data(setup)
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        study.optimize(data.objective, n_trials=trials, timeout=timeout, callbacks=cb,
+                       catch=(BagError,))
+    else:
+        with get_context('spawn').Pool(jobs) as pool:
+            pool.map(_worker, work)
+    return optuna.load_study(study_name=name, storage=open_storage(storage))
+
+
+def plot_study(study, prefix: str) -> list[str]:
+    """Write Optuna's optimisation history and parameter importances as PNGs; return paths."""
+    import warnings
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import optuna.visualization.matplotlib as ovm
+    from optuna.exceptions import ExperimentalWarning
+
+    warnings.filterwarnings('ignore', category=ExperimentalWarning)
+    out = []
+    for what, fn in (('history', ovm.plot_optimization_history),
+                     ('importances', ovm.plot_param_importances)):
+        try:
+            ax = fn(study)
+        except (ValueError, RuntimeError) as exc:
+            print(f'tune: no {what} plot: {exc}', file=sys.stderr)
+            continue
+        fig = ax.figure
+        fig.set_size_inches(7, 4)
+        fig.tight_layout()
+        path = f'{prefix}_{what}.png'
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        out.append(path)
+    return out
+
+
+def _names(bags: Sequence[str]) -> str:
+    return ', '.join(Path(b).name for b in bags)
+
+
+def report(study, setup: Setup, storage: str, output: Path, data: Data | None = None
+           ) -> dict[str, float]:
+    """Score the best set and the start on both bag sets, write the params file, print both."""
+    import optuna
+
+    data = data or Data(setup)
+    best = study.best_trial
+    tuned = {**setup.start, **best.params}
+    figs = {
+        'train_start': data.mean_error(setup.train, setup.start),
+        'train_tuned': float(best.value),
+        'validation_start': data.mean_error(setup.validation, setup.start),
+        'validation_tuned': data.mean_error(setup.validation, tuned),
+    }
+    states = [t.state for t in study.trials]
+    n_done = states.count(optuna.trial.TrialState.COMPLETE)
+    n_pruned = states.count(optuna.trial.TrialState.PRUNED)
+    what = {'9D': 'total RMSE in 9D', '6D': 'total RMSE in 6D (heading offset removed)',
+            'both': 'mean of the 9D and 6D total RMSE'}[setup.mode]
+    lines = [f'Written by tune: study {study.study_name!r} in {storage}, model {setup.model}, '
+             f'mode {setup.mode};',
+             f'{len(study.trials)} trials ({n_done} complete, {n_pruned} pruned), best #'
+             f'{best.number}. Objective: mean over bags of the {what}, deg',
+             f'(alignment {setup.align}, ground truth {setup.gt_topic}).',
+             f'training bags ({len(setup.train)}): {_names(setup.train)}',
+             f'validation bags ({len(setup.validation)}): {_names(setup.validation)}',
+             f'training:   start {figs["train_start"]:.4f}, tuned {figs["train_tuned"]:.4f}',
+             f'validation: start {figs["validation_start"]:.4f}, tuned '
+             f'{figs["validation_tuned"]:.4f} (held out)',
+             'tuned: ' + ', '.join(f'{k} = {tuned[k]:.6g} (was {setup.start[k]:.6g})'
+                                   if not isinstance(tuned[k], bool) else f'{k} = {tuned[k]}'
+                                   for k in best.params)]
+    output.write_text(''.join(f'# {ln}\n' for ln in lines) + render_yaml(tuned))
+    for ln in lines[1:]:
+        print(ln)
+    return figs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``tune``; exit code 0 on success, 2 on unusable input."""
     ap = argparse.ArgumentParser(prog='tune', description=__doc__.splitlines()[0])
-    ap.add_argument('folder', help='folder of BROAD-style bags (bag dir + <trial>.json)')
+    ap.add_argument('bags', nargs='+', help='bags or folders of bags with a ground truth')
+    ap.add_argument('--validation', nargs='+', metavar='BAG',
+                    help='held-out bags (default: every other one of BAGS, sorted by name)')
+    ap.add_argument('--storage', default=DEFAULT_STORAGE,
+                    help=f'Optuna storage URL or FILE.journal (default {DEFAULT_STORAGE})')
+    ap.add_argument('--study', default=None, help='study name (default: MODEL-MODE)')
+    ap.add_argument('--trials', type=int, default=100, help='trials this run adds')
+    ap.add_argument('--jobs', type=int, default=1, help='worker processes')
+    ap.add_argument('--timeout', type=float, default=None, help='s per worker')
+    ap.add_argument('--model', choices=MODELS, default=None,
+                    help='estimator model (default: that of --params-file, else orientation)')
+    ap.add_argument('--mode', choices=tuple(MODES), default='both')
+    ap.add_argument('--params', nargs='+', metavar='NAME', help='search only these tunables')
     ap.add_argument('--params-file', help='starting parameters (default: the shipped ones)')
-    ap.add_argument('--budget', type=float, default=600.0, help='seconds (default 600)')
-    ap.add_argument('--mode', choices=('9D', '6D', 'both'), default='both')
-    ap.add_argument('--holdout', action='store_true',
-                    help='tune on half of the trials, score on the other half')
-    ap.add_argument('--output', default='tuned.yaml')
+    ap.add_argument('--ground-truth', default='/ground_truth/orientation', metavar='TOPIC',
+                    help='ground-truth topic (QuaternionStamped, PoseStamped, Odometry, Imu)')
+    ap.add_argument('--align', choices=groundtruth.ALIGNMENTS, default='auto',
+                    help='world alignment (default: rotation in 9D, heading in 6D)')
+    ap.add_argument('--sampler', choices=('tpe', 'random', 'cmaes'), default='tpe')
+    ap.add_argument('--seed', type=int, default=None)
+    ap.add_argument('--no-prune', action='store_true', help='do not prune trials')
+    ap.add_argument('--output', default='tuned.yaml', help='params file of the best set')
+    ap.add_argument('--plot', metavar='PREFIX',
+                    help='write PREFIX_history.png and PREFIX_importances.png')
     ap.add_argument('--no-progress', action='store_true')
     a = ap.parse_args(argv)
-    folder = Path(a.folder)
-    trials = trial_dirs(folder)
-    if len(trials) < (2 if a.holdout else 1):
-        print(f'tune: no BROAD-style trials (bag directory + sidecar) in {folder}',
-              file=sys.stderr)
+    if a.trials < 0 or a.jobs < 1:
+        ap.error('--trials must be >= 0 and --jobs >= 1')
+    try:
+        start = {**defaults(), **(load_params_file(a.params_file) if a.params_file else {})}
+        model = a.model or start['model']
+        start['model'] = model
+        if a.mode != 'both':
+            start['use_mag'] = a.mode == '9D'
+        bags = [str(b) for b in expand_bags(a.bags)]
+        if a.validation:
+            val = [str(b) for b in expand_bags(a.validation)]
+            train = [b for b in bags if b not in val]
+        else:
+            train, val = bags[0::2], bags[1::2]
+        if not train or not val:
+            print('tune: needs held-out bags to report a validation score: pass two or more '
+                  'bags (every other one is held out) or --validation BAG...', file=sys.stderr)
+            return 2
+        setup = Setup(train=train, validation=val, model=model, mode=a.mode,
+                      params=search_names(model, a.mode, a.params), start=start,
+                      gt_topic=absolute_topic(a.ground_truth), align=a.align)
+        data = Data(setup)
+        for b in train + val:
+            data.recording(b)                                # clear errors before the study
+        name = a.study or f'{model}-{a.mode}'
+        print(f'tuning {len(setup.params)} parameters of {model} ({a.mode}) on {len(train)} '
+              f'bags, {len(val)} held out; study {name!r} in {a.storage}')
+        t0 = time.monotonic()
+
+        def progress(study, trial) -> None:
+            if a.no_progress:
+                return
+            try:
+                best = f'{study.best_value:.4f}°'
+            except ValueError:
+                best = '-'
+            val_s = (f'{trial.value:.4f}°' if trial.state.name == 'COMPLETE'
+                     else trial.state.name.lower())
+            sys.stderr.write(f'trial {trial.number}: {val_s}; best {best}; '
+                             f'{time.monotonic() - t0:.0f} s\n')
+
+        study = run_study(a.storage, name, setup, a.trials, a.jobs, a.sampler, a.seed,
+                          not a.no_prune, a.timeout, progress)
+        report(study, setup, a.storage, Path(a.output), data)
+    except (BagError, ParameterError) as exc:
+        print(f'tune: {exc}', file=sys.stderr)
         return 2
-    start = {**defaults(), **(load_params_file(a.params_file) if a.params_file else {})}
-    train, test = (trials[0::2], trials[1::2]) if a.holdout else (trials, [])
-    print(f'tuning {len(TUNABLES)} parameters on {len(train)} trials ({a.mode}), budget '
-          f'{a.budget:.0f} s')
-    best, f_best, f0 = search(folder, start, train, a.mode, a.budget, not a.no_progress)
-    print(f'on the tuning trials: {f0:.4f}° → {f_best:.4f}° ({f_best - f0:+.4f}°)')
-    changed = {k: best[k] for k in TUNABLES if not math.isclose(best[k], start[k])}
-    print(f'changed: {changed or "nothing"}')
-    if test:
-        g0 = objective(folder, start, test, a.mode)
-        g1 = objective(folder, best, test, a.mode)
-        print(f'on the {len(test)} held-out trials: starting parameters {g0:.4f}°, tuned '
-              f'{g1:.4f}° ({g1 - g0:+.4f}°)')
-    text = render_yaml(best)
-    Path(a.output).write_text(f'# Written by tune from {folder} ({a.mode}, {len(train)} '
-                              f'trials): {f0:.4f}° → {f_best:.4f}°\n' + text)
+    except ValueError as exc:                    # optuna: no complete trial yet
+        print(f'tune: {exc}', file=sys.stderr)
+        return 2
     print(f'wrote {a.output}')
+    if a.plot:
+        for p in plot_study(study, a.plot):
+            print(f'wrote {p}')
     return 0
 
 

@@ -1,0 +1,131 @@
+"""``tune`` on Optuna: a shared study, a known optimum found, held-out scores, the search space."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pytest
+
+from orientation_estimator.ros.params import (NOT_SEARCHED, SCHEMA, SEARCH_SPACE,
+                                              load_params_file)
+from orientation_estimator.tools.sim import SimConfig, simulate
+from orientation_estimator.tools.simulate import write_bag
+from orientation_estimator.tools.tune import Data, Setup, main, search_names
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _bags(folder: Path, n: int = 3, **kw) -> list[Path]:
+    folder.mkdir()
+    cfg = dict(duration=12.0, rate=100.0, gyro_noise=0.02, translation=1.0)
+    cfg.update(kw)
+    return [write_bag(folder / f'b{s}', simulate(SimConfig(seed=s, **cfg))) for s in range(n)]
+
+
+def test_every_tunable_has_a_search_range_or_a_reason():
+    for p in SCHEMA:
+        if p.read_only:
+            continue
+        assert (p.name in SEARCH_SPACE) != (p.name in NOT_SEARCHED), p.name
+        r = SEARCH_SPACE.get(p.name)
+        if r is not None and r.choices is None:
+            assert p.low <= r.low < r.high <= p.high, p.name
+            assert not r.log or r.low > 0, p.name
+    assert 'mag_noise_density' in search_names('orientation', '9D')
+    assert 'mag_noise_density' not in search_names('orientation', '6D')
+    assert 'jerk_noise_density' in search_names('rigid_body', 'both')
+    assert 'jerk_noise_density' not in search_names('orientation_rate', 'both')
+
+
+@pytest.mark.slow
+def test_two_processes_share_one_sqlite_study(tmp_path):
+    _bags(tmp_path / 'bags')
+    db = f'sqlite:///{tmp_path / "study.db"}'
+    outs = [tmp_path / 'a.yaml', tmp_path / 'b.yaml']
+    cmd = [sys.executable, '-m', 'orientation_estimator.tools.tune', str(tmp_path / 'bags'),
+           '--storage', db, '--study', 'shared', '--trials', '4', '--mode', '9D',
+           '--params', 'gyro_noise_density', 'acc_noise_density', '--no-progress']
+    procs = [subprocess.Popen(cmd + ['--output', str(o), '--seed', str(k)], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for k, o in enumerate(outs)]
+    logs = [p.communicate(timeout=300)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], '\n'.join(logs)
+    study = optuna.load_study(study_name='shared', storage=db)
+    done = [t for t in study.trials if t.state.is_finished()]
+    assert len(done) == 8
+    workers = {t.user_attrs['worker'] for t in done}
+    assert len(workers) == 2, workers                 # both processes added trials
+    # Each writes the best of the study as it was when it finished; the later one, the best.
+    last = max(outs, key=lambda o: o.stat().st_mtime_ns)
+    tuned = load_params_file(last)
+    for k, v in study.best_params.items():
+        assert tuned[k] == pytest.approx(v, rel=1e-12), k
+    text = last.read_text()
+    assert f'best #{study.best_trial.number}' in text and 'validation:' in text
+
+
+@pytest.mark.slow
+def test_tune_finds_the_known_best_within_its_budget(tmp_path):
+    bags = [str(b) for b in _bags(tmp_path / 'bags')]
+    # The optimum, known by brute force over the search range on the training bags.
+    setup = Setup(train=bags[0::2], validation=bags[1::2], model='orientation', mode='9D',
+                  params=['gyro_noise_density'], start=dict(load_params_file(
+                      REPO / 'config' / 'orientation_estimator.yaml'), use_mag=True),
+                  gt_topic='/ground_truth/orientation', align='auto')
+    data = Data(setup)
+    grid = np.logspace(-3, -1, 17)
+    errs = [data.mean_error(setup.train, {**setup.start, 'gyro_noise_density': g})
+            for g in grid]
+    k = int(np.argmin(errs))
+    assert 0 < k < len(grid) - 1, errs                # an interior optimum
+    assert min(errs) < errs[0] - 0.03 and min(errs) < errs[-1] - 0.03, errs
+    out = tmp_path / 'tuned.yaml'
+    db = f'sqlite:///{tmp_path / "t.db"}'
+    assert main(bags + ['--storage', db, '--trials', '30', '--mode', '9D', '--seed', '3',
+                        '--params', 'gyro_noise_density', '--output', str(out),
+                        '--no-progress']) == 0
+    study = optuna.load_study(study_name='orientation-9D', storage=db)
+    best = load_params_file(out)['gyro_noise_density']
+    assert best == study.best_params['gyro_noise_density']
+    assert study.best_value <= min(errs) + 0.003, (study.best_value, min(errs))
+    assert abs(np.log10(best / grid[k])) <= 0.25, (best, grid[k])
+
+
+def test_refuses_without_held_out_bags_and_on_a_changed_study(tmp_path, capsys):
+    bags = [str(b) for b in _bags(tmp_path / 'bags', n=2, duration=6.0)]
+    db = f'sqlite:///{tmp_path / "t.db"}'
+    assert main([bags[0], '--storage', db, '--trials', '1', '--no-progress']) == 2
+    assert 'held-out' in capsys.readouterr().err
+    out = tmp_path / 'o.yaml'
+    assert main([bags[0], '--validation', bags[1], '--storage', db, '--trials', '2',
+                 '--mode', '9D', '--params', 'acc_noise_density', '--study', 's',
+                 '--output', str(out), '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert 'training:' in text and 'validation:' in text
+    assert main([bags[0], '--validation', bags[1], '--storage', db, '--trials', '1',
+                 '--mode', '6D', '--params', 'acc_noise_density', '--study', 's',
+                 '--no-progress']) == 2
+    assert 'other mode' in capsys.readouterr().err
+    assert main([bags[0], '--validation', bags[1], '--ground-truth', '/nope',
+                 '--storage', db, '--no-progress']) == 2
+    assert "no ground-truth topic '/nope'" in capsys.readouterr().err
+
+
+def test_journal_storage_and_plots(tmp_path):
+    bags = [str(b) for b in _bags(tmp_path / 'bags', n=2, duration=6.0)]
+    journal = tmp_path / 'study.journal'
+    prefix = tmp_path / 'plot'
+    env_cwd = os.getcwd()
+    try:
+        os.chdir(tmp_path)
+        assert main(bags + ['--storage', str(journal), '--trials', '3', '--mode', '6D',
+                            '--params', 'acc_noise_density', 'gyro_noise_density',
+                            '--plot', str(prefix), '--no-progress', '--seed', '1']) == 0
+    finally:
+        os.chdir(env_cwd)
+    assert journal.stat().st_size > 0
+    for what in ('history', 'importances'):
+        assert Path(f'{prefix}_{what}.png').stat().st_size > 5_000
