@@ -1,9 +1,16 @@
 """Ground truth of any message type: raw decoding, slerp, world and mounting alignment."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
+from scipy.spatial.transform import Rotation
 
+from orientation_estimator.eval import groundtruth
+from orientation_estimator.eval.metrics import quat_mul_batch
 from orientation_estimator.ros import cdr
 
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -50,3 +57,125 @@ def test_decode_orientation_of_every_type_against_rosbags(frame, child, rng):
         cdr.decode_orientation(raw, 'sensor_msgs/msg/MagneticField')
     with pytest.raises(cdr.CdrError):
         cdr.decode_orientation(raw[:40], 'sensor_msgs/msg/Imu')
+
+
+def _rot(rng, n=None):
+    r = Rotation.random(n, random_state=rng.integers(1 << 31))
+    q = r.as_quat()                                    # x, y, z, w
+    return np.roll(q, 1, axis=-1)
+
+
+def _close(q1, q2):
+    """Return the largest angle (rad) between rows of two quaternion arrays (sign-blind)."""
+    d = np.abs(np.sum(np.atleast_2d(q1) * np.atleast_2d(q2), axis=1))
+    return float(np.max(2 * np.arccos(np.clip(d, 0, 1))))
+
+
+def test_slerp_onto_against_scipy_exact_at_shared_stamps_and_none_across_gaps(rng):
+    from scipy.spatial.transform import Slerp
+    g_ns = np.arange(0, 2_000_000_000, 20_000_000, dtype=np.int64)       # 50 Hz
+    g_ns = np.delete(g_ns, [40, 41, 42])                                  # a dropout
+    q = _rot(rng, len(g_ns))
+    q[::2] *= -1                                                          # either sign
+    gt = groundtruth.GroundTruth(g_ns, q)
+    t_ns = np.arange(-10_000_000, 2_100_000_000, 5_000_000, dtype=np.int64)
+    out = groundtruth.slerp_onto(gt, t_ns)
+    ref = Slerp(g_ns * 1e-9, Rotation.from_quat(np.roll(q, -1, axis=1)))
+    inside = (t_ns >= g_ns[0]) & (t_ns <= g_ns[-1])
+    gap = (t_ns > g_ns[39]) & (t_ns < g_ns[40])
+    ok = inside & ~gap
+    assert np.all(np.isnan(out[~ok])) and np.all(np.isfinite(out[ok]))
+    want = np.roll(ref(t_ns[ok] * 1e-9).as_quat(), 1, axis=1)
+    assert _close(out[ok], want) < 1e-6             # arccos near 1: ~1e-8 rad of rounding
+    shared = np.isin(t_ns, g_ns)
+    assert np.array_equal(out[shared], q[np.searchsorted(g_ns, t_ns[shared])])
+
+
+def test_fit_alignment_recovers_world_and_mounting(rng):
+    q_est = _rot(rng, 500)
+    A, M = _rot(rng), _rot(rng)
+    n = len(q_est)
+    q_gt = quat_mul_batch(quat_mul_batch(np.tile(A, (n, 1)), q_est), np.tile(M, (n, 1)))
+    al = groundtruth.fit_alignment(q_est, q_gt, 'rotation', mounting=True)
+    assert _close(al.world, A) < 1e-6 and _close(al.mounting, M) < 1e-6
+    assert _close(al.apply(q_est), q_gt) < 1e-6
+    # Heading only (6D): a rotation about the vertical is found, a tilt is not absorbed.
+    psi = 1.2
+    Rz = np.array([np.cos(psi / 2), 0, 0, np.sin(psi / 2)])
+    q_h = quat_mul_batch(np.tile(Rz, (n, 1)), q_est)
+    assert _close(groundtruth.fit_alignment(q_est, q_h, 'heading').world, Rz) < 1e-9
+    tilt = np.array([np.cos(0.05), np.sin(0.05), 0, 0])
+    q_t = quat_mul_batch(np.tile(tilt, (n, 1)), q_h)
+    m = groundtruth.score(np.arange(n), q_est, groundtruth.GroundTruth(np.arange(n), q_t),
+                          np.ones(n, bool), use_mag=False)
+    assert m['inclination'] == pytest.approx(np.degrees(0.1), rel=0.05)
+    m9 = groundtruth.score(np.arange(n), q_est, groundtruth.GroundTruth(np.arange(n), q_t),
+                           np.ones(n, bool), use_mag=True)
+    assert m9['total'] < 1e-4 and m9['world_alignment_deg'] > 60       # deg
+
+
+def _write_gt_bag(path, rec, msgtype, topic, A, M, every=4):
+    """Write IMU and magnetometer of ``rec``, and A ⊗ q_true ⊗ M as ``msgtype`` every 4th."""
+    from rosbags.rosbag2 import Writer
+
+    from bagtools import imu_raw, mag_raw
+    n = len(rec.t)
+    q_gt = quat_mul_batch(quat_mul_batch(np.tile(A, (n, 1)), rec.q_true), np.tile(M, (n, 1)))
+    with Writer(path, version=9) as w:
+        ci = w.add_connection('/imu/data_raw', 'sensor_msgs/msg/Imu', typestore=TS)
+        cm = w.add_connection('/imu/mag', 'sensor_msgs/msg/MagneticField', typestore=TS)
+        cg = w.add_connection(topic, msgtype, typestore=TS)
+        for k, t in enumerate(rec.t):
+            ns = 1_700_000_000_000_000_000 + int(round(t * 1e9))
+            w.write(ci, ns, imu_raw(ns, 'imu_link', rec.gyr[k], rec.acc[k]))
+            w.write(cm, ns, mag_raw(ns, 'imu_link', rec.mag[k]))
+            if k % every == 0:
+                msg = _messages('mocap', 'body', q_gt[k])[msgtype]
+                sec, nsec = divmod(ns, 1_000_000_000)
+                msg.header.stamp = T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec)
+                w.write(cg, ns + 1000, bytes(TS.serialize_cdr(msg, msgtype)))
+    return path
+
+
+@pytest.mark.parametrize('msgtype', ['nav_msgs/msg/Odometry', 'sensor_msgs/msg/Imu'])
+def test_replay_scores_a_rotated_world_and_mounting_at_its_own_rate(tmp_path, msgtype, rng,
+                                                                    capsys):
+    from orientation_estimator.tools.replay import main
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    rec = simulate(SimConfig(duration=15.0, rate=100.0, seed=3))
+    A, M = _rot(rng), _rot(rng)
+    bag = _write_gt_bag(tmp_path / 'bag', rec, msgtype, '/mocap/orientation', A, M)
+    args = [str(bag), '--ground-truth', '/mocap/orientation', '--no-progress', '--json']
+    assert main(args + ['--mounting']) == 0
+    m = json.loads(capsys.readouterr().out)['metrics']
+    assert m['total'] < 1.0 and m['scored_over'] == 'all aligned samples', m
+    assert m['world_alignment_deg'] == pytest.approx(np.degrees(_close(A, [1, 0, 0, 0])),
+                                                     abs=1.0)
+    assert m['mounting_deg'] == pytest.approx(np.degrees(_close(M, [1, 0, 0, 0])), abs=1.0)
+    assert main(args) == 0                            # without the mounting: far off
+    assert json.loads(capsys.readouterr().out)['metrics']['total'] > 10.0
+    assert main([str(bag), '--ground-truth', '/imu/mag', '--no-progress']) == 2
+    assert 'has type sensor_msgs/msg/MagneticField' in capsys.readouterr().err
+
+
+def test_simulated_pose_stamped_ground_truth_in_replay_and_tune(tmp_path, capsys):
+    from orientation_estimator.tools import replay, simulate, tune
+    bags = []
+    for s in (1, 2):
+        bags.append(str(tmp_path / f'b{s}'))
+        assert simulate.main([bags[-1], '--duration', '8', '--rate', '100', '--seed', str(s),
+                              '--ground-truth-type', 'PoseStamped']) == 0
+    with AnyReader([Path(bags[0])], default_typestore=TS) as r:
+        types = {c.topic: c.msgtype for c in r.connections}
+    assert types['/ground_truth/pose'] == 'geometry_msgs/msg/PoseStamped'
+    assert '/ground_truth/orientation' not in types
+    capsys.readouterr()
+    assert replay.main([bags[0], '--ground-truth', '/ground_truth/pose', '--json',
+                        '--no-progress']) == 0
+    m = json.loads(capsys.readouterr().out)['metrics']
+    assert m['scored_over'] == 'movement phases' and m['total'] < 1.0, m
+    assert tune.main(bags + ['--ground-truth', '/ground_truth/pose', '--trials', '2',
+                             '--storage', f'sqlite:///{tmp_path / "t.db"}', '--params',
+                             'acc_noise_density', '--output', str(tmp_path / 't.yaml'),
+                             '--no-progress']) == 0
+    assert 'ground truth /ground_truth/pose' in (tmp_path / 't.yaml').read_text()

@@ -9,8 +9,9 @@ rotations fitted to the data:
 
 with ``q_align`` a full rotation in 9D (``'rotation'``) or a rotation about the vertical only
 in 6D (``'heading'``, as BROAD's 6D evaluation), or none (``'none'``: BROAD's 9D metric, where
-the motion-capture heading is aligned to magnetic north). Each is the quaternion mean (Markley
-et al. 2007) of the residual rotations; with a mounting both are refined in turn. Errors are
+the motion-capture heading is aligned to magnetic north). The mounting comes first, from the
+relative rotations (:func:`fit_mounting`), then the world as the quaternion mean (Markley et al.
+2007) of the residual rotations. Errors are
 BROAD's (:mod:`.metrics`) over a mask: the movement phases of the sidecar when there is one,
 otherwise every sample after the filter has aligned.
 """
@@ -73,14 +74,15 @@ def slerp_onto(gt: GroundTruth, stamps_ns: NDArray[np.int64],
         return out
     qg = gt.q
     ok_q = np.all(np.isfinite(qg), axis=1) & (np.linalg.norm(qg, axis=1) > 0.5)
-    g, qg = g[ok_q], _normalise(qg[ok_q])
+    g, q_raw = g[ok_q], qg[ok_q]
+    qg = _normalise(q_raw)
     if len(g) == 0:
         return out
     if max_gap_ns is None:
         max_gap_ns = int(1.5 * np.median(np.diff(g))) if len(g) > 1 else 0
     k = np.searchsorted(g, st, side='left')
     exact = (k < len(g)) & (g[np.minimum(k, len(g) - 1)] == st)
-    out[exact] = qg[k[exact]]
+    out[exact] = q_raw[k[exact]]
     inner = ~exact & (k > 0) & (k < len(g))
     i1 = k[inner]
     i0 = i1 - 1
@@ -139,8 +141,41 @@ class Alignment:
         return float(np.degrees(2.0 * np.arccos(np.clip(abs(q[0]), 0.0, 1.0))))
 
 
-def fit_alignment(q_est: Array, q_gt: Array, world: str = 'rotation', mounting: bool = False,
-                  iterations: int = 20) -> Alignment:
+def _left(p: Array) -> Array:
+    """Return the (N, 4, 4) matrices with ``L(p) q = p ⊗ q``."""
+    w, x, y, z = p.T
+    return np.stack((np.stack((w, -x, -y, -z), -1), np.stack((x, w, -z, y), -1),
+                     np.stack((y, z, w, -x), -1), np.stack((z, -y, x, w), -1)), 1)
+
+
+def _right(p: Array) -> Array:
+    """Return the (N, 4, 4) matrices with ``R(p) q = q ⊗ p``."""
+    w, x, y, z = p.T
+    return np.stack((np.stack((w, -x, -y, -z), -1), np.stack((x, w, z, -y), -1),
+                     np.stack((y, -z, w, x), -1), np.stack((z, y, -x, w), -1)), 1)
+
+
+def fit_mounting(q_est: Array, q_gt: Array) -> Array:
+    r"""Return the mounting ``M`` of ``q_gt ≈ A ⊗ q_est ⊗ M`` (any constant ``A``), (4,).
+
+    Relative rotations between samples a third of the data apart, :math:`a = q_i^* q_j` and
+    :math:`b = q_{gt,i}^* q_{gt,j} = M^* a M`, give :math:`(L(a) - R(b)) M = 0`; ``M`` is the
+    least-squares null vector (the hand-eye problem; the body must turn about two axes).
+    """
+    n = len(q_est)
+    if n < 3:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    j = (np.arange(n) + max(1, n // 3)) % n
+    a = quat_mul_batch(q_est * _CONJ, q_est[j])
+    b = quat_mul_batch(q_gt * _CONJ, q_gt[j])
+    b = b * np.where(a[:, :1] * b[:, :1] < 0, -1.0, 1.0)      # same sign: b_w = a_w
+    rows = (_left(a) - _right(b)).reshape(-1, 4)
+    m = np.linalg.svd(rows, full_matrices=False)[2][-1]
+    return m if m[0] >= 0 else -m
+
+
+def fit_alignment(q_est: Array, q_gt: Array, world: str = 'rotation',
+                  mounting: bool = False) -> Alignment:
     """Fit ``world`` ('rotation', 'heading' or 'none') and optionally a mounting rotation.
 
     ``q_est`` and ``q_gt`` are (N, 4) rows of the samples to fit on (finite, same stamps).
@@ -152,17 +187,12 @@ def fit_alignment(q_est: Array, q_gt: Array, world: str = 'rotation', mounting: 
     n = len(q_est)
     if n == 0:
         return al
-    for _ in range(iterations if mounting else 1):
-        if world != 'none':
-            qm = quat_mul_batch(q_est, np.tile(al.mounting, (n, 1)))
-            e = quat_mul_batch(q_gt, qm * _CONJ)            # q_gt ⊗ (q_est ⊗ M)*
-            al.world = quaternion_mean(e) if world == 'rotation' else _heading_only(e)
-        if mounting:
-            qa = quat_mul_batch(np.tile(al.world, (n, 1)), q_est)
-            prev = al.mounting
-            al.mounting = quaternion_mean(quat_mul_batch(qa * _CONJ, q_gt))  # (A q_est)* q_gt
-            if abs(float(np.dot(prev, al.mounting))) > 1.0 - 1e-15:
-                break
+    if mounting:
+        al.mounting = fit_mounting(q_est, q_gt)
+    if world != 'none':
+        qm = quat_mul_batch(q_est, np.tile(al.mounting, (n, 1)))
+        e = quat_mul_batch(q_gt, qm * _CONJ)                # q_gt ⊗ (q_est ⊗ M)*
+        al.world = quaternion_mean(e) if world == 'rotation' else _heading_only(e)
     return al
 
 

@@ -5,10 +5,12 @@
 
 Topics: ``/imu/data_raw`` (``sensor_msgs/Imu``, frame ``imu_link``), ``/imu/mag``
 (``sensor_msgs/MagneticField``, tesla, at ``--mag-rate``), ``/ground_truth/orientation``
-(``geometry_msgs/QuaternionStamped``, ENU) and ``/ground_truth/odometry`` (``nav_msgs/Odometry``:
-pose in ``odom``, ENU; twist in ``imu_link``). Beside the bag, ``OUT.json`` holds the movement
-intervals (BROAD's sidecar format), so that ``replay`` and the benchmarks score it like BROAD.
-The sensor models, noise and biases are those of :mod:`orientation_estimator.tools.sim`.
+(``geometry_msgs/QuaternionStamped``, ENU; or, with ``--ground-truth-type PoseStamped``,
+``/ground_truth/pose`` as ``geometry_msgs/PoseStamped`` with the position) and
+``/ground_truth/odometry`` (``nav_msgs/Odometry``: pose in ``odom``, ENU; twist in ``imu_link``).
+Beside the bag, ``OUT.json`` holds the movement intervals (BROAD's sidecar format), so that
+``replay`` and the benchmarks score it like BROAD. The sensor models, noise and biases are
+those of :mod:`orientation_estimator.tools.sim`.
 """
 
 from __future__ import annotations
@@ -28,6 +30,10 @@ from .sim import SimConfig, SimRecording, simulate
 T0_NS = 1_700_000_000_000_000_000
 """Stamp of the first sample (ns): a plausible wall-clock time, never zero."""
 
+GROUND_TRUTH = {'QuaternionStamped': '/ground_truth/orientation',
+                'PoseStamped': '/ground_truth/pose'}
+"""The ground-truth orientation types ``simulate`` writes, and their topics."""
+
 
 def _intervals(t: np.ndarray, mask: np.ndarray, t0_ns: int) -> list[list[int]]:
     """Return the closed ``[start, end]`` stamps (ns) of the runs of True in ``mask``."""
@@ -46,13 +52,19 @@ def _intervals(t: np.ndarray, mask: np.ndarray, t0_ns: int) -> list[list[int]]:
 
 def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None,
               storage: str = 'mcap', frame_id: str = 'imu_link', world_frame: str = 'odom',
-              t0_ns: int = T0_NS) -> Path:
-    """Write ``rec`` as a bag at ``path`` (a new directory) and its sidecar ``path.json``."""
+              t0_ns: int = T0_NS, ground_truth_type: str = 'QuaternionStamped') -> Path:
+    """Write ``rec`` as a bag at ``path`` (a new directory) and its sidecar ``path.json``.
+
+    ``ground_truth_type``: ``QuaternionStamped`` or ``PoseStamped`` (see :data:`GROUND_TRUTH`).
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
+    if ground_truth_type not in GROUND_TRUTH:
+        raise ValueError(f'ground truth type must be one of {list(GROUND_TRUTH)}')
+    gt_topic, gt_type = GROUND_TRUTH[ground_truth_type], f'geometry_msgs/msg/{ground_truth_type}'
     path = Path(path)
     if path.exists():
         raise FileExistsError(f'{path} exists; remove it or choose another name')
@@ -82,8 +94,7 @@ def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None
     with Writer(path, version=9, storage_plugin=plugin) as w:
         ci = w.add_connection('/imu/data_raw', 'sensor_msgs/msg/Imu', typestore=ts)
         cm = w.add_connection('/imu/mag', 'sensor_msgs/msg/MagneticField', typestore=ts)
-        cq = w.add_connection('/ground_truth/orientation', 'geometry_msgs/msg/QuaternionStamped',
-                              typestore=ts)
+        cq = w.add_connection(gt_topic, gt_type, typestore=ts)
         co = w.add_connection('/ground_truth/odometry', 'nav_msgs/msg/Odometry', typestore=ts)
         gv, av = cfg.gyro_noise ** 2, cfg.acc_noise ** 2
         gcov = np.diag([gv, gv, gv]).ravel()
@@ -104,17 +115,20 @@ def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None
                     magnetic_field_covariance=mcov)
                 w.write(cm, ns, bytes(ts.serialize_cdr(mag, 'sensor_msgs/msg/MagneticField')))
             q = rec.q_true[k]
-            gt = T['geometry_msgs/msg/QuaternionStamped'](header=header(ns, world_frame),
-                                                          quaternion=quat(q))
-            w.write(cq, ns, bytes(ts.serialize_cdr(gt, 'geometry_msgs/msg/QuaternionStamped')))
+            point = T['geometry_msgs/msg/Point'](x=float(p[k, 0]), y=float(p[k, 1]),
+                                                 z=float(p[k, 2]))
+            if ground_truth_type == 'PoseStamped':
+                gt = T[gt_type](header=header(ns, world_frame), pose=T['geometry_msgs/msg/Pose'](
+                    position=point, orientation=quat(q)))
+            else:
+                gt = T[gt_type](header=header(ns, world_frame), quaternion=quat(q))
+            w.write(cq, ns, bytes(ts.serialize_cdr(gt, gt_type)))
             v_b = quat_to_matrix(q).T @ v[k]           # REP-105: the twist in the child frame
             odom = T['nav_msgs/msg/Odometry'](
                 header=header(ns, world_frame), child_frame_id=frame_id,
                 pose=T['geometry_msgs/msg/PoseWithCovariance'](
                     pose=T['geometry_msgs/msg/Pose'](
-                        position=T['geometry_msgs/msg/Point'](
-                            x=float(p[k, 0]), y=float(p[k, 1]), z=float(p[k, 2])),
-                        orientation=quat(q)), covariance=zero36),
+                            position=point, orientation=quat(q)), covariance=zero36),
                 twist=T['geometry_msgs/msg/TwistWithCovariance'](
                     twist=T['geometry_msgs/msg/Twist'](linear=vec(v_b),
                                                        angular=vec(rec.omega_true[k])),
@@ -127,7 +141,7 @@ def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None
         'config': dataclasses.asdict(cfg),
         'movement_intervals_ns': _intervals(rec.t, ~rec.at_rest, t0_ns),
         'message_counts': {'/imu/data_raw': n, '/imu/mag': (n + every - 1) // every,
-                           '/ground_truth/orientation': n, '/ground_truth/odometry': n},
+                           gt_topic: n, '/ground_truth/odometry': n},
     }
     path.with_name(path.name + '.json').write_text(json.dumps(side, indent=1) + '\n')
     return path
@@ -161,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--mag-noise', type=float, default=d.mag_noise, help='per sample, T')
     ap.add_argument('--seed', type=int, default=d.seed)
     ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    ap.add_argument('--ground-truth-type', choices=tuple(GROUND_TRUTH),
+                    default='QuaternionStamped',
+                    help='ground-truth message: QuaternionStamped on /ground_truth/orientation '
+                    '(default) or PoseStamped on /ground_truth/pose')
     ap.add_argument('--force', action='store_true', help='replace OUT if it exists')
     a = ap.parse_args(argv)
     for name in ('duration', 'rate'):
@@ -177,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     if out.exists() and a.force:
         shutil.rmtree(out)
     try:
-        write_bag(out, simulate(cfg), mag_rate=a.mag_rate, storage=a.storage)
+        write_bag(out, simulate(cfg), mag_rate=a.mag_rate, storage=a.storage,
+                  ground_truth_type=a.ground_truth_type)
     except FileExistsError as exc:
         print(f'simulate: {exc} (or pass --force)', file=sys.stderr)
         return 1

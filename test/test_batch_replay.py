@@ -1,0 +1,55 @@
+"""``replay`` of many bags: folders, parallel jobs, a summary table, a failing bag skipped."""
+
+import csv
+
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Writer
+
+from bagtools import TS, write_sim_bag
+from orientation_estimator.tools.replay import expand_bags, main
+from orientation_estimator.tools.sim import SimConfig
+
+
+def test_folder_and_bags_in_parallel_with_a_failing_bag_skipped(tmp_path, capsys):
+    folder = tmp_path / 'fleet'
+    folder.mkdir()
+    for s in (1, 2):
+        write_sim_bag(folder / f'sim{s}', SimConfig(duration=6.0, seed=s))
+    broken = folder / 'broken'                 # a bag whose IMU topic has the wrong type
+    with Writer(broken, version=9) as w:
+        c = w.add_connection('/imu/data_raw', 'std_msgs/msg/String', typestore=TS)
+        w.write(c, 1, bytes(TS.serialize_cdr(TS.types['std_msgs/msg/String'](data='x'),
+                                             'std_msgs/msg/String')))
+    (folder / 'notes.txt').write_text('not a bag')
+    extra = write_sim_bag(tmp_path / 'extra', SimConfig(duration=4.0, seed=3), storage='sqlite3')
+    assert [p.name for p in expand_bags([folder, extra])] == ['broken', 'sim1', 'sim2', 'extra']
+    out = tmp_path / 'out'
+    code = main([str(folder), str(extra), '--output-dir', str(out), '--jobs', '2',
+                 '--no-progress'])
+    assert code == 1                           # one failed, the others done
+    cap = capsys.readouterr()
+    assert 'broken' in cap.err and 'expected sensor_msgs/msg/Imu' in cap.err
+    assert '3/4 bags replayed' in cap.err and '1 failed (skipped)' in cap.err
+    assert 'mean' in cap.out and '3 ok' in cap.out
+    with open(out / 'summary.csv') as f:
+        rows = {r['bag'].rsplit('/', 1)[-1]: r for r in csv.DictReader(f)}
+    assert list(rows) == ['broken', 'sim1', 'sim2', 'extra']
+    assert rows['broken']['status'] == 'failed'
+    assert 'sensor_msgs/msg/Imu' in rows['broken']['error']
+    for name, n in (('sim1', 1200), ('sim2', 1200), ('extra', 800)):
+        r = rows[name]
+        assert r['status'] == 'ok' and int(r['imu_out']) == n, r
+        assert 0 < float(r['total_deg']) < 2.0 and r['scored_over'] == 'all aligned samples'
+        with AnyReader([out / name], default_typestore=TS) as rd:
+            assert sum(c.msgcount for c in rd.connections if c.topic == '/imu/data') == n
+    assert not (out / 'broken').exists()       # checked before an output is opened
+
+
+def test_single_bag_options_refused_for_many(tmp_path, capsys):
+    a = write_sim_bag(tmp_path / 'a', SimConfig(duration=2.0))
+    b = write_sim_bag(tmp_path / 'b', SimConfig(duration=2.0))
+    with pytest.raises(SystemExit) as exc:
+        main([str(a), str(b), '--output', str(tmp_path / 'o')])
+    assert exc.value.code == 2
+    assert 'use --output-dir' in capsys.readouterr().err
