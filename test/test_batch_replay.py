@@ -53,3 +53,36 @@ def test_single_bag_options_refused_for_many(tmp_path, capsys):
         main([str(a), str(b), '--output', str(tmp_path / 'o')])
     assert exc.value.code == 2
     assert 'use --output-dir' in capsys.readouterr().err
+
+
+def test_lean_writer_writes_what_rosbags_writes(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from orientation_estimator.tools.bagio import BagWriter, iter_messages, open_bag
+    from orientation_estimator.tools.demo import SAMPLE
+    r = open_bag(SAMPLE)
+    conns = list(r.connections)
+    msgs = [(c.topic, t, raw) for c, t, raw in iter_messages(r, conns)]
+    with AnyReader([SAMPLE], default_typestore=TS) as ar:
+        assert [(c.topic, t, raw) for c, t, raw in ar.messages(connections=ar.connections)
+                ] == msgs                           # the direct read: same messages, same order
+    r.close()
+    topics = [(c.topic, c.msgtype) for c in conns]
+    k = {c.topic: i for i, c in enumerate(conns)}
+    w = Writer(tmp_path / 'ref', version=9, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    cs = [w.add_connection(t, m, typestore=TS) for t, m in topics]
+    for topic, t, raw in msgs:
+        w.write(cs[k[topic]], t, raw)
+    w.close()
+    lean = BagWriter(tmp_path / 'new', topics)
+    assert lean._fast
+    for topic, t, raw in msgs:
+        lean.write(k[topic], t, raw)
+    lean.close()
+    ref = (tmp_path / 'ref' / 'ref.mcap').read_bytes()
+    new = (tmp_path / 'new' / 'new.mcap').read_bytes()
+    assert len(ref) > 3 << 20                        # several chunks
+    assert new == ref.replace(b'ref.mcap', b'new.mcap')
+    meta = (tmp_path / 'ref' / 'metadata.yaml').read_text().replace('ref.mcap', 'new.mcap')
+    assert (tmp_path / 'new' / 'metadata.yaml').read_text() == meta

@@ -25,7 +25,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .bagio import IMU_TYPE, BagError, bag_path, find_sidecar, input_connections, open_bag
+from .bagio import (IMU_TYPE, BagError, BagWriter, bag_path, find_sidecar, input_connections,
+                    iter_messages, open_bag)
 from ..eval import groundtruth
 from ..ros import cdr
 from ..ros.params import ParameterError, load_params_file, parse_override, shipped_params_file
@@ -100,14 +101,10 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
     ``ground_truth_topic`` parameter, scored when present); ``align`` and ``mounting`` as in
     :func:`orientation_estimator.eval.groundtruth.score`.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
     p = bag_path(path)
     pipe = Pipeline(values or {}, warn=warn)
     v = pipe.values
     reader = open_bag(p)
-    ts = get_typestore(Stores.ROS2_JAZZY)
     res = ReplayResult()
     writer = None
     t0 = time.perf_counter()
@@ -126,19 +123,15 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
             out = Path(output)
             if out.exists():
                 raise BagError(f'output {out} exists; remove it or choose another --output')
-            writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
-            writer.open()
-            c_imu = writer.add_connection(absolute_topic(v['output_imu_topic']), IMU_TYPE,
-                                          typestore=ts)
-            c_odom = writer.add_connection(absolute_topic(v['odometry_topic']), ODOM_TYPE,
-                                           typestore=ts)
+            writer = BagWriter(out, [(absolute_topic(v['output_imu_topic']), IMU_TYPE),
+                                     (absolute_topic(v['odometry_topic']), ODOM_TYPE)])
         bar = _Progress(total, progress)
         done = 0
         imu_id = c_imu.id
         gt_id = gt_conn.id if gt_conn is not None else -1
         pos_id = pos_conn.id if pos_conn is not None else -1
         nav = v['model'] == 'rigid_body'
-        for conn, t_ns, raw in reader.messages(connections=wanted):
+        for conn, t_ns, raw in iter_messages(reader, wanted):
             done += 1
             if conn.id == imu_id:
                 out_msgs = pipe.on_imu(raw)
@@ -154,8 +147,8 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                             res.position_origin = len(res.position)
                         res.position.append(pipe.last_pose[0])
                     if writer is not None:
-                        writer.write(c_imu, t_ns, out_msgs[0])
-                        writer.write(c_odom, t_ns, out_msgs[1])
+                        writer.write(0, t_ns, out_msgs[0])
+                        writer.write(1, t_ns, out_msgs[1])
             elif conn.id == gt_id:
                 try:
                     ns, q = cdr.decode_orientation(raw, gt_conn.msgtype)
