@@ -16,6 +16,7 @@ a ``QuaternionStamped``, ``PoseStamped``, ``Odometry`` or ``Imu`` topic; it is s
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -108,6 +109,10 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
     res = ReplayResult()
     writer = None
     t0 = time.perf_counter()
+    # The loop makes no reference cycles, but its hundreds of thousands of live tuples make the
+    # cyclic collector re-scan them again and again (~15 % of the replay): pause it meanwhile.
+    gc_was = gc.isenabled()
+    gc.disable()
     try:
         gt_topic = absolute_topic(ground_truth or v['ground_truth_topic'])
         c_imu, c_mag, gt_conn = input_connections(reader, absolute_topic(v['imu_topic']),
@@ -170,6 +175,8 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
         bar.close()
         res.bag_duration_s = reader.duration * 1e-9
     finally:
+        if gc_was:
+            gc.enable()
         reader.close()
         if writer is not None:
             writer.close()
