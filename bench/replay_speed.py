@@ -165,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
         t_noout, _ = best_of(lambda: replay_bag(bag, values), rep)
         t_read, msgs = best_of(lambda: read_all(bag), rep)
         t_dec, (imu, mag, _) = best_of(lambda: decode_all(msgs), rep)
+        sensor = [m for m in msgs if m[0] != TOPICS[2]]
+        t_dec_in, _ = best_of(lambda: decode_all(sensor), rep)
         t_filt, _ = best_of(lambda: run_filter(values, imu, mag), rep)
         t_pipe, enc = best_of(lambda: run_pipeline(values, msgs), rep)
         t_write, _ = best_of(lambda: write_out(enc, fresh()), rep)
@@ -183,8 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         ('  decode (CDR decoders, all topics)', t_dec),
         ('  filter (run_batch on the arrays)', t_filt),
         ('  pipeline (decode + checks + filter + encode)', t_pipe),
-        ('  encode + checks (pipeline - filter - IMU/mag decode)', max(t_pipe - t_filt - t_dec,
-                                                                     0.0)),
+        ('  encode + checks (pipeline - filter - IMU/mag decode)', t_pipe - t_filt - t_dec_in),
         ('  write the output (MCAP, uncompressed)', t_write),
         ('  compression (zstd chunks, extra)', t_zstd - t_write),
     ]

@@ -1,0 +1,253 @@
+"""Node CPU per IMU message at 1 kHz (+ 100 Hz magnetometer), beside a minimal rclpy relay.
+
+    .venv/bin/python bench/node_cpu.py [--seconds 5] [--repeat 3] [--rate 1000]
+
+Each window runs two subscriber processes side by side on one publisher (this process, raw
+CDR bytes, loopback, a private domain), so both see the same messages under the same load:
+
+* the floor: a minimal rclpy relay (raw subscription → raw publish of every IMU and
+  magnetometer message, SingleThreadedExecutor);
+* a candidate: ``OrientationEstimatorNode`` (the shipped parameters) with the
+  SingleThreadedExecutor or rclpy's EventsExecutor (``rclpy.experimental``), or the same relay
+  with the EventsExecutor (does that executor lower the floor itself?).
+
+CPU is user + system time of each process from /proc over the window (after a warm-up),
+divided by the IMU messages sent. The ratio candidate / floor is what to read: the machine is
+shared, so the absolute figures move from run to run. ``--profile`` instead runs the node
+alone under cProfile and prints where its time goes beyond the relay's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from orientation_estimator.eval.live import ros_env  # noqa: E402
+from orientation_estimator.ros import cdr  # noqa: E402
+from orientation_estimator.ros.params import shipped_params_file  # noqa: E402
+from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
+
+HERE = Path(__file__).resolve()
+CANDIDATES = (('node', 'single'), ('node', 'events'), ('relay', 'events'))
+
+
+def _executor(kind: str):
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def serve(what: str, executor: str, profile: str | None) -> int:
+    """Child process: run the relay or the node with ``executor`` until SIGINT."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu, MagneticField
+
+    args = ['--ros-args', '--params-file', str(shipped_params_file())]
+    rclpy.init(args=[sys.argv[0]] + args)
+    if what == 'relay':
+        node = rclpy.create_node('relay')
+        pub_i = node.create_publisher(Imu, 'relay/imu', 10)
+        pub_m = node.create_publisher(MagneticField, 'relay/mag', 10)
+        node.create_subscription(Imu, 'imu/data_raw', pub_i.publish, qos_profile_sensor_data,
+                                 raw=True)
+        node.create_subscription(MagneticField, 'imu/mag', pub_m.publish,
+                                 qos_profile_sensor_data, raw=True)
+    else:
+        from orientation_estimator.ros.node import OrientationEstimatorNode
+        node = OrientationEstimatorNode()
+    ex = _executor(executor)
+    ex.add_node(node)
+    prof = None
+    if profile:
+        import cProfile
+        prof = cProfile.Profile()
+        prof.enable()
+    try:
+        ex.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if prof is not None:
+            prof.disable()
+            prof.dump_stats(profile)
+        rclpy.try_shutdown()
+    return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """Return user + system CPU seconds of a process."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _start(what: str, executor: str, env: dict, profile: str | None = None) -> subprocess.Popen:
+    cmd = [sys.executable, str(HERE), '--serve', what, '--executor', executor]
+    if profile:
+        cmd += ['--profile-out', profile]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+
+
+class Publisher:
+    """Publishes simulated IMU (and every 10th, magnetometer) CDR bytes in real time."""
+
+    def __init__(self, env: dict, rate: float) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import Imu, MagneticField
+
+        for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_HOME'):
+            os.environ[k] = env[k]
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node('cpu_publisher', context=self.ctx)
+        self.pub_imu = self.node.create_publisher(Imu, '/imu/data_raw', qos_profile_sensor_data)
+        self.pub_mag = self.node.create_publisher(MagneticField, '/imu/mag',
+                                                  qos_profile_sensor_data)
+        self.rec = simulate(SimConfig(duration=20.0, rate=rate, seed=1))
+        self.rate = rate
+        self.k = 0
+
+    def wait_for(self, n_subscribers: int, timeout: float = 30.0) -> None:
+        """Wait until ``n_subscribers`` processes subscribe to the IMU topic."""
+        end = time.monotonic() + timeout
+        while self.pub_imu.get_subscription_count() < n_subscribers:
+            if time.monotonic() > end:
+                raise TimeoutError('subscribers did not come up')
+            time.sleep(0.05)
+        time.sleep(0.5)
+
+    def run(self, seconds: float) -> int:
+        """Publish for ``seconds`` at the rate; return the IMU messages sent."""
+        rec, n = self.rec, int(seconds * self.rate)
+        zeros = (0.0,) * 9
+        period = 1.0 / self.rate
+        t_next = time.perf_counter()
+        m = len(rec.t)
+        for _ in range(n):
+            i = self.k % m
+            ns = time.time_ns()
+            self.pub_imu.publish(cdr.encode_imu(ns, 'imu_link', (0.0, 0.0, 0.0, 0.0),
+                                                (-1.0,) + zeros[1:], tuple(rec.gyr[i]), zeros,
+                                                tuple(rec.acc[i]), zeros))
+            if self.k % 10 == 0:
+                self.pub_mag.publish(cdr.encode_mag(ns, 'imu_link', tuple(rec.mag[i])))
+            self.k += 1
+            t_next += period
+            delay = t_next - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        return n
+
+    def close(self) -> None:
+        """Shut the publisher's context down."""
+        import rclpy
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def window(pub: Publisher, env: dict, candidate: tuple[str, str], seconds: float
+           ) -> tuple[float, float]:
+    """Return (floor, candidate) CPU µs per IMU message over one window."""
+    procs = [_start('relay', 'single', env), _start(*candidate, env)]
+    try:
+        pub.wait_for(2)
+        pub.run(1.0)                                             # warm-up
+        c0 = [_cpu_s(p.pid) for p in procs]
+        n = pub.run(seconds)
+        c1 = [_cpu_s(p.pid) for p in procs]
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.communicate(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
+    floor, cand = ((b - a) * 1e6 / n for a, b in zip(c0, c1))
+    return floor, cand
+
+
+def profile(env: dict, rate: float, seconds: float) -> None:
+    """Run the node alone under cProfile at the rate; print its top functions."""
+    import pstats
+
+    with tempfile.TemporaryDirectory() as d:
+        out = str(Path(d) / 'node.prof')
+        pub = Publisher(env, rate)
+        proc = _start('node', 'single', env, out)
+        try:
+            pub.wait_for(1)
+            pub.run(seconds)
+        finally:
+            proc.send_signal(signal.SIGINT)
+            proc.communicate(timeout=30)
+            pub.close()
+        st = pstats.Stats(out)
+        st.sort_stats('tottime').print_stats(20)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the CPU per message of the floor and the candidates, repeated, with the spread."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--seconds', type=float, default=5.0)
+    ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--rate', type=float, default=1000.0)
+    ap.add_argument('--profile', action='store_true')
+    ap.add_argument('--serve', choices=('node', 'relay'), help=argparse.SUPPRESS)
+    ap.add_argument('--executor', choices=('single', 'events'), default='single',
+                    help=argparse.SUPPRESS)
+    ap.add_argument('--profile-out', help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.serve:
+        return serve(a.serve, a.executor, a.profile_out)
+    with tempfile.TemporaryDirectory() as home:
+        env = ros_env(100 + os.getpid() % 100, home)
+        if a.profile:
+            profile(env, a.rate, a.seconds)
+            return 0
+        pub = Publisher(env, a.rate)
+        res: dict[tuple[str, str], list[tuple[float, float]]] = {c: [] for c in CANDIDATES}
+        try:
+            for r in range(a.repeat):
+                for c in CANDIDATES:
+                    res[c].append(window(pub, env, c, a.seconds))
+                    f, x = res[c][-1]
+                    print(f'  round {r + 1}: relay {f:6.1f} µs, {c[0]} ({c[1]}) {x:6.1f} µs, '
+                          f'ratio {x / f:.3f}', file=sys.stderr)
+        finally:
+            pub.close()
+    print(f'CPU per IMU message at {a.rate:g} Hz (+ magnetometer at {a.rate / 10:g} Hz), '
+          f'{a.repeat} windows of {a.seconds:g} s each; each candidate beside the floor (a '
+          'minimal rclpy relay, raw subscription -> raw publish, SingleThreadedExecutor) in '
+          'the same window. A shared machine: read the ratios.')
+    print(f'{"candidate":32s} {"floor µs":>9s} {"cand. µs":>9s} {"ratio median":>13s} '
+          f'{"ratio min-max":>15s}')
+    for c in CANDIDATES:
+        fl = [f for f, _ in res[c]]
+        xs = [x for _, x in res[c]]
+        ratios = [x / f if f > 0 else math.inf for f, x in res[c]]
+        print(f'{c[0] + " (" + c[1] + " executor)":32s} {statistics.median(fl):9.1f} '
+              f'{statistics.median(xs):9.1f} {statistics.median(ratios):13.3f} '
+              f'{min(ratios):7.3f}-{max(ratios):.3f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
