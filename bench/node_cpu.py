@@ -12,9 +12,10 @@ CDR bytes, loopback, a private domain), so both see the same messages under the 
   with the EventsExecutor (does that executor lower the floor itself?).
 
 CPU is user + system time of each process from /proc over the window (after a warm-up),
-divided by the IMU messages sent. The ratio candidate / floor is what to read: the machine is
-shared, so the absolute figures move from run to run. ``--profile`` instead runs the node
-alone under cProfile and prints where its time goes beyond the relay's.
+divided by the IMU messages it received in the window (each process counts them; the share of
+those sent is printed: best-effort QoS drops some under load). The ratio candidate / floor is
+what to read: the machine is shared, so the absolute figures move from run to run.
+``--profile`` instead runs the node alone under cProfile and prints where its time goes.
 """
 
 from __future__ import annotations
@@ -49,8 +50,14 @@ def _executor(kind: str):
     return SingleThreadedExecutor()
 
 
-def serve(what: str, executor: str, profile: str | None) -> int:
-    """Child process: run the relay or the node with ``executor`` until SIGINT."""
+def serve(what: str, executor: str, profile: str | None, counter: str | None = None) -> int:
+    """Child process: run the relay or the node with ``executor`` until SIGINT.
+
+    The IMU messages received are counted into the 8-byte file ``counter`` (mmap).
+    """
+    import mmap
+    import struct
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import qos_profile_sensor_data
@@ -62,13 +69,26 @@ def serve(what: str, executor: str, profile: str | None) -> int:
         node = rclpy.create_node('relay')
         pub_i = node.create_publisher(Imu, 'relay/imu', 10)
         pub_m = node.create_publisher(MagneticField, 'relay/mag', 10)
-        node.create_subscription(Imu, 'imu/data_raw', pub_i.publish, qos_profile_sensor_data,
-                                 raw=True)
+        sub = node.create_subscription(Imu, 'imu/data_raw', pub_i.publish,
+                                       qos_profile_sensor_data, raw=True)
         node.create_subscription(MagneticField, 'imu/mag', pub_m.publish,
                                  qos_profile_sensor_data, raw=True)
     else:
         from orientation_estimator.ros.node import OrientationEstimatorNode
         node = OrientationEstimatorNode()
+        sub = node.sub_imu
+    if counter:
+        # Count what arrives (the same thin wrapper around both callbacks).
+        f = open(counter, 'r+b')
+        mm = mmap.mmap(f.fileno(), 8)
+        inner, got, pack = sub.callback, [0], struct.Struct('<Q').pack_into
+
+        def counted(raw: bytes) -> None:
+            got[0] += 1
+            pack(mm, 0, got[0])
+            inner(raw)
+
+        sub.callback = counted
     ex = _executor(executor)
     ex.add_node(node)
     prof = None
@@ -94,12 +114,37 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def _start(what: str, executor: str, env: dict, profile: str | None = None) -> subprocess.Popen:
+def _start(what: str, executor: str, env: dict, profile: str | None = None,
+           counter: Path | None = None) -> subprocess.Popen:
     cmd = [sys.executable, str(HERE), '--serve', what, '--executor', executor]
     if profile:
         cmd += ['--profile-out', profile]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
+    if counter is not None:
+        counter.write_bytes(b'\x00' * 8)
+        cmd += ['--counter', str(counter)]
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p.counter = counter                                   # type: ignore[attr-defined]
+    return p
+
+
+def _cpu_and_count(procs: list[subprocess.Popen]) -> list[tuple[float, int]]:
+    """Return each process's CPU seconds and IMU messages received so far."""
+    return [(_cpu_s(p.pid), int.from_bytes(p.counter.read_bytes(), 'little'))
+            for p in procs]
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    """SIGINT, then SIGKILL after 10 s (an idle EventsExecutor ignores SIGINT and SIGTERM)."""
+    for p in procs:
+        p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            print(f'  pid {p.pid} ({" ".join(p.args[3:6])}) ignored SIGINT for 10 s: killed',
+                  file=sys.stderr)
+            p.kill()
+            p.wait()
 
 
 class Publisher:
@@ -161,27 +206,36 @@ class Publisher:
         rclpy.shutdown(context=self.ctx)
 
 
-def window(pub: Publisher, env: dict, candidate: tuple[str, str], seconds: float
-           ) -> tuple[float, float]:
-    """Return (floor, candidate) CPU µs per IMU message over one window."""
-    procs = [_start('relay', 'single', env), _start(*candidate, env)]
+def _warm_up(pub: Publisher, procs: list[subprocess.Popen], timeout: float = 20.0) -> None:
+    """Publish until every process has received messages, then one more second.
+
+    A stale subscription of a killed process can satisfy :meth:`Publisher.wait_for`.
+    """
+    end = time.monotonic() + timeout
+    while not all(c > 0 for _, c in _cpu_and_count(procs)) and time.monotonic() < end:
+        pub.run(0.1)
+    pub.run(1.0)
+    time.sleep(0.05)
+
+
+def window(pub: Publisher, env: dict, candidate: tuple[str, str], seconds: float, tmp: Path
+           ) -> tuple[float, float, float, float]:
+    """Return (floor, candidate) CPU µs per IMU message received, and the shares received."""
+    procs = [_start('relay', 'single', env, counter=tmp / 'floor'),
+             _start(*candidate, env, counter=tmp / 'candidate')]
     try:
         pub.wait_for(2)
-        pub.run(1.0)                                             # warm-up
-        c0 = [_cpu_s(p.pid) for p in procs]
+        _warm_up(pub, procs)
+        c0 = _cpu_and_count(procs)
         n = pub.run(seconds)
-        c1 = [_cpu_s(p.pid) for p in procs]
+        time.sleep(0.05)
+        c1 = _cpu_and_count(procs)
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.communicate(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.communicate()
-    floor, cand = ((b - a) * 1e6 / n for a, b in zip(c0, c1))
-    return floor, cand
+        _stop(procs)
+    (f0, fn0), (x0, xn0) = c0
+    (f1, fn1), (x1, xn1) = c1
+    return ((f1 - f0) * 1e6 / max(fn1 - fn0, 1), (x1 - x0) * 1e6 / max(xn1 - xn0, 1),
+            (fn1 - fn0) / n, (xn1 - xn0) / n)
 
 
 def profile(env: dict, rate: float, seconds: float) -> None:
@@ -196,8 +250,7 @@ def profile(env: dict, rate: float, seconds: float) -> None:
             pub.wait_for(1)
             pub.run(seconds)
         finally:
-            proc.send_signal(signal.SIGINT)
-            proc.communicate(timeout=30)
+            _stop([proc])
             pub.close()
         st = pstats.Stats(out)
         st.sort_stats('tottime').print_stats(20)
@@ -214,23 +267,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--executor', choices=('single', 'events'), default='single',
                     help=argparse.SUPPRESS)
     ap.add_argument('--profile-out', help=argparse.SUPPRESS)
+    ap.add_argument('--counter', help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.serve:
-        return serve(a.serve, a.executor, a.profile_out)
+        return serve(a.serve, a.executor, a.profile_out, a.counter)
     with tempfile.TemporaryDirectory() as home:
         env = ros_env(100 + os.getpid() % 100, home)
         if a.profile:
             profile(env, a.rate, a.seconds)
             return 0
         pub = Publisher(env, a.rate)
-        res: dict[tuple[str, str], list[tuple[float, float]]] = {c: [] for c in CANDIDATES}
+        res: dict[tuple[str, str], list[tuple[float, ...]]] = {c: [] for c in CANDIDATES}
         try:
             for r in range(a.repeat):
                 for c in CANDIDATES:
-                    res[c].append(window(pub, env, c, a.seconds))
-                    f, x = res[c][-1]
-                    print(f'  round {r + 1}: relay {f:6.1f} µs, {c[0]} ({c[1]}) {x:6.1f} µs, '
-                          f'ratio {x / f:.3f}', file=sys.stderr)
+                    res[c].append(window(pub, env, c, a.seconds, Path(home)))
+                    f, x, fr, xr = res[c][-1]
+                    print(f'  round {r + 1}: relay {f:6.1f} µs ({100 * fr:.1f} % received), '
+                          f'{c[0]} ({c[1]}) {x:6.1f} µs ({100 * xr:.1f} %), ratio {x / f:.3f}',
+                          file=sys.stderr)
         finally:
             pub.close()
     print(f'CPU per IMU message at {a.rate:g} Hz (+ magnetometer at {a.rate / 10:g} Hz), '
@@ -240,9 +295,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f'{"candidate":32s} {"floor µs":>9s} {"cand. µs":>9s} {"ratio median":>13s} '
           f'{"ratio min-max":>15s}')
     for c in CANDIDATES:
-        fl = [f for f, _ in res[c]]
-        xs = [x for _, x in res[c]]
-        ratios = [x / f if f > 0 else math.inf for f, x in res[c]]
+        fl = [r[0] for r in res[c]]
+        xs = [r[1] for r in res[c]]
+        ratios = [x / f if f > 0 else math.inf for f, x in zip(fl, xs)]
         print(f'{c[0] + " (" + c[1] + " executor)":32s} {statistics.median(fl):9.1f} '
               f'{statistics.median(xs):9.1f} {statistics.median(ratios):13.3f} '
               f'{min(ratios):7.3f}-{max(ratios):.3f}')
