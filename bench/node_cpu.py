@@ -60,19 +60,20 @@ def serve(what: str, executor: str, profile: str | None, counter: str | None = N
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import Imu, MagneticField
 
     args = ['--ros-args', '--params-file', str(shipped_params_file())]
+    s = qos_profile_sensor_data                     # the node's input QoS, its queue depth
+    qin = QoSProfile(depth=200, reliability=s.reliability, durability=s.durability,
+                     history=s.history)
     rclpy.init(args=[sys.argv[0]] + args)
     if what == 'relay':
         node = rclpy.create_node('relay')
-        pub_i = node.create_publisher(Imu, 'relay/imu', 10)
-        pub_m = node.create_publisher(MagneticField, 'relay/mag', 10)
-        sub = node.create_subscription(Imu, 'imu/data_raw', pub_i.publish,
-                                       qos_profile_sensor_data, raw=True)
-        node.create_subscription(MagneticField, 'imu/mag', pub_m.publish,
-                                 qos_profile_sensor_data, raw=True)
+        pub_i = node.create_publisher(Imu, 'relay/imu', 200)
+        pub_m = node.create_publisher(MagneticField, 'relay/mag', 200)
+        node.create_subscription(MagneticField, 'imu/mag', pub_m.publish, qin, raw=True)
+        sub = node.create_subscription(Imu, 'imu/data_raw', pub_i.publish, qin, raw=True)
     else:
         from orientation_estimator.ros.node import OrientationEstimatorNode
         node = OrientationEstimatorNode()
@@ -283,9 +284,10 @@ def main(argv: list[str] | None = None) -> int:
                 for c in CANDIDATES:
                     res[c].append(window(pub, env, c, a.seconds, Path(home)))
                     f, x, fr, xr = res[c][-1]
+                    what = (f'{x:6.1f} µs ({100 * xr:.1f} %), ratio {x / f:.3f}' if xr > 0
+                            else 'received no message')
                     print(f'  round {r + 1}: relay {f:6.1f} µs ({100 * fr:.1f} % received), '
-                          f'{c[0]} ({c[1]}) {x:6.1f} µs ({100 * xr:.1f} %), ratio {x / f:.3f}',
-                          file=sys.stderr)
+                          f'{c[0]} ({c[1]}) {what}', file=sys.stderr)
         finally:
             pub.close()
     print(f'CPU per IMU message at {a.rate:g} Hz (+ magnetometer at {a.rate / 10:g} Hz), '
@@ -297,6 +299,10 @@ def main(argv: list[str] | None = None) -> int:
     for c in CANDIDATES:
         fl = [r[0] for r in res[c]]
         xs = [r[1] for r in res[c]]
+        if not any(r[3] > 0 for r in res[c]):
+            print(f'{c[0] + " (" + c[1] + " executor)":32s} {statistics.median(fl):9.1f} '
+                  '  no message delivered to the callback in any window')
+            continue
         ratios = [x / f if f > 0 else math.inf for f, x in zip(fl, xs)]
         print(f'{c[0] + " (" + c[1] + " executor)":32s} {statistics.median(fl):9.1f} '
               f'{statistics.median(xs):9.1f} {statistics.median(ratios):13.3f} '
