@@ -37,6 +37,8 @@ from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_p
                           render_yaml, validate)
 
 DEFAULT_STORAGE = 'sqlite:///tune.db'
+NOT_ALIGNED = 180.0
+"""The error (deg) of a bag where nothing was scored: the filter never aligned."""
 MODES = {'9D': (True,), '6D': (False,), 'both': (True, False)}
 
 
@@ -116,7 +118,7 @@ class Data:
             gt = groundtruth.GroundTruth(rec.gt_stamps_ns, rec.q_gt)
             m = groundtruth.score(rec.stamps_ns, q, gt, mask, use_mag, self.setup.align)
             # Nothing scored (the filter never aligned): the worst error there is.
-            errs.append(m['total'] if math.isfinite(m['total']) else 180.0)
+            errs.append(m['total'] if math.isfinite(m['total']) else NOT_ALIGNED)
         return float(np.mean(errs))
 
     def mean_error(self, bags: Sequence[str], values: dict[str, Any], trial=None) -> float:
@@ -126,6 +128,8 @@ class Data:
         errs = []
         for k, b in enumerate(bags):
             errs.append(self.bag_error(b, values))
+            if trial is not None and errs[-1] >= NOT_ALIGNED:
+                raise optuna.TrialPruned(f'the filter never aligned on {Path(b).name}')
             if trial is not None:
                 trial.report(float(np.mean(errs)), k)
                 if trial.should_prune():
@@ -260,6 +264,9 @@ def plot_study(study, prefix: str) -> list[str]:
             print(f'tune: no {what} plot: {exc}', file=sys.stderr)
             continue
         fig = ax.figure
+        if what == 'history':
+            ax.set_yscale('log')
+            ax.set_ylabel('objective (deg, log scale)')
         fig.set_size_inches(7, 4)
         fig.tight_layout()
         path = f'{prefix}_{what}.png'
