@@ -6,20 +6,21 @@ No ROS installation is needed. Quaternions come out scalar-first ``[w, x, y, z]`
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..ros.cdr import decode_imu, decode_mag
+from ..ros.cdr import GROUND_TRUTH_TYPES, CdrError, decode_imu, decode_mag, decode_orientation
 
 Array = NDArray[np.float64]
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 MAG_TYPE = 'sensor_msgs/msg/MagneticField'
-GT_TYPES = ('geometry_msgs/msg/QuaternionStamped', 'geometry_msgs/msg/PoseStamped',
-            'nav_msgs/msg/Odometry')
+GT_TYPES = GROUND_TRUTH_TYPES
+"""Ground-truth orientation types: QuaternionStamped, PoseStamped, Odometry, Imu."""
 
 
 class BagError(RuntimeError):
@@ -41,6 +42,8 @@ class ImuRecording:
     movement_intervals: list[tuple[float, float]] | None = None    # s, closed
     stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mag_stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    gt_stamps_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    path: Path | None = None
 
     def movement_mask(self, t: Array) -> Array:
         """Return which of the times ``t`` lie in a movement interval (all, without sidecar)."""
@@ -63,18 +66,14 @@ class ImuRecording:
         return out
 
 
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
 def gt_quaternion(msg, msgtype: str) -> tuple[float, float, float, float]:
     """Return ``(w, x, y, z)`` of a deserialised ground-truth message (one of GT_TYPES)."""
-    if msgtype == GT_TYPES[0]:
+    if msgtype == 'geometry_msgs/msg/QuaternionStamped':
         o = msg.quaternion
-    elif msgtype == GT_TYPES[1]:
-        o = msg.pose.orientation
+    elif msgtype in ('geometry_msgs/msg/PoseStamped', 'nav_msgs/msg/Odometry'):
+        o = msg.pose.orientation if msgtype.startswith('geometry') else msg.pose.pose.orientation
     else:
-        o = msg.pose.pose.orientation
+        o = msg.orientation
     return o.w, o.x, o.y, o.z
 
 
@@ -110,8 +109,13 @@ def open_bag(path: str | Path):
     return reader
 
 
-def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str):
-    """Return the ``(imu, mag or None, ground truth or None)`` connections, checking types."""
+def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str,
+                      require_gt: bool = False):
+    """Return the ``(imu, mag or None, ground truth or None)`` connections, checking types.
+
+    With ``require_gt`` a missing ground-truth topic, or one of a type without an orientation,
+    is a :class:`BagError`; otherwise it is ignored.
+    """
     conns = {c.topic: c for c in reader.connections}
     where = reader.paths[0]
     if imu_topic not in conns:
@@ -122,18 +126,31 @@ def input_connections(reader, imu_topic: str, mag_topic: str, gt_topic: str):
             raise BagError(f'topic {topic!r} in {where} has type {conns[topic].msgtype}, '
                            f'expected {want}')
     gt = conns.get(gt_topic)
+    if require_gt:
+        if gt is None:
+            raise BagError(f'bag {where} has no ground-truth topic {gt_topic!r}; topics: '
+                           f'{sorted(conns)}')
+        if gt.msgtype not in GT_TYPES:
+            raise BagError(f'ground-truth topic {gt_topic!r} in {where} has type {gt.msgtype}, '
+                           f'expected one of {", ".join(GT_TYPES)}')
     return conns[imu_topic], conns.get(mag_topic), (
         gt if gt is not None and gt.msgtype in GT_TYPES else None)
 
 
 def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
                    mag_topic: str = '/imu/mag',
-                   gt_topic: str = '/ground_truth/orientation') -> ImuRecording:
-    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays)."""
+                   gt_topic: str = '/ground_truth/orientation',
+                   require_gt: bool = False) -> ImuRecording:
+    """Read one bag into an :class:`ImuRecording` (no mag or ground truth: empty arrays).
+
+    The ground truth may be any of :data:`GT_TYPES` (``require_gt``: see
+    :func:`input_connections`).
+    """
     p = bag_path(path)
     reader = open_bag(p)
     try:
-        c_imu, c_mag, c_gt = input_connections(reader, imu_topic, mag_topic, gt_topic)
+        c_imu, c_mag, c_gt = input_connections(reader, imu_topic, mag_topic, gt_topic,
+                                               require_gt)
         wanted = [c for c in (c_imu, c_mag, c_gt) if c is not None]
         imu, mag, gt = [], [], []
         frame_id = ''
@@ -147,8 +164,10 @@ def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
                 mm = decode_mag(raw)
                 mag.append((mm.stamp_ns, *mm.mag))
                 continue
-            msg = reader.deserialize(raw, conn.msgtype)
-            gt.append((_stamp(msg), *gt_quaternion(msg, conn.msgtype)))
+            try:
+                gt.append(decode_orientation(raw, conn.msgtype))
+            except CdrError as exc:
+                raise BagError(f'{p}: ground truth on {conn.topic}: {exc}') from exc
     finally:
         reader.close()
     if not imu:
@@ -157,10 +176,12 @@ def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
     stamps_ns = np.array([r[0] for r in imu], dtype=np.int64)
     mag_ns = np.array([r[0] for r in mag], dtype=np.int64)
     a_mag = np.array(mag, dtype=float).reshape(-1, 4)
-    a_gt = np.array(gt, dtype=float).reshape(-1, 5)
+    gt_ns = np.array([r[0] for r in gt], dtype=np.int64)
+    q_gt = np.array([r[1] for r in gt], dtype=float).reshape(-1, 4)
     rec = ImuRecording(t_imu=stamps_ns * 1e-9, gyr=a_imu[:, 1:4], acc=a_imu[:, 4:7],
-                       t_mag=mag_ns * 1e-9, mag=a_mag[:, 1:4], t_gt=a_gt[:, 0], q_gt=a_gt[:, 1:5],
-                       frame_id=frame_id, stamps_ns=stamps_ns, mag_stamps_ns=mag_ns)
+                       t_mag=mag_ns * 1e-9, mag=a_mag[:, 1:4], t_gt=gt_ns * 1e-9, q_gt=q_gt,
+                       frame_id=frame_id, stamps_ns=stamps_ns, mag_stamps_ns=mag_ns,
+                       gt_stamps_ns=gt_ns, path=p)
     side = find_sidecar(p)
     if side is not None:
         meta = json.loads(side.read_text())
@@ -168,3 +189,78 @@ def read_recording(path: str | Path, imu_topic: str = '/imu/data_raw',
         if iv:
             rec.movement_intervals = [(a * 1e-9, b * 1e-9) for a, b in iv]
     return rec
+
+
+def iter_messages(reader, connections):
+    """Yield ``(connection, log time ns, raw)`` of ``connections`` in log-time order.
+
+    With one bag this reads through its rosbag2 reader directly, without AnyReader's merge of
+    several bags (the same messages in the same order, about 15 % faster).
+    """
+    readers = getattr(reader, 'readers', None)
+    if readers is not None and len(readers) == 1 and hasattr(readers[0], 'messages'):
+        return readers[0].messages(connections=list(connections))
+    return reader.messages(connections=connections)
+
+
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')   # opcode, record length, channel, sequence, 2 times
+
+
+class BagWriter:
+    """An MCAP rosbag2 output bag written with rosbags, with a lean per-message path.
+
+    rosbags' writer builds each message record from several small writes; :meth:`write` packs
+    the same record (opcode 0x05, channel id, sequence 0, log and publish time, data) in one
+    ``struct.pack`` and keeps the same chunk index and statistics, so the file is byte for byte
+    what rosbags writes (tested). Where rosbags' internals differ from what this expects, it
+    uses rosbags' own ``Writer.write``.
+    """
+
+    def __init__(self, path: str | Path, topics: list[tuple[str, str]]) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        ts = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(Path(path), version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.connections = [self.writer.add_connection(t, m, typestore=ts) for t, m in topics]
+        st = self.writer.storage
+        self._fast = (all(hasattr(st, a) for a in ('chunk', 'channel_stats', 'close_chunk',
+                                                   'message_start_time', 'message_end_time'))
+                      and hasattr(self.writer, 'min_timestamp'))
+        self._storage = st
+        self._counts = self.writer.counts
+
+    def write(self, index: int, timestamp: int, data: bytes) -> None:
+        """Write one serialised message on the ``index``-th topic at ``timestamp`` (ns)."""
+        conn = self.connections[index]
+        if not self._fast:
+            self.writer.write(conn, timestamp, data)
+            return
+        st = self._storage
+        cid = conn.id
+        if timestamp < st.message_start_time:     # the storage's and the writer's span
+            st.message_start_time = timestamp
+        if timestamp > st.message_end_time:
+            st.message_end_time = timestamp
+        st.channel_stats[cid] += 1
+        ch = st.chunk
+        if timestamp < ch.message_start_time:
+            ch.message_start_time = timestamp
+        if timestamp > ch.message_end_time:
+            ch.message_end_time = timestamp
+        bio = ch.bio
+        ch.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        self._counts[cid] += 1
+        if bio.tell() > 1 << 20:
+            st.close_chunk()
+
+    def close(self) -> None:
+        """Finish the bag (index, statistics, metadata.yaml)."""
+        w, st = self.writer, self._storage
+        if self._fast and sum(self._counts.values()):
+            w.min_timestamp = min(w.min_timestamp, st.message_start_time)
+            w.max_timestamp = max(w.max_timestamp, st.message_end_time)
+        w.close()
