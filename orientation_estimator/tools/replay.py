@@ -218,7 +218,8 @@ def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = '
     """Return the metrics of a replay against its ground truth (movement phases if known).
 
     The ground truth is slerped onto the estimates and the worlds aligned (``align``, and the
-    mounting if asked) as :func:`orientation_estimator.eval.groundtruth.score` does.
+    mounting if asked) as :func:`orientation_estimator.eval.groundtruth.score` does; ``auto``
+    with a BROAD sidecar in 9D aligns nothing (its ground truth is ENU: BROAD's own metric).
     """
     st = np.array(res.stamps_ns, dtype=np.int64)
     mask = np.array(res.aligned, dtype=bool)
@@ -231,6 +232,8 @@ def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = '
                 mv |= (st >= a) & (st <= b)
             mask &= mv
             where = 'movement phases'
+    if align == 'auto' and use_mag and sidecar is not None:
+        align = 'none'      # a BROAD-style recording: its ground truth is in ENU already
     c = np.array(res.cov_xy)
     cov = np.stack((np.stack((c[:, 0], c[:, 1]), 1), np.stack((c[:, 1], c[:, 2]), 1)), 1)
     gt = groundtruth.GroundTruth(np.array(res.gt_ns, dtype=np.int64), np.array(res.gt_q))
@@ -511,8 +514,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     'Odometry or Imu); required to be present (default: the ground_truth_topic '
                     'parameter, scored when present)')
     ap.add_argument('--align', choices=groundtruth.ALIGNMENTS, default='auto',
-                    help='world alignment: a fitted rotation (9D default), heading offset only '
-                    '(6D default), or none (the 9D metric of BROAD)')
+                    help='world alignment: a fitted rotation (9D default; none when the bag has '
+                    'a BROAD sidecar, BROAD\'s 9D metric), heading offset only (6D default), or '
+                    'none')
     ap.add_argument('--mounting', action='store_true',
                     help='also fit a constant sensor-to-body (mounting) rotation')
     ap.add_argument('--plot', help='PNG file: estimate vs ground truth and the errors')
