@@ -515,7 +515,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     'parameter, scored when present)')
     ap.add_argument('--align', choices=groundtruth.ALIGNMENTS, default='auto',
                     help='world alignment: a fitted rotation (9D default; none when the bag has '
-                    'a BROAD sidecar, BROAD\'s 9D metric), heading offset only (6D default), or '
+                    "a BROAD sidecar, BROAD's 9D metric), heading offset only (6D default), or "
                     'none')
     ap.add_argument('--mounting', action='store_true',
                     help='also fit a constant sensor-to-body (mounting) rotation')
