@@ -248,12 +248,30 @@ def test_time_going_backwards_resets_and_realigns(tmp_path):
     try:
         h.send([x for x in good_stream(300) if x[0] == 'imu'])
         assert h.node.pipeline.ekf.aligned
-        h.send([x for x in good_stream(5, t0=1_600_000_000_000_000_000) if x[0] == 'imu'])
+        h.send([x for x in good_stream(10, t0=1_600_000_000_000_000_000) if x[0] == 'imu'])
         assert h.node.pipeline.counts['resets'] == 1
-        assert not h.node.pipeline.ekf.aligned
-        assert h.wait(lambda: len(h.out) == 305, 5)
-        _, _, cov = cdr.decode_imu_orientation(h.out[-1])
-        assert cov[0] == -1.0                               # not aligned: covariance unknown
+        # the first RESTART_CONFIRM - 1 messages of the new timeline confirm it, unpublished
+        assert h.wait(lambda: len(h.out) == 306, 5), len(h.out)
+        assert h.node.pipeline.counts['restart_held'] == 4
+        _, _, cov = cdr.decode_imu_orientation(h.out[300])
+        assert cov[0] == -1.0                               # re-aligning: covariance unknown
+    finally:
+        h.close()
+
+
+def test_sim_clock_jumping_back_resets(tmp_path):
+    from rosgraph_msgs.msg import Clock
+    h = Harness(params_args(tmp_path, '    use_sim_time: true\n    use_mag: false\n'))
+    try:
+        pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
+        h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
+        for sec in (1000, 1001, 1002, 900):                 # the bag looped: 102 s back
+            c = Clock()
+            c.clock.sec = sec
+            pub_clock.publish(c)
+            h.wait(lambda: h.node.get_clock().now().nanoseconds == sec * 10**9, 2)
+        assert h.node.get_clock().now().nanoseconds == 900 * 10**9
+        assert h.node.pipeline.counts['resets'] == 1
     finally:
         h.close()
 

@@ -23,6 +23,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
+from rclpy.clock import JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.node import Node
@@ -96,6 +98,10 @@ class OrientationEstimatorNode(Node):
         self._last_imu_wall: float | None = None
         self._latency_ns: deque[int] = deque(maxlen=100_000)
         self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
+        # Under use_sim_time a looped bag turns the ROS clock back: reset at once.
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=False), post_callback=self._on_clock_jump)
         if v['publish_tf']:
             self._setup_tf()
         self.get_logger().info(
@@ -163,6 +169,10 @@ class OrientationEstimatorNode(Node):
 
     def _on_mag(self, raw: bytes) -> None:
         self.pipeline.on_mag(raw)
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        self.pipeline.on_time_jump(f'ROS clock jumped back by '
+                                   f'{-jump.delta.nanoseconds * 1e-9:.3f} s (use_sim_time)')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

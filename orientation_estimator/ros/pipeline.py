@@ -25,7 +25,10 @@ WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
 
 BACKWARDS_RESET_NS = 1_000_000_000
-"""A stamp this much older than the last one is a restarted (looped) source: reset."""
+"""A stamp this much older than the last one leaves the timeline (smaller steps back: dropped)."""
+
+RESTART_CONFIRM = 5
+"""Consecutive messages on a new timeline that confirm a restart (a looped bag) or a pause."""
 
 MAG_NORM_RANGE = (1e-7, 1e-3)
 """Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
@@ -67,9 +70,15 @@ class Pipeline:
         self.model = self.values['model']
         self._twist_map = np.eye(6)
         self.ned = self.values['world_frame'] == 'ned'
+        self._max_dt_ns = int(self.values['max_dt'] * 1e9)
         self._warn_cb = warn
         self._warned: dict[str, float] = {}
         self.counts: Counter[str] = Counter()
+        # Totals since start (a reset keeps them).
+        self.imu_in = 0
+        self.imu_out = 0
+        self.mag_in = 0
+        self.mag_used = 0
         self.reset_state()
 
     # -- housekeeping --------------------------------------------------------------------------
@@ -84,10 +93,7 @@ class Pipeline:
         self.mag_pending: list[tuple[int, tuple[float, float, float]]] = []
         self.last_pose: tuple[tuple[float, ...], tuple[float, ...]] = (
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
-        self.imu_in = 0
-        self.imu_out = 0
-        self.mag_in = 0
-        self.mag_used = 0
+        self.held: list[cdr.ImuIn] = []
 
     def reset(self, reason: str) -> None:
         """Reset and re-align (the node's reset service, a looped bag)."""
@@ -119,6 +125,7 @@ class Pipeline:
         new = ekf_params(merged)
         self.ekf.set_params(new)
         self.values = merged
+        self._max_dt_ns = int(merged['max_dt'] * 1e9)
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -133,7 +140,14 @@ class Pipeline:
         return self.on_imu_msg(m)
 
     def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
-        """Process one decoded IMU message (see :meth:`on_imu`)."""
+        """Process one decoded IMU message (see :meth:`on_imu`).
+
+        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or more than
+        ``max_dt`` ahead) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
+        new timeline, the source restarted (a looped bag) or paused, and the held messages are
+        fused (after a reset when time went back); if a message on the old timeline comes
+        first, the held ones were outliers and are dropped, the state untouched.
+        """
         if not self._check_frame(m.frame_id):
             return None
         ns = m.stamp_ns
@@ -141,24 +155,71 @@ class Pipeline:
             self._reject('zero_stamp', 'IMU message with a zero stamp dropped (driver not '
                          'setting header.stamp?)')
             return None
-        if self.last_imu_ns is not None and ns <= self.last_imu_ns:
-            if ns < self.last_imu_ns - BACKWARDS_RESET_NS:
-                self.reset(f'IMU time jumped back by {(self.last_imu_ns - ns) * 1e-9:.3f} s '
-                           '(restarted or looped bag?)')
-                self._check_frame(m.frame_id)
-            else:
-                key = 'duplicate_stamp' if ns == self.last_imu_ns else 'out_of_order'
-                self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
-                             f'({(ns - self.last_imu_ns) * 1e-9:+.6f} s)')
-                return None
         if m.gyr_cov0 == -1.0:
             self._reject('no_angular_velocity', 'IMU message without angular velocity '
                          '(angular_velocity_covariance[0] = -1) dropped')
             return None
-        gyr, acc = m.gyr, m.acc
-        if not cdr.is_finite(*gyr):
+        if not cdr.is_finite(*m.gyr):
             self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
             return None
+        last = self.last_imu_ns
+        if last is None:
+            return self._fuse(m)
+        if last < ns <= last + self._max_dt_ns:
+            if self.held:
+                self._drop_held('time_outlier')
+            return self._fuse(m)
+        if last - BACKWARDS_RESET_NS <= ns <= last:
+            key = 'duplicate_stamp' if ns == last else 'out_of_order'
+            self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
+                         f'({(ns - last) * 1e-9:+.6f} s)')
+            return None
+        held = self.held
+        if held and not (held[-1].stamp_ns < ns <= held[-1].stamp_ns + self._max_dt_ns):
+            self._drop_held('time_outlier')
+        held.append(m)
+        if len(held) < RESTART_CONFIRM:
+            return None
+        self.held = []
+        if ns < last:
+            self.reset(f'IMU time jumped back by {(last - held[0].stamp_ns) * 1e-9:.3f} s, '
+                       f'confirmed by {len(held)} messages (restarted or looped bag?)')
+            self._check_frame(held[0].frame_id)
+        return self._fuse_held(held)
+
+    def _drop_held(self, key: str) -> None:
+        """Count the held messages under ``key`` and forget them."""
+        n = len(self.held)
+        self.counts[key] += n
+        last = (self.last_imu_ns or 0) * 1e-9
+        self.warn(key, f'{n} IMU message(s) off the timeline dropped as outliers (stamp '
+                  f'{self.held[0].stamp_ns * 1e-9:.3f} s, last {last:.3f} s)')
+        self.held = []
+
+    def _fuse_held(self, held: list[cdr.ImuIn]) -> tuple[bytes, bytes] | None:
+        """Fuse the messages held while confirming a new timeline; return the last output.
+
+        The earlier ones are fused but not published (counted as ``restart_held``).
+        """
+        out = None
+        for k, h in enumerate(held):
+            out = self._fuse(h)
+            if k < len(held) - 1 and out is not None:
+                self.counts['restart_held'] += 1
+        return out
+
+    def on_time_jump(self, reason: str) -> None:
+        """Reset for a jump of the ROS clock itself (``use_sim_time``, a looped bag)."""
+        held, self.held = self.held, []
+        self.reset(reason)
+        if held:
+            self._check_frame(held[0].frame_id)
+            self._fuse_held(held)
+
+    def _fuse(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
+        """Run the filter on one IMU message whose frame, stamp and rate are checked."""
+        ns = m.stamp_ns
+        gyr, acc = m.gyr, m.acc
         use_acc = True
         if m.acc_cov[0] == -1.0:
             self.counts['no_linear_acceleration'] += 1

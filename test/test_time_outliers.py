@@ -1,0 +1,67 @@
+"""Stamps off the timeline: one outlier is dropped, a confirmed restart resets."""
+
+import pytest
+
+from bagtools import imu_raw
+from orientation_estimator.ros import cdr
+from orientation_estimator.ros.pipeline import RESTART_CONFIRM, Pipeline
+
+T0 = 1_700_000_000_000_000_000
+
+
+def still(n, t0=T0, rate=100.0):
+    """Return ``n`` raw IMU messages of a level, still sensor from ``t0``."""
+    return [imu_raw(t0 + int(k * 1e9 / rate), 'imu_link', [0.001, -0.002, 0.0005],
+                    [0.0, 0.0, 9.81]) for k in range(n)]
+
+
+def state(p):
+    s = p.ekf.state
+    return (list(s.q), list(s.P), list(s.b), p.last_imu_ns, p.epoch_ns)
+
+
+@pytest.mark.parametrize('offset_s', [-1.2, -3600.0, +2.0, +1e6])
+def test_one_stray_stamp_leaves_the_state_bit_identical(offset_s):
+    good = still(400)
+    ref = Pipeline({'use_mag': False})
+    for raw in good:
+        ref.on_imu(raw)
+    p = Pipeline({'use_mag': False})
+    outs = []
+    for k, raw in enumerate(good):
+        if k == 300:
+            stray = imu_raw(T0 + int(3.0e9 + offset_s * 1e9), 'imu_link', [0.0, 0.0, 0.0],
+                            [0.0, 0.0, 9.81])
+            assert p.on_imu(stray) is None
+        outs.append(p.on_imu(raw))
+    assert state(p) == state(ref)
+    assert p.counts['time_outlier'] == 1 and p.counts['resets'] == 0
+    assert all(o is not None for o in outs[300:])
+    for o in outs[300:]:
+        assert cdr.decode_imu_orientation(o[0])[2][0] != -1.0      # never "not aligned"
+
+
+def test_a_looped_source_resets_once_confirmed():
+    first, loop = still(300), still(20)                   # the same bag played again
+    p = Pipeline({'use_mag': False})
+    for raw in first:
+        p.on_imu(raw)
+    outs = [p.on_imu(raw) for raw in loop]
+    assert p.counts['resets'] == 1
+    assert outs[:RESTART_CONFIRM - 1] == [None] * (RESTART_CONFIRM - 1)
+    assert p.counts['restart_held'] == RESTART_CONFIRM - 1
+    fresh = Pipeline({'use_mag': False})
+    ref = [fresh.on_imu(raw) for raw in loop]
+    # After the reset the filter is exactly a fresh one on the loop's messages.
+    assert outs[RESTART_CONFIRM - 1:] == ref[RESTART_CONFIRM - 1:]
+    assert state(p) == state(fresh)
+
+
+def test_a_pause_longer_than_max_dt_is_a_gap_once_confirmed():
+    p = Pipeline({'use_mag': False})
+    for raw in still(300):
+        p.on_imu(raw)
+    after = still(10, t0=T0 + int(10e9))
+    outs = [p.on_imu(raw) for raw in after]
+    assert outs[RESTART_CONFIRM - 1] is not None and p.counts['gap'] == 1
+    assert p.counts['resets'] == 0 and p.counts['time_outlier'] == 0
