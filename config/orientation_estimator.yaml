@@ -28,9 +28,15 @@
     # estimator model (see the header above) [read-only]
     #   default orientation, one of orientation | orientation_rate | rigid_body
     model: orientation
-    # convention of the published orientation (REP-103 enu, or ned) [read-only]
-    #   default enu, one of enu | ned
+    # axes of the published orientation: enu (REP-103), ned or nwu (imu_filter_madgwick's choices) [read-only]
+    #   default enu, one of enu | ned | nwu
     world_frame: enu
+    # magnetic declination, rad, east positive: with it the published heading is relative to true north (as imu_filter_madgwick) [read-only]
+    #   default 0.0, range [-3.14159, 3.14159]
+    declination: 0.0
+    # rotation about the world z axis added to the published orientation, rad (as imu_filter_madgwick: heading + yaw_offset - declination) [read-only]
+    #   default 0.0, range [-3.14159, 3.14159]
+    yaw_offset: 0.0
     # frame_id of the odometry header and the TF parent [read-only]
     #   default odom
     fixed_frame: odom
@@ -55,9 +61,12 @@
     # replay only: ground-truth orientation topic for the metrics [read-only]
     #   default /ground_truth/orientation
     ground_truth_topic: /ground_truth/orientation
-    # broadcast fixed_frame → child_frame on /tf (needs tf2_ros) [read-only]
+    # broadcast fixed_frame → child_frame on /tf once aligned (tf2_msgs/TFMessage) [read-only]
+    #   default true
+    publish_tf: true
+    # broadcast child_frame → fixed_frame instead (the inverse), for a tree where the IMU frame already has a parent (as imu_filter_madgwick) [read-only]
     #   default false
-    publish_tf: false
+    reverse_tf: false
     # period of /diagnostics, s [read-only]
     #   default 1.0, range [0.05, 60]
     diagnostics_period: 1.0

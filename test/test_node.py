@@ -20,7 +20,8 @@ from conftest import install_env, ros2_run_path
 from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
 from orientation_estimator.eval.live import play, read_raw, start_node
-from orientation_estimator.ros.params import load_params_file, shipped_params_file
+from orientation_estimator.ros.params import (load_params_file, ros_params_files,
+                                              shipped_params_file)
 from orientation_estimator.ros.pipeline import Pipeline
 from orientation_estimator.tools.replay import replay_bag
 
@@ -92,7 +93,8 @@ class Harness:
         self.ctx = Context()
         rclpy.init(context=self.ctx, args=args)
         self.node = None
-        self.node = OrientationEstimatorNode(context=self.ctx)
+        self.node = OrientationEstimatorNode(params_files=ros_params_files(args or []),
+                                             context=self.ctx)
         self.peer = rclpy.create_node('peer', context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -130,9 +132,9 @@ class Harness:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def params_args(tmp_path, body):
+def params_args(tmp_path, body, section='/**'):
     f = tmp_path / 'p.yaml'
-    f.write_text('/**:\n  ros__parameters:\n' + body)
+    f.write_text(section + ':\n  ros__parameters:\n' + body)
     return ['--ros-args', '--params-file', str(f)]
 
 
@@ -140,15 +142,16 @@ def params_args(tmp_path, body):
     ('    gyro_noise_densty: 0.004\n', 'gyro_noise_densty'),
     ("    gyro_noise_density: 'fast'\n", 'gyro_noise_density'),
     ('    max_dt: 1000.0\n', 'max_dt'),
-    ('    world_frame: nwu\n', 'world_frame'),
+    ('    world_frame: nue\n', 'world_frame'),
     ('    use_mag: 3\n', 'use_mag'),
 ])
 def test_bad_params_file_stops_startup_naming_the_key(tmp_path, body, needle):
     ctx = Context()
-    rclpy.init(context=ctx, args=params_args(tmp_path, body))
+    args = params_args(tmp_path, body, section='orientation_estimator')
+    rclpy.init(context=ctx, args=args)
     try:
         with pytest.raises(StartupError, match=needle):
-            OrientationEstimatorNode(context=ctx)
+            OrientationEstimatorNode(params_files=ros_params_files(args), context=ctx)
     finally:
         rclpy.try_shutdown(context=ctx)
 
@@ -156,7 +159,8 @@ def test_bad_params_file_stops_startup_naming_the_key(tmp_path, body, needle):
 def test_bad_params_file_exits_nonzero(colcon_install, tmp_path):
     env = install_env(colcon_install)
     exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
-    proc = start_node(exe, None, env, params_args(tmp_path, '    acc_noise_densty: 1.0\n')[1:])
+    proc = start_node(exe, None, env, params_args(tmp_path, '    acc_noise_densty: 1.0\n',
+                                                  '/**/orientation_estimator')[1:])
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 1
     assert 'acc_noise_densty' in out
@@ -408,3 +412,48 @@ def test_every_model_runs_live_and_equals_offline(tmp_path, model):
         assert 0 < pc[0, 0] < 1e3                        # position estimated
     else:
         assert pc[0, 0] == 1e6                           # not estimated
+
+
+NODE_VS_REPLAY = {
+    'int_for_double': ('/**:\n  ros__parameters:\n    max_dt: 1\n    gravity: 10\n', []),
+    'namespaced': ('/robot/orientation_estimator:\n  ros__parameters:\n    max_dt: 2.0\n'
+                   '/**/orientation_estimator:\n  ros__parameters:\n    use_mag: false\n'
+                   '/**:\n  ros__parameters:\n    camera_fps: 30\n', ['-r', '__ns:=/robot']),
+    'madgwick': (None, ['-r', '__node:=imu_filter']),
+    'typo_by_name': ('/robot/orientation_estimator:\n  ros__parameters:\n    max_dtt: 2.0\n',
+                     ['-r', '__ns:=/robot']),
+}
+
+
+@pytest.mark.parametrize('case', sorted(NODE_VS_REPLAY))
+def test_node_and_replay_read_params_files_alike(tmp_path, case):
+    """One reader: the node and `replay` give the same values, warnings and errors."""
+    from test_params import MADGWICK_YAML
+    from orientation_estimator.ros.params import ParameterError, defaults, load_params_files
+    text, remap = NODE_VS_REPLAY[case]
+    f = tmp_path / 'p.yaml'
+    f.write_text(text or MADGWICK_YAML)
+    fqn = '/imu_filter' if case == 'madgwick' else (
+        '/robot/orientation_estimator' if '__ns:=/robot' in remap else '/orientation_estimator')
+    offline_warnings = []
+    try:
+        offline = {**defaults(), **load_params_files([str(f)], fqn, offline_warnings.append)}
+    except ParameterError as exc:
+        offline = str(exc)
+    args = ['--ros-args', '--params-file', str(f), *remap]
+    ctx = Context()
+    rclpy.init(context=ctx, args=args)
+    try:
+        try:
+            n = OrientationEstimatorNode(params_files=ros_params_files(args), context=ctx)
+        except StartupError as exc:
+            assert str(exc) == offline
+            return
+        assert n.get_fully_qualified_name() == fqn
+        live = {k: n.get_parameter(k).value for k in defaults()}
+        live = {k: list(v) if isinstance(defaults()[k], list) else v for k, v in live.items()}
+        assert live == offline and n.pipeline.values == offline
+        assert n.startup_warnings == offline_warnings
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -6,8 +6,8 @@ import pytest
 
 from orientation_estimator.core.ekf import EkfParams
 from orientation_estimator.ros.params import (SCHEMA, ParameterError, defaults, ekf_params,
-                                              load_params_file, parse_override, render_yaml,
-                                              shipped_params_file)
+                                              load_params_file, load_params_files,
+                                              parse_override, render_yaml, shipped_params_file)
 
 
 def test_shipped_yaml_is_the_rendered_schema():
@@ -36,7 +36,7 @@ def test_schema_covers_every_filter_parameter():
     ('    gyro_noise_density: fast\n', 'gyro_noise_density'),
     ('    use_mag: 1\n', 'use_mag'),
     ('    max_dt: 1000.0\n', 'max_dt'),
-    ('    world_frame: nwu\n', 'world_frame'),
+    ('    world_frame: nue\n', 'world_frame'),
 ])
 def test_bad_params_files_name_the_key(tmp_path, body, needle):
     f = tmp_path / 'p.yaml'
@@ -60,3 +60,67 @@ def test_sections_and_overrides(tmp_path):
         g = tmp_path / 'q.yaml'
         g.write_text('other:\n  ros__parameters:\n    a: 1\n')
         load_params_file(g)
+
+
+MADGWICK_YAML = """imu_filter:
+  ros__parameters:
+    stateless: false
+    use_mag: true
+    publish_tf: true
+    reverse_tf: false
+    fixed_frame: "odom"
+    constant_dt: 0.0
+    publish_debug_topics: false
+    world_frame: "nwu"
+    gain: 0.1
+    zeta: 0.0
+    mag_bias_x: 1.0e-6
+    mag_bias_y: 0
+    mag_bias_z: -2.0e-6
+    orientation_stddev: 0.0
+    declination: 0.1
+    yaw_offset: 0.0
+"""
+"""imu_tools' imu_filter_madgwick/config/imu_filter.yaml (world_frame, mag_bias changed, and
+the declination / yaw_offset its node also declares)."""
+
+
+def test_a_madgwick_params_file_drops_in(tmp_path):
+    f = tmp_path / 'imu_filter.yaml'
+    f.write_text(MADGWICK_YAML)
+    warnings = []
+    v = load_params_file(f, '/imu_filter', warn=warnings.append)
+    assert v['world_frame'] == 'nwu' and v['declination'] == 0.1 and v['publish_tf'] is True
+    assert v['mag_hard_iron'] == [1e-6, 0.0, -2e-6] and v['fixed_frame'] == 'odom'
+    # gain and zeta have no counterpart: said once each; neutral values pass silently
+    assert len(warnings) == 2 and "'gain'" in warnings[0] and "'zeta'" in warnings[1]
+    g = tmp_path / 'both.yaml'
+    g.write_text(MADGWICK_YAML + '    mag_hard_iron: [0.0, 0.0, 0.0]\n')
+    with pytest.raises(ParameterError, match='not both'):
+        load_params_file(g, '/imu_filter')
+
+
+def test_rcl_section_rules(tmp_path):
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    max_dt: 1\n    other_nodes_key: 3\n'
+                 '/robot/orientation_estimator:\n  ros__parameters:\n    gravity: 9.8\n'
+                 '/**/orientation_estimator:\n  ros__parameters:\n    use_mag: false\n'
+                 'robot:\n  orientation_estimator:\n    ros__parameters:\n'
+                 '      init_tilt_std: 0.1\n'
+                 '/other/orientation_estimator:\n  ros__parameters:\n    typo_key: 1\n')
+    warnings = []
+    v = load_params_file(f, '/robot/orientation_estimator', warn=warnings.append)
+    assert v == {'max_dt': 1.0, 'gravity': 9.8, 'use_mag': False, 'init_tilt_std': 0.1}
+    assert isinstance(v['max_dt'], float)
+    assert len(warnings) == 1 and 'other_nodes_key' in warnings[0]
+    assert load_params_file(f, '/orientation_estimator', warn=warnings.append) == {
+        'max_dt': 1.0, 'use_mag': False}
+    with pytest.raises(ParameterError, match="unknown parameter.*'typo_key'"):
+        load_params_file(f, '/other/orientation_estimator')
+
+
+def test_layered_files_later_wins(tmp_path):
+    a, b = tmp_path / 'a.yaml', tmp_path / 'b.yaml'
+    a.write_text('/**:\n  ros__parameters:\n    model: rigid_body\n    max_dt: 2.0\n')
+    b.write_text('/**:\n  ros__parameters:\n    max_dt: 0.25\n')
+    assert load_params_files([a, b]) == {'model': 'rigid_body', 'max_dt': 0.25}

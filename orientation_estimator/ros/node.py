@@ -11,10 +11,12 @@ are taken and published as serialised bytes, through the same code as ``replay``
 
 from __future__ import annotations
 
+import array
+import signal
 import sys
 import time
 from collections import deque
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -26,25 +28,21 @@ from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, Paramet
 from rclpy.clock import JumpThreshold, TimeJump
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
-from .params import BY_NAME, NODE_NAME, SCHEMA, ParameterError, validate
+from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
+                     file_entries, resolve, ros_params_files, validate)
 from .pipeline import Pipeline
-
-_RCLError = _rclpy_impl.RCLError
 
 STALE_AFTER = 1.0
 """Seconds without IMU messages after which diagnostics report ERROR."""
 
 QUEUE_DEPTH = 200
 """Depth of the input and output queues (messages)."""
-
-_ALLOWED_EXTRA = ('use_sim_time', 'start_type_description_service')
 
 
 class StartupError(RuntimeError):
@@ -70,10 +68,18 @@ def _descriptor(p) -> ParameterDescriptor:
 
 
 class OrientationEstimatorNode(Node):
-    """The estimator node; construct it after ``rclpy.init``."""
+    """The estimator node; construct it after ``rclpy.init``.
 
-    def __init__(self, **kwargs: Any) -> None:
+    ``params_files`` are the ``--params-file`` paths of its command line (see
+    :func:`~.params.ros_params_files`): they tell keys addressed to this node by name (an
+    unknown one stops start-up) from keys of a wildcard section (an unknown one is warned
+    about). The values themselves come from rcl, as for any node.
+    """
+
+    def __init__(self, params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(NODE_NAME, **kwargs)
+        self._params_files = list(params_files)
         values = self._declare_all()
         self._tf = None
         self.pipeline = Pipeline(values, warn=self.get_logger().warning)
@@ -112,28 +118,43 @@ class OrientationEstimatorNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _declare_all(self) -> dict[str, Any]:
-        overrides = getattr(self, '_parameter_overrides', {})
-        unknown = sorted(k for k in overrides if k not in BY_NAME and k not in _ALLOWED_EXTRA
-                         and not k.startswith('qos_overrides.'))
-        if unknown:
-            raise StartupError(f'unknown parameter(s) {unknown}; known: '
-                               f'{sorted(BY_NAME)}')
-        values: dict[str, Any] = {}
-        for p in SCHEMA:
+        """Check every override through :func:`~.params.resolve`, then declare the schema."""
+        fqn = self.get_fully_qualified_name()
+        wildcard, named = set(), set()
+        for f in self._params_files:
             try:
-                par = self.declare_parameter(p.name, p.default, _descriptor(p))
-            except Exception as exc:  # InvalidParameterTypeException, ...ValueException
-                raise StartupError(f'parameter {p.name!r}: {exc}') from exc
-            values[p.name] = list(par.value) if isinstance(p.default, list) else par.value
+                entries = file_entries(f, fqn, require=False)
+            except ParameterError as exc:
+                raise StartupError(str(exc)) from exc
+            for k, _, by_name in entries:
+                (named if by_name else wildcard).add(k)
+        overrides = {}
+        for name in self.list_parameters([], 0).names:
+            if name in ROS_KEYS or name.startswith('qos_overrides.'):
+                continue
+            v = self.get_parameter(name).value
+            overrides[name] = list(v) if isinstance(v, (array.array, list, tuple)) else v
+        entries = [(k, v, k in named or k not in wildcard) for k, v in overrides.items()]
+        self.startup_warnings: list[str] = []
+
+        def warn(message: str) -> None:
+            self.startup_warnings.append(message)
+            self.get_logger().warning(message)
         try:
-            return validate(values)
+            values = resolve(entries, warn, ', '.join(self._params_files))
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
+        for name in overrides:                       # re-declared below with descriptors
+            self.undeclare_parameter(name)
+        for p in SCHEMA:
+            self.declare_parameter(p.name, values.get(p.name, p.default), _descriptor(p),
+                                   ignore_override=True)
+        return validate({**defaults(), **values})
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {}
         for p in params:
-            if p.name in _ALLOWED_EXTRA:
+            if p.name in ROS_KEYS:
                 continue
             spec = BY_NAME.get(p.name)
             if spec is None:
@@ -260,35 +281,33 @@ class OrientationEstimatorNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the node until Ctrl-C or shutdown; exit code 1 when the parameters are unusable."""
     rclpy.init(args=args)
-    node = None
-    code = 0
     try:
-        node = OrientationEstimatorNode()
-        # An executor of our own: rclpy.spin() takes the global one, which is None when
-        # Ctrl-C shut the context down between here and there (seen once in CI).
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        node = OrientationEstimatorNode(
+            params_files=ros_params_files(sys.argv if args is None else args))
+    except StartupError as exc:
+        print(f'orientation_estimator_node: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except _RCLError:
-        # Ctrl-C shuts the context down from rclpy's signal handler; an executor that was
-        # just building its wait set then raises this instead of ExternalShutdownException.
-        if node is None or node.context.ok():
-            raise
-    except StartupError as exc:
-        print(f'orientation_estimator_node: {exc}', file=sys.stderr)
-        code = 1
     finally:
-        if node is not None:
-            pl = node.pipeline
-            # The context may already be shut down (Ctrl-C): print, do not log to /rosout.
-            print(f'[orientation_estimator] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
-                  f'messages in, {pl.imu_out} estimates out; dropped: {dict(pl.counts)}',
-                  file=sys.stderr)
-            node.destroy_node()
+        # Ctrl-C in a terminal under `ros2 launch` signals the node twice (terminal and
+        # launch): a second SIGINT must not interrupt the clean-up (KeyboardInterrupt inside
+        # destroy_node, "process has died ... exit code -2").
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        pl = node.pipeline
+        # The context may already be shut down (Ctrl-C): print, do not log to /rosout.
+        print(f'[orientation_estimator] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
+              f'messages in, {pl.imu_out} estimates out; dropped: {dict(pl.counts)}',
+              file=sys.stderr)
+        executor.shutdown()
+        node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
 
 
 if __name__ == '__main__':

@@ -9,10 +9,12 @@ with comments; a test keeps the two equal. Files are ROS params files
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import yaml
 
@@ -46,8 +48,14 @@ SCHEMA: tuple[Param, ...] = (
     # Structural: frames, topics, model (read-only in the node).
     _p('model', _E.model, 'estimator model (see the header above)',
        choices=MODELS, read_only=True),
-    _p('world_frame', 'enu', 'convention of the published orientation (REP-103 enu, or ned)',
-       choices=('enu', 'ned'), read_only=True),
+    _p('world_frame', 'enu', 'axes of the published orientation: enu (REP-103), ned or nwu '
+       "(imu_filter_madgwick's choices)", choices=('enu', 'ned', 'nwu'), read_only=True),
+    _p('declination', 0.0, 'magnetic declination, rad, east positive: with it the published '
+       'heading is relative to true north (as imu_filter_madgwick)', -math.pi, math.pi,
+       read_only=True),
+    _p('yaw_offset', 0.0, 'rotation about the world z axis added to the published '
+       'orientation, rad (as imu_filter_madgwick: heading + yaw_offset - declination)',
+       -math.pi, math.pi, read_only=True),
     _p('fixed_frame', 'odom', 'frame_id of the odometry header and the TF parent',
        read_only=True),
     _p('child_frame', '', 'child_frame_id of the odometry; empty = the IMU message frame_id',
@@ -61,7 +69,10 @@ SCHEMA: tuple[Param, ...] = (
     _p('odometry_topic', 'odometry/imu', 'output nav_msgs/Odometry topic', read_only=True),
     _p('ground_truth_topic', '/ground_truth/orientation',
        'replay only: ground-truth orientation topic for the metrics', read_only=True),
-    _p('publish_tf', False, 'broadcast fixed_frame → child_frame on /tf (needs tf2_ros)',
+    _p('publish_tf', True, 'broadcast fixed_frame → child_frame on /tf once aligned '
+       '(tf2_msgs/TFMessage)', read_only=True),
+    _p('reverse_tf', False, 'broadcast child_frame → fixed_frame instead (the inverse), for a '
+       'tree where the IMU frame already has a parent (as imu_filter_madgwick)',
        read_only=True),
     _p('diagnostics_period', 1.0, 'period of /diagnostics, s', 0.05, 60.0, read_only=True),
     _p('use_mag', _E.use_mag, 'fuse the magnetometer (9D); false = 6D, heading drifts',
@@ -235,12 +246,112 @@ def ekf_params(values: Mapping[str, Any]) -> EkfParams:
     return EkfParams.from_dict(ekf)
 
 
-def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Return the parameters for ``node_name`` in a ROS params file, validated.
+ROS_KEYS = ('use_sim_time', 'start_type_description_service')
+"""Parameters rclpy declares itself: passed through, never checked here."""
 
-    Keys may sit under ``/**``, ``<node_name>`` or ``/<node_name>``; later sections override
-    earlier ones, as in ROS. Unknown keys, wrong types and out-of-range values raise
-    :class:`ParameterError` naming the key and the file.
+_NEUTRAL = object()
+MADGWICK: dict[str, tuple[Any, str]] = {
+    # key: (the value at which it changes nothing here, why it has no counterpart)
+    'gain': (_NEUTRAL, 'the EKF weighs the accelerometer by acc_noise_density instead'),
+    'zeta': (_NEUTRAL, 'the gyro bias is a state here (gyro_bias_random_walk)'),
+    'stateless': (False, 'this node always filters'),
+    'constant_dt': (0.0, 'the time step always comes from header stamps'),
+    'publish_debug_topics': (False, 'the diagnostics carry the filter internals'),
+    'orientation_stddev': (0.0, "the published orientation covariance is the EKF's own"),
+    'remove_gravity_vector': (False, 'linear_acceleration is passed through as measured'),
+    'use_magnetic_field_msg': (True, 'the magnetometer is always sensor_msgs/MagneticField'),
+}
+"""imu_filter_madgwick keys accepted with a warning (where they would change something)."""
+
+MAG_BIAS = ('mag_bias_x', 'mag_bias_y', 'mag_bias_z')
+"""imu_filter_madgwick's hard-iron offset, T: the three components of ``mag_hard_iron``."""
+
+Warn = Callable[[str], None]
+
+
+def _log_warning(message: str) -> None:
+    logging.getLogger('orientation_estimator').warning(message)
+
+
+def _passthrough(name: str) -> bool:
+    return name in ROS_KEYS or name.startswith('qos_overrides.')
+
+
+def resolve(entries: Iterable[tuple[str, Any, bool]], warn: Warn | None = None,
+            where: str = '') -> dict[str, Any]:
+    """Return the validated parameters of ``(name, value, by_name)`` entries (later ones win).
+
+    The one place that reads parameters for the node, ``replay`` and the API. Known keys are
+    type-checked (an integer is a valid double); imu_filter_madgwick's keys are mapped or
+    accepted with a warning (:data:`MADGWICK`); an unknown key stops start-up when it was
+    addressed to this node by name (``by_name``) and is warned about and ignored when it only
+    came from a wildcard section such as ``/**`` (a bringup file shared by several nodes).
+    """
+    warn = warn or _log_warning
+    pre = f'{where}: ' if where else ''
+    values: dict[str, Any] = {}
+    bias: dict[str, Any] = {}
+    unknown: list[str] = []
+    for name, value, by_name in entries:
+        if _passthrough(name):
+            continue
+        try:
+            if name in BY_NAME:
+                values[name] = check_value(name, value)
+            elif name in MAG_BIAS:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ParameterError(f'parameter {name!r} must be a number, got {value!r}')
+                bias[name] = float(value)
+            elif name in MADGWICK:
+                neutral, why = MADGWICK[name]
+                if neutral is _NEUTRAL or value != neutral:
+                    warn(f'{pre}imu_filter_madgwick parameter {name!r} = {value!r} is accepted '
+                         f'and ignored: {why}')
+            elif by_name:
+                unknown.append(name)
+            else:
+                warn(f'{pre}unknown parameter {name!r} in a wildcard section ignored')
+        except ParameterError as exc:
+            raise ParameterError(f'{pre}{exc}') from exc
+    if unknown:
+        raise ParameterError(f'{pre}unknown parameter(s) {sorted(unknown)}; known: '
+                             f'{sorted(BY_NAME)} (and imu_filter_madgwick keys)')
+    if bias:
+        if 'mag_hard_iron' in values:
+            raise ParameterError(f'{pre}give mag_hard_iron or {"/".join(MAG_BIAS)}, not both')
+        values['mag_hard_iron'] = check_value(
+            'mag_hard_iron', [bias.get(k, 0.0) for k in MAG_BIAS])
+    try:
+        return validate(values)
+    except ParameterError as exc:
+        raise ParameterError(f'{pre}{exc}') from exc
+
+
+def _pattern(key: str) -> re.Pattern[str]:
+    """Return rcl's regular expression of a node-name key (``/*``: one token, ``/**``: any)."""
+    key = key if key.startswith('/') else '/' + key
+    return re.compile(key.replace('/**', '(/\\w+)*').replace('/*', '(/\\w+)') + '$')
+
+
+def _flatten(prefix: str, params: Mapping[str, Any]) -> list[tuple[str, Any]]:
+    out: list[tuple[str, Any]] = []
+    for k, v in params.items():
+        if isinstance(v, dict):
+            out += _flatten(f'{prefix}{k}.', v)
+        else:
+            out.append((prefix + str(k), v))
+    return out
+
+
+def file_entries(path: str | Path, node_fqn: str = '/' + NODE_NAME, require: bool = True
+                 ) -> list[tuple[str, Any, bool]]:
+    """Return the ``(name, value, by_name)`` entries of a params file for the node ``node_fqn``.
+
+    rcl's rules: a section key (``/**``, ``/ns/node``, ``node``, ``/**/node``, ``/ns/*``, or
+    nested ``ns: node:``) applies when it matches the node's fully qualified name; sections
+    apply in file order, later ones win; nested parameter maps become dotted names. A key is
+    ``by_name`` when the section names the node (its last token is not a wildcard). Without
+    a section for the node: :class:`ParameterError` if ``require``, else no entries.
     """
     p = Path(path)
     if not p.is_file():
@@ -251,29 +362,70 @@ def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, 
         raise ParameterError(f'{p}: not valid YAML: {exc}') from exc
     if not isinstance(doc, dict):
         raise ParameterError(f'{p}: expected a mapping of node names')
-    values: dict[str, Any] = {}
-    found = False
-    for key in ('/**', node_name, '/' + node_name):
-        sect = doc.get(key)
-        if sect is None:
-            continue
-        if not isinstance(sect, dict) or 'ros__parameters' not in sect:
+    fqn = node_fqn if node_fqn.startswith('/') else '/' + node_fqn
+    out: list[tuple[str, Any, bool]] = []
+
+    def walk(key: str, sect: Any) -> None:
+        if not isinstance(sect, dict):
             raise ParameterError(f'{p}: section {key!r} has no ros__parameters')
-        params = sect['ros__parameters'] or {}
-        for k, v in params.items():
-            if k == 'use_sim_time':
-                continue
-            try:
-                values[k] = check_value(k, v)
-            except ParameterError as exc:
-                raise ParameterError(f'{p}: {exc}') from exc
-        found = True
-    if not found:
-        raise ParameterError(f'{p}: no section for node {node_name!r} (or /**)')
-    try:
-        return validate(values)
-    except ParameterError as exc:
-        raise ParameterError(f'{p}: {exc}') from exc
+        if 'ros__parameters' not in sect:
+            for k, v in sect.items():
+                walk(f'{key}/{k}', v)
+            return
+        if _pattern(key).match(fqn):
+            by_name = '*' not in key.rstrip('/').rsplit('/', 1)[-1]
+            out.extend((k, v, by_name) for k, v in _flatten('', sect['ros__parameters'] or {}))
+
+    for key, sect in doc.items():
+        walk(str(key), sect)
+    if require and not any(_pattern(k).match(fqn) for k in _section_keys(doc)):
+        raise ParameterError(f'{p}: no section for node {fqn!r} (or /**)')
+    return out
+
+
+def _section_keys(doc: Mapping[str, Any], prefix: str = '') -> list[str]:
+    keys = []
+    for k, v in doc.items():
+        key = f'{prefix}/{k}' if prefix else str(k)
+        if isinstance(v, dict) and 'ros__parameters' not in v:
+            keys += _section_keys(v, key)
+        else:
+            keys.append(key)
+    return keys
+
+
+def load_params_files(paths: Sequence[str | Path], node_fqn: str = '/' + NODE_NAME,
+                      warn: Warn | None = None) -> dict[str, Any]:
+    """Return the validated parameters of params files for ``node_fqn``; later files win.
+
+    The same rules and messages as the node (:func:`file_entries`, :func:`resolve`): wrong
+    types, out-of-range values and unknown keys addressed to the node raise
+    :class:`ParameterError` naming the key and the file.
+    """
+    entries: list[tuple[str, Any, bool]] = []
+    for path in paths:
+        entries += file_entries(path, node_fqn)
+    return resolve(entries, warn, ', '.join(str(p) for p in paths))
+
+
+def load_params_file(path: str | Path, node_fqn: str = '/' + NODE_NAME,
+                     warn: Warn | None = None) -> dict[str, Any]:
+    """Return the parameters of one params file (see :func:`load_params_files`)."""
+    return load_params_files([path], node_fqn, warn)
+
+
+def ros_params_files(args: Sequence[str]) -> list[str]:
+    """Return the ``--params-file`` paths of a command line's ``--ros-args`` sections."""
+    out, ros = [], False
+    it = iter(args)
+    for a in it:
+        if a == '--ros-args':
+            ros = True
+        elif a == '--':
+            ros = False
+        elif ros and a == '--params-file':
+            out.append(next(it, ''))
+    return [f for f in out if f]
 
 
 def parse_override(text: str) -> tuple[str, Any]:

@@ -39,18 +39,47 @@ MAX_PENDING_MAG = 64
 UNKNOWN_VARIANCE = 1e6
 """Variance published for quantities the model does not estimate (position, velocity)."""
 
-_C_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-"""Maps ENU world vectors to NED."""
-
-_T_NED = np.kron(np.eye(2), _C_NED_ENU)
-"""Maps the pose error [δp, δθ] from ENU to NED axes."""
+_WORLD_AXES = {
+    'ned': ((0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0),
+            ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0))),
+    'nwu': ((math.sqrt(0.5), 0.0, 0.0, -math.sqrt(0.5)),
+            ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))),
+}
+"""world_frame → (quaternion, matrix) rotating ENU world vectors into its axes."""
 
 # rigid_body's error-state indices of the odometry's pose [δp, δθ] and twist [δv, δω].
 _POSE_IX = np.ix_([9, 10, 11, 0, 1, 2], [9, 10, 11, 0, 1, 2])
 _TWIST_IX = np.ix_([12, 13, 14, 3, 4, 5], [12, 13, 14, 3, 4, 5])
 
-_S = math.sqrt(0.5)
-_Q_NED_ENU = (0.0, _S, _S, 0.0)   # rotates ENU world vectors into NED
+
+def world_rotation(values: Mapping[str, Any]
+                   ) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...]] | None:
+    r"""Return ``(q, C)`` rotating ENU world vectors into the published world, or None (ENU).
+
+    The published world is ENU turned about z by ``yaw_offset - declination`` (true north, as
+    imu_filter_madgwick), then re-axed to ``world_frame``: :math:`q_{ow} = q_{axes} \otimes
+    q_z(\psi)`, ``C`` its matrix.
+    """
+    yaw = values['yaw_offset'] - values['declination']
+    axes = values['world_frame']
+    if yaw == 0.0 and axes == 'enu':
+        return None
+    c, s = math.cos(yaw), math.sin(yaw)
+    q_yaw = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    R_yaw = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+    q_ax, C_ax = _WORLD_AXES.get(axes, ((1.0, 0.0, 0.0, 0.0), tuple(map(tuple, np.eye(3)))))
+    C = tuple(tuple(sum(C_ax[i][k] * R_yaw[k][j] for k in range(3)) for j in range(3))
+              for i in range(3))
+    return _qmul(q_ax, list(q_yaw)), C
+
+
+def _rotate_cov(C: tuple[tuple[float, ...], ...], c00: float, c01: float, c02: float,
+                c11: float, c12: float, c22: float) -> tuple[float, ...]:
+    """Return the upper triangle (00, 01, 02, 11, 12, 22) of ``C P Cᵀ``, P symmetric."""
+    P = ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))
+    M = [[sum(C[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    r = [[sum(M[i][k] * C[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+    return r[0][0], r[0][1], r[0][2], r[1][1], r[1][2], r[2][2]
 
 
 def _qmul(p: tuple[float, ...], q: list[float]) -> tuple[float, float, float, float]:
@@ -69,7 +98,11 @@ class Pipeline:
         self.ekf = make_filter(ekf_params(self.values))
         self.model = self.values['model']
         self._twist_map = np.eye(6)
-        self.ned = self.values['world_frame'] == 'ned'
+        self._world = world_rotation(self.values)
+        if self._world is not None:
+            C = np.array(self._world[1])
+            self._world_C = C
+            self._world_T6 = np.kron(np.eye(2), C)           # the pose error [δp, δθ]
         self._max_dt_ns = int(self.values['max_dt'] * 1e9)
         self._warn_cb = warn
         self._warned: dict[str, float] = {}
@@ -329,10 +362,10 @@ class Pipeline:
         P = s.P
         c00, c01, c02, c11, c12, c22 = P[0], P[1], P[2], P[6], P[7], P[11]
         q = s.q
-        if self.ned:
-            q = _qmul(_Q_NED_ENU, q)
-            # Covariance in NED axes: x↔y swapped, z negated.
-            c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
+        if self._world is not None:
+            q = _qmul(self._world[0], q)
+            c00, c01, c02, c11, c12, c22 = _rotate_cov(self._world[1], c00, c01, c02, c11,
+                                                       c12, c22)
         if s.status == Status.RUNNING:
             ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
         else:
@@ -383,9 +416,9 @@ class Pipeline:
         R = quat_to_matrix(s.q)                                # body → ENU
         Pp = P[_POSE_IX]                                       # [δp, δθ]
         p_w = np.array(x[0:3])
-        if self.ned:
-            Pp = _T_NED @ Pp @ _T_NED.T
-            p_w = _C_NED_ENU @ p_w
+        if self._world is not None:
+            Pp = self._world_T6 @ Pp @ self._world_T6.T
+            p_w = self._world_C @ p_w
         B = self._twist_map                                    # [δv_w, δω] → [δv_b, δω]
         B[:3, :3] = R.T
         Pt = B @ P[_TWIST_IX] @ B.T

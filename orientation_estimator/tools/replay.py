@@ -24,7 +24,7 @@ import numpy as np
 from .bagio import (IMU_TYPE, BagError, bag_path, find_sidecar, gt_quaternion,
                     input_connections, open_bag)
 from ..eval.metrics import broad_metrics, inclination_within_2sigma
-from ..ros.params import (ParameterError, ekf_params, load_params_file, parse_override,
+from ..ros.params import (ParameterError, ekf_params, load_params_files, parse_override,
                           shipped_params_file)
 from ..ros.pipeline import Pipeline
 
@@ -284,9 +284,8 @@ def load_values(params_files: str | Sequence[str] | None, overrides: Iterable[st
     """Return the parameters: the shipped file (or the given files, in order), then ``-p``."""
     if isinstance(params_files, str):
         params_files = [params_files]
-    values: dict[str, Any] = {}
-    for f in params_files or [shipped_params_file()]:
-        values.update(load_params_file(f))
+    values = load_params_files(list(params_files or [shipped_params_file()]),
+                               warn=lambda m: print(f'replay: warning: {m}', file=sys.stderr))
     for text in overrides:
         k, val = parse_override(text)
         values[k] = val
@@ -350,7 +349,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.output:
             print(f'wrote {args.output}')
     if args.plot:
-        plot(res, args.plot, values['use_mag'])
+        plot(res, args.plot, ekf_params(values).use_mag)
         if not args.json:
             print(f'wrote {args.plot}')
     return 0
