@@ -358,19 +358,48 @@ def test_use_sim_time_drives_the_diagnostics_from_clock(tmp_path):
         h.close()
 
 
-def test_publish_tf_is_optional(tmp_path, capfd):
-    h = Harness(params_args(tmp_path, '    publish_tf: true\n'))
+@pytest.mark.parametrize('reverse', [False, True])
+def test_tf_is_broadcast_on_slash_tf_once_aligned(tmp_path, reverse):
+    """A real /tf subscriber: one transform per aligned estimate, none before alignment."""
+    pytest.importorskip('tf2_msgs', reason='tf2_msgs not installed (../shared/ros2-cli has it)')
+    from tf2_msgs.msg import TFMessage
+    flag = str(reverse).lower()
+    h = Harness(params_args(tmp_path, f'    publish_tf: true\n    reverse_tf: {flag}\n'))
+    tfs = []
     try:
-        try:
-            import tf2_ros  # noqa: F401
-            assert h.node._tf is not None
-        except ImportError:
-            assert h.node._tf is None              # guarded: a warning, and the node runs
-            assert 'tf2_ros is not importable' in capfd.readouterr().err
-        h.send(good_stream(50))
-        assert h.wait(lambda: len(h.out) >= 50, 5)
+        h.peer.create_subscription(TFMessage, '/tf', tfs.append, QoSProfile(depth=1000))
+        assert h.wait(lambda: h.peer.count_publishers('/tf') > 0, 5)
+        h.send(good_stream(300))
+        assert h.wait(lambda: len(h.out) >= 300, 10)
+        aligned = [cdr.decode_imu_orientation(r) for r in h.out]
+        aligned = [(ns, q) for ns, q, cov in aligned if cov[0] != -1.0]
+        assert 0 < len(aligned) < 300                    # some estimates before alignment
+        assert h.wait(lambda: len(tfs) >= len(aligned), 5)
+        assert len(tfs) == len(aligned)
+        parent, child = ('imu_link', 'odom') if reverse else ('odom', 'imu_link')
+        for (ns, (w, x, y, z)), m in zip(aligned, tfs):
+            t = m.transforms[0]
+            assert (t.header.frame_id, t.child_frame_id) == (parent, child)
+            assert t.header.stamp.sec * 10**9 + t.header.stamp.nanosec == ns
+            r = t.transform.rotation
+            sign = -1.0 if reverse else 1.0                  # the inverse: the conjugate
+            assert (r.w, r.x, r.y, r.z) == (w, sign * x, sign * y, sign * z)
     finally:
         h.close()
+
+
+def test_tf_reverse_is_the_inverse_transform():
+    from scipy.spatial.transform import Rotation
+    from orientation_estimator.ros.tf import transform
+    q = Rotation.from_euler('xyz', [0.3, -0.5, 2.0])
+    p = np.array([1.0, -2.0, 0.5])
+    w_x_y_z = tuple(q.as_quat(scalar_first=True))
+    t = transform(5, 'odom', 'imu', tuple(p), w_x_y_z, reverse=True)
+    tr, rot = t.transform.translation, t.transform.rotation
+    inv = Rotation.from_quat([rot.x, rot.y, rot.z, rot.w])
+    assert np.allclose((inv * q).as_quat(canonical=True), [0, 0, 0, 1], atol=1e-12)
+    assert np.allclose([tr.x, tr.y, tr.z], -q.inv().apply(p), atol=1e-12)
+    assert (t.header.frame_id, t.child_frame_id) == ('imu', 'odom')
 
 
 @pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])

@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
                      file_entries, resolve, ros_params_files, validate)
 from .pipeline import Pipeline
+from .tf import make_broadcaster, transform
 
 STALE_AFTER = 1.0
 """Seconds without IMU messages after which diagnostics report ERROR."""
@@ -202,31 +203,23 @@ class OrientationEstimatorNode(Node):
         response.message = 'filter reset; re-aligning on the next IMU messages'
         return response
 
-    # -- TF (optional) -------------------------------------------------------------------------
+    # -- TF ------------------------------------------------------------------------------------
 
     def _setup_tf(self) -> None:
-        try:
-            from tf2_ros import TransformBroadcaster
-        except ImportError:
-            self.get_logger().warning('publish_tf is true but tf2_ros is not importable; '
-                                      'no TF will be broadcast')
-            return
-        self._tf = TransformBroadcaster(self)
+        self._tf = make_broadcaster(self)
+        if self._tf is None:
+            self.get_logger().warning('publish_tf is true but neither tf2_ros nor tf2_msgs is '
+                                      'importable; no TF will be broadcast')
 
     def _broadcast_tf(self) -> None:
-        from geometry_msgs.msg import TransformStamped
         pl = self.pipeline
-        t = TransformStamped()
-        ns = pl.last_imu_ns or 0
-        t.header.stamp.sec, t.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        t.header.frame_id = pl.values['fixed_frame']
-        t.child_frame_id = pl.values['child_frame'] or (pl.frame_id or '')
-        (px, py, pz), (w, x, y, z) = pl.last_pose            # as published (ENU or NED)
-        t.transform.translation.x, t.transform.translation.y = px, py
-        t.transform.translation.z = pz
-        t.transform.rotation.w, t.transform.rotation.x = w, x
-        t.transform.rotation.y, t.transform.rotation.z = y, z
-        self._tf.sendTransform(t)
+        if not pl.ekf.aligned:                       # no transform before alignment
+            return
+        v = pl.values
+        position, q = pl.last_pose                   # as published (world_frame axes)
+        self._tf(transform(pl.last_imu_ns or 0, v['fixed_frame'],
+                           v['child_frame'] or (pl.frame_id or ''), position, q,
+                           v['reverse_tf']))
 
     # -- diagnostics ---------------------------------------------------------------------------
 
