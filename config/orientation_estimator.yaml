@@ -70,6 +70,15 @@
     # period of /diagnostics, s [read-only]
     #   default 1.0, range [0.05, 60]
     diagnostics_period: 1.0
+    # hardware_id of the diagnostics; empty = expected_frame_id, else the IMU frame_id (the IMU topic until the first message) [read-only]
+    #   default ''
+    hardware_id: ''
+    # IMU rate the diagnostics expect, Hz (WARN below half of it); 0 = learn it from the header stamps [read-only]
+    #   default 0.0, range [0, 100000]
+    expected_imu_rate: 0.0
+    # 9D: without magnetometer messages for this long, warn that heading cannot align (use_mag: false for a 6-axis IMU), s [read-only]
+    #   default 5.0, range [0.1, 3600]
+    mag_timeout: 5.0
     # fuse the magnetometer (9D); false = 6D, heading drifts [read-only]
     #   default true
     use_mag: true

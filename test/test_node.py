@@ -234,11 +234,13 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
                                 [0.0, 0.0, 9.81], acc_cov0=-1.0))])
         assert h.wait(lambda: len(h.out) >= 602, 5)
         assert c['zero_acc'] == 1 and c['no_linear_acceleration'] == 1
-        h.diag.clear()
-        assert h.wait(lambda: len(h.diag) > 0, 5)
-        st = h.diag[-1].status[0]
-        vals = {kv.key: kv.value for kv in st.values}
-        assert st.level == st.WARN and 'magnetometer not in tesla' in st.message
+        n = len(h.diag)
+        assert h.wait(lambda: len(h.diag) > n, 5)
+        # The window that saw the µT message says so; the totals keep it.
+        seen = [d.status[0] for d in h.diag
+                if 'window_mag_units' in {kv.key for kv in d.status[0].values}]
+        assert len(seen) == 1 and seen[0].level == seen[0].WARN
+        vals = {kv.key: kv.value for kv in h.diag[-1].status[0].values}
         assert int(vals['dropped_mag_units']) >= 1 and vals['status'] == 'running'
         for raw in h.out:
             _, q, _ = cdr.decode_imu_orientation(raw)
@@ -486,3 +488,84 @@ def test_node_and_replay_read_params_files_alike(tmp_path, case):
         n.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def diag_status(h):
+    return [d.status[0] for d in h.diag]
+
+
+def stream_for(h, seconds, t0, imu=True, mag=True, rate=100.0):
+    """Send a still 9D stream in real time for ``seconds``; return the next stamp."""
+    end = time.monotonic() + seconds
+    k = 0
+    while time.monotonic() < end:
+        ns = t0 + int(k * 1e9 / rate)
+        if imu:
+            h.pub_imu.publish(imu_raw(ns, 'imu_link', [0.001, -0.002, 0.0005],
+                                      [0.0, 0.0, 9.81]))
+        if mag:
+            h.pub_mag.publish(mag_raw(ns, 'imu_link', [0.0, 19e-6, -44e-6]))
+        h.wait(lambda: False, 1.0 / rate)
+        k += 1
+    return t0 + int(k * 1e9 / rate)
+
+
+def test_diagnostics_return_to_ok_when_the_condition_clears(tmp_path):
+    h = Harness(params_args(tmp_path, '    diagnostics_period: 0.25\n    use_mag: false\n'
+                                      '    expected_frame_id: imu_link\n'))
+    try:
+        assert h.wait(lambda: len(h.diag) > 0, 5)
+        first = h.diag[0].status[0]
+        assert first.level == first.WARN and first.hardware_id == 'imu_link'
+        t = stream_for(h, 1.5, 1_700_000_000_000_000_000, mag=False)
+        assert diag_status(h)[-1].level == first.OK, diag_status(h)[-1]
+        h.pub_imu.publish(imu_raw(t, 'imu_link', [math.nan, 0.0, 0.0], [0.0, 0.0, 9.81]))
+        n = len(h.diag)
+        t = stream_for(h, 1.5, t + 5_000_000, mag=False)
+        after = diag_status(h)[n:]
+        assert after[0].level == first.WARN and 'non_finite 1' in after[0].message, after[0]
+        assert after[-1].level == first.OK, after[-1]                 # not latched
+        vals = {kv.key: kv.value for kv in after[-1].values}
+        assert vals['dropped_non_finite'] == '1'                     # the total stays
+        assert 95.0 < float(vals['expected_imu_rate_hz']) < 105.0    # learned from stamps
+    finally:
+        h.close()
+
+
+def test_9d_without_a_magnetometer_says_why(tmp_path):
+    h = Harness(params_args(tmp_path, '    diagnostics_period: 0.25\n    mag_timeout: 0.5\n'))
+    try:
+        stream_for(h, 1.5, 1_700_000_000_000_000_000, mag=False)
+        st = diag_status(h)[-1]
+        assert st.level == st.WARN, st
+        assert '/imu/mag' in st.message and 'use_mag: false' in st.message, st.message
+    finally:
+        h.close()
+
+
+def test_stale_check_runs_on_the_node_clock(tmp_path):
+    """A bag paused under use_sim_time is not stale: the ROS clock stopped too."""
+    from rosgraph_msgs.msg import Clock
+    h = Harness(params_args(tmp_path, '    use_sim_time: true\n    diagnostics_period: 0.2\n'
+                                      '    use_mag: false\n'))
+    try:
+        pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
+        h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
+        t0 = 1_700_000_000_000_000_000
+
+        def play(k0, n):
+            for k in range(k0, k0 + n):                  # 100 Hz of bag time
+                ns = t0 + k * 10_000_000
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = divmod(ns, 10**9)
+                pub_clock.publish(c)
+                h.pub_imu.publish(imu_raw(ns, 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81]))
+                h.wait(lambda: False, 0.005)
+        play(0, 100)
+        h.wait(lambda: False, 2.0)                      # paused: 2 s of wall time
+        n = len(h.diag)
+        play(100, 60)
+        assert len(h.diag) > n
+        assert all(st.level != st.ERROR for st in diag_status(h)[n:]), diag_status(h)[n:]
+    finally:
+        h.close()

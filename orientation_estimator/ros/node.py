@@ -34,13 +34,11 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
+from .diagnostics import Diagnostics
 from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
                      file_entries, resolve, ros_params_files, validate)
 from .pipeline import Pipeline
 from .tf import make_broadcaster, transform
-
-STALE_AFTER = 1.0
-"""Seconds without IMU messages after which diagnostics report ERROR."""
 
 QUEUE_DEPTH = 200
 """Depth of the input and output queues (messages)."""
@@ -101,8 +99,10 @@ class OrientationEstimatorNode(Node):
         self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, qin, raw=True)
         self.srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._diag_prev = (time.monotonic(), 0, 0)
-        self._last_imu_wall: float | None = None
+        self.diag = Diagnostics(self.pipeline, self.get_clock().now().nanoseconds,
+                                v['expected_imu_rate'], v['mag_timeout'],
+                                self.sub_mag.topic_name if self.sub_mag else v['mag_topic'])
+        self._imu_topic = self.sub_imu.topic_name
         self._latency_ns: deque[int] = deque(maxlen=100_000)
         self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
         # Under use_sim_time a looped bag turns the ROS clock back: reset at once.
@@ -176,7 +176,7 @@ class OrientationEstimatorNode(Node):
     # -- callbacks -----------------------------------------------------------------------------
 
     def _on_imu(self, raw: bytes) -> None:
-        self._last_imu_wall = time.monotonic()
+        self.diag.imu_received(self.get_clock().now().nanoseconds)
         out = self.pipeline.on_imu(raw)
         if out is None:
             return
@@ -190,6 +190,7 @@ class OrientationEstimatorNode(Node):
             self._broadcast_tf()
 
     def _on_mag(self, raw: bytes) -> None:
+        self.diag.mag_received(self.get_clock().now().nanoseconds)
         self.pipeline.on_mag(raw)
 
     def _on_clock_jump(self, jump: TimeJump) -> None:
@@ -226,28 +227,14 @@ class OrientationEstimatorNode(Node):
     def diagnostic_status(self) -> DiagnosticStatus:
         """Return the current diagnostic status (also published on /diagnostics)."""
         pl = self.pipeline
-        summ = pl.summary()
-        now = time.monotonic()
-        t_prev, imu_prev, mag_prev = self._diag_prev
-        dt = max(now - t_prev, 1e-6)
-        imu_rate = (pl.imu_in - imu_prev) / dt
-        mag_rate = (pl.mag_in - mag_prev) / dt
-        self._diag_prev = (now, pl.imu_in, pl.mag_in)
-        level, msg = DiagnosticStatus.OK, 'running'
-        dropped = sum(n for k, n in pl.counts.items() if k != 'resets')
-        if self._last_imu_wall is None:
-            level, msg = DiagnosticStatus.WARN, 'no IMU messages received yet'
-        elif now - self._last_imu_wall > STALE_AFTER:
-            level, msg = DiagnosticStatus.ERROR, (
-                f'no IMU messages for {now - self._last_imu_wall:.1f} s')
-        elif summ['status'] != 'running':
-            level, msg = DiagnosticStatus.WARN, f'{summ["status"]} (orientation not yet valid)'
-        elif pl.counts.get('mag_units'):
-            level, msg = DiagnosticStatus.WARN, 'magnetometer not in tesla: messages dropped'
-        elif dropped:
-            level, msg = DiagnosticStatus.WARN, f'{dropped} input messages dropped (see values)'
-        st = DiagnosticStatus(level=level, name=f'{self.get_name()}: orientation filter',
-                              message=msg, hardware_id=pl.frame_id or '')
+        now = self.get_clock().now().nanoseconds
+        rep = self.diag.report(now)
+        if rep.message.startswith('9D'):
+            pl.warn('no_mag', rep.message)
+        v = pl.values
+        hw = v['hardware_id'] or v['expected_frame_id'] or pl.frame_id or self._imu_topic
+        st = DiagnosticStatus(level=bytes([rep.level]), name=f'{self.get_name()}: orientation '
+                              'filter', message=rep.message, hardware_id=hw)
         lat = np.array(self._latency_ns, dtype=float)
         self._latency_ns.clear()
         if len(lat):
@@ -255,11 +242,10 @@ class OrientationEstimatorNode(Node):
                                          for x in np.percentile(lat, [50, 99, 100]))
         else:
             lat_p50 = lat_p99 = lat_max = float('nan')
-        vals = {'imu_rate_hz': imu_rate, 'mag_rate_hz': mag_rate,
-                'latency_p50_ms': lat_p50, 'latency_p99_ms': lat_p99, 'latency_max_ms': lat_max,
-                'latency_samples': len(lat),
+        vals = {**rep.values, 'latency_p50_ms': lat_p50, 'latency_p99_ms': lat_p99,
+                'latency_max_ms': lat_max, 'latency_samples': len(lat),
                 'last_imu_stamp_ns': pl.last_imu_ns or 0, 'last_mag_stamp_ns': pl.last_mag_ns or 0,
-                **summ}
+                **pl.summary()}
         st.values = [KeyValue(key=k, value=(f'{v:.6g}' if isinstance(v, float) else str(v)))
                      for k, v in vals.items()]
         return st

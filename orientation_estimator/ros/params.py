@@ -75,6 +75,12 @@ SCHEMA: tuple[Param, ...] = (
        'tree where the IMU frame already has a parent (as imu_filter_madgwick)',
        read_only=True),
     _p('diagnostics_period', 1.0, 'period of /diagnostics, s', 0.05, 60.0, read_only=True),
+    _p('hardware_id', '', 'hardware_id of the diagnostics; empty = expected_frame_id, else the '
+       'IMU frame_id (the IMU topic until the first message)', read_only=True),
+    _p('expected_imu_rate', 0.0, 'IMU rate the diagnostics expect, Hz (WARN below half of it); '
+       '0 = learn it from the header stamps', 0.0, 1e5, read_only=True),
+    _p('mag_timeout', 5.0, '9D: without magnetometer messages for this long, warn that heading '
+       'cannot align (use_mag: false for a 6-axis IMU), s', 0.1, 3600.0, read_only=True),
     _p('use_mag', _E.use_mag, 'fuse the magnetometer (9D); false = 6D, heading drifts',
        read_only=True),
     # Tunables (live-settable, validated together).

@@ -1,0 +1,119 @@
+"""The node's ``/diagnostics``: a level and a reason from the last window, totals as values.
+
+Each report looks at what happened since the previous one (rates, drops and rejections by
+reason), so a condition that clears returns the level to OK; the totals since start are
+values. Times are the node's clock (``use_sim_time``: the bag's), so a paused bag is not
+stale. No rclpy here: the node gives the clock readings and builds the message.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from .pipeline import Pipeline
+
+OK, WARN, ERROR = 0, 1, 2
+"""diagnostic_msgs/DiagnosticStatus levels."""
+
+STALE_AFTER = 1.0
+"""Seconds (node clock) without IMU messages after which the level is ERROR (at least 5
+expected sample periods)."""
+
+RATE_LOW = 0.5
+"""The IMU rate over a window below this share of the expected rate is a WARN."""
+
+NOT_DROPS = ('resets', 'no_linear_acceleration', 'restart_held', 'mag_before_imu')
+"""Counts that are events, not dropped input."""
+
+
+@dataclass
+class Report:
+    """One diagnostics report: level, reason and the key/value pairs."""
+
+    level: int
+    message: str
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+class Diagnostics:
+    """Windowed diagnostics of a :class:`~.pipeline.Pipeline` (times in ns on one clock).
+
+    ``expected_rate`` (Hz): 0 learns it from the header stamps.
+    """
+
+    def __init__(self, pipeline: Pipeline, start_ns: int, expected_rate: float = 0.0,
+                 mag_timeout: float = 5.0, mag_topic: str = 'imu/mag') -> None:
+        self.pl = pipeline
+        self.expected_rate = expected_rate
+        self.mag_timeout = mag_timeout
+        self.mag_topic = mag_topic
+        self.start_ns = start_ns
+        self.last_imu_ns: int | None = None         # node clock at the last IMU message
+        self.last_mag_ns: int | None = None
+        self._prev = (start_ns, 0, 0, Counter(pipeline.counts))
+        self._stamps = (0, None)                    # (imu_out, last stamp) at the window start
+        self._learned_rate = 0.0
+
+    def imu_received(self, now_ns: int) -> None:
+        """Note an IMU message at ``now_ns`` (node clock)."""
+        self.last_imu_ns = now_ns
+
+    def mag_received(self, now_ns: int) -> None:
+        """Note a magnetometer message at ``now_ns`` (node clock)."""
+        self.last_mag_ns = now_ns
+
+    def no_mag_for(self, now_ns: int) -> float | None:
+        """Return how long 9D has had no magnetometer message, s, if over ``mag_timeout``."""
+        if not self.pl.values['use_mag'] or self.last_imu_ns is None:
+            return None
+        since = (now_ns - (self.last_mag_ns or self.start_ns)) * 1e-9
+        return since if since > self.mag_timeout else None
+
+    def report(self, now_ns: int) -> Report:
+        """Return the report of the window since the previous call, and start a new one."""
+        pl = self.pl
+        t0, imu0, mag0, counts0 = self._prev
+        dt = max((now_ns - t0) * 1e-9, 1e-9)
+        counts = Counter(pl.counts)
+        window = {k: n - counts0.get(k, 0) for k, n in counts.items() if n != counts0.get(k, 0)}
+        self._prev = (now_ns, pl.imu_in, pl.mag_in, counts)
+        imu_rate = (pl.imu_in - imu0) / dt
+        mag_rate = (pl.mag_in - mag0) / dt
+        # The sensor's own rate, from the header stamps of the window's estimates.
+        n0, s0 = self._stamps
+        if s0 is not None and pl.last_imu_ns and pl.imu_out - n0 >= 10 and pl.last_imu_ns > s0:
+            self._learned_rate = (pl.imu_out - n0) / ((pl.last_imu_ns - s0) * 1e-9)
+        self._stamps = (pl.imu_out, pl.last_imu_ns)
+        expected = self.expected_rate or self._learned_rate
+        dropped = {k: n for k, n in window.items() if k not in NOT_DROPS}
+        stale = max(STALE_AFTER, 5.0 / expected) if expected else STALE_AFTER
+        status = pl.summary()['status']
+        no_mag = self.no_mag_for(now_ns)
+        level, msg = OK, 'running'
+        if self.last_imu_ns is None:
+            level, msg = WARN, 'no IMU messages received yet'
+        elif (now_ns - self.last_imu_ns) * 1e-9 > stale:
+            level, msg = ERROR, (f'no IMU messages for '
+                                 f'{(now_ns - self.last_imu_ns) * 1e-9:.1f} s')
+        elif no_mag is not None:
+            level, msg = WARN, (f'9D (use_mag: true) but no magnetometer message on '
+                                f'{self.mag_topic} for {no_mag:.1f} s: heading cannot align; '
+                                'set use_mag: false for a 6-axis IMU')
+        elif status != 'running':
+            level, msg = WARN, f'{status} (orientation not yet valid)'
+        elif window.get('mag_units'):
+            level, msg = WARN, 'magnetometer not in tesla: messages dropped'
+        elif dropped:
+            what = ', '.join(f'{k} {n}' for k, n in sorted(dropped.items()))
+            level, msg = WARN, (f'{sum(dropped.values())} input messages dropped in the last '
+                                f'{dt:.1f} s: {what}')
+        elif expected and imu_rate < RATE_LOW * expected:
+            level, msg = WARN, f'IMU rate {imu_rate:.1f} Hz, expected {expected:.1f} Hz'
+        values: dict[str, Any] = {
+            'imu_rate_hz': imu_rate, 'mag_rate_hz': mag_rate, 'expected_imu_rate_hz': expected,
+            'window_s': dt, 'window_dropped': sum(dropped.values()),
+            **{f'window_{k}': n for k, n in sorted(window.items())},
+        }
+        return Report(level, msg, values)
