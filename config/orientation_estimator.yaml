@@ -46,6 +46,9 @@
     # IMU messages in another frame_id are dropped with a warning; empty = the first seen [read-only]
     #   default ''
     expected_frame_id: ''
+    # magnetometer messages in another frame_id are dropped with a warning (no rotation is applied: its axes must be the IMU ones); empty = the IMU frame [read-only]
+    #   default ''
+    mag_frame_id: ''
     # input sensor_msgs/Imu topic [read-only]
     #   default imu/data_raw
     imu_topic: imu/data_raw

@@ -63,6 +63,9 @@ SCHEMA: tuple[Param, ...] = (
     _p('expected_frame_id', '',
        'IMU messages in another frame_id are dropped with a warning; empty = the first seen',
        read_only=True),
+    _p('mag_frame_id', '', 'magnetometer messages in another frame_id are dropped with a '
+       'warning (no rotation is applied: its axes must be the IMU ones); empty = the IMU frame',
+       read_only=True),
     _p('imu_topic', 'imu/data_raw', 'input sensor_msgs/Imu topic', read_only=True),
     _p('mag_topic', 'imu/mag', 'input sensor_msgs/MagneticField topic (tesla)', read_only=True),
     _p('output_imu_topic', 'imu/data', 'output sensor_msgs/Imu topic', read_only=True),

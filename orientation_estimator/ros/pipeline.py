@@ -315,6 +315,11 @@ class Pipeline:
         if self.epoch_ns is None:
             self.counts['mag_before_imu'] += 1
             return False
+        frame = self.values['mag_frame_id'] or self.frame_id
+        if m.frame_id != frame:
+            self._reject('mag_unexpected_frame', f'magnetometer message in frame '
+                         f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id)')
+            return False
         ns = m.stamp_ns
         if self.last_mag_ns is not None and ns <= self.last_mag_ns:
             self._reject('mag_out_of_order', 'magnetometer message out of order dropped')

@@ -1,4 +1,4 @@
-"""Stamps off the timeline: one outlier is dropped, a confirmed restart resets."""
+"""Input checks of the pipeline: stamps off the timeline, the magnetometer frame."""
 
 import pytest
 
@@ -65,3 +65,15 @@ def test_a_pause_longer_than_max_dt_is_a_gap_once_confirmed():
     outs = [p.on_imu(raw) for raw in after]
     assert outs[RESTART_CONFIRM - 1] is not None and p.counts['gap'] == 1
     assert p.counts['resets'] == 0 and p.counts['time_outlier'] == 0
+
+
+def test_a_magnetometer_in_a_foreign_frame_is_dropped():
+    from bagtools import mag_raw
+    p = Pipeline({})
+    p.on_imu(still(1)[0])
+    assert not p.on_mag(mag_raw(T0 + 5_000_000, 'other_link', [0.0, 19e-6, -44e-6]))
+    assert p.counts['mag_unexpected_frame'] == 1 and not p.mag_pending
+    assert p.on_mag(mag_raw(T0 + 6_000_000, 'imu_link', [0.0, 19e-6, -44e-6]))
+    q = Pipeline({'mag_frame_id': 'mag_link'})
+    q.on_imu(still(1)[0])
+    assert q.on_mag(mag_raw(T0 + 5_000_000, 'mag_link', [0.0, 19e-6, -44e-6]))
