@@ -15,6 +15,38 @@ REPO = Path(__file__).resolve().parents[1]
 BROAD = Path(os.environ.get('BROAD_DIR', REPO.parent / 'shared' / 'broad'))
 
 
+def import_rclpy():
+    """Return rclpy, or skip the calling test module without it.
+
+    Under ``CI=true`` a missing rclpy is an error instead: a broken wheel must not silently
+    skip every ROS test.
+    """
+    try:
+        import rclpy
+    except ImportError as exc:
+        if os.environ.get('CI', '').lower() in ('1', 'true', 'yes'):
+            raise RuntimeError(f'CI=true but rclpy is not importable: {exc}') from exc
+        pytest.skip(f'rclpy is not importable ({exc}); the ROS tests are skipped',
+                    allow_module_level=True)
+    return rclpy
+
+
+@pytest.fixture(scope='module')
+def isolated_ros(tmp_path_factory):
+    """Give the test module a domain of its own, loopback discovery and a temporary ROS_HOME."""
+    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_HOME')
+    old = {k: os.environ.get(k) for k in keys}
+    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_HOME'] = str(tmp_path_factory.mktemp('ros_home'))
+    yield
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
 def broad_trials() -> list[Path]:
     """Return the BROAD sidecar JSON paths, sorted (empty when the data set is absent)."""
     return sorted(BROAD.glob('*.json')) if BROAD.is_dir() else []

@@ -8,7 +8,6 @@
 """
 
 import math
-import os
 import signal
 import time
 
@@ -16,7 +15,7 @@ import numpy as np
 import pytest
 
 from bagtools import imu_raw, mag_raw
-from conftest import install_env, ros2_run_path
+from conftest import import_rclpy, install_env, ros2_run_path
 from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
 from orientation_estimator.eval.live import play, read_raw, start_node
@@ -25,7 +24,7 @@ from orientation_estimator.ros.params import (load_params_file, ros_params_files
 from orientation_estimator.ros.pipeline import Pipeline
 from orientation_estimator.tools.replay import replay_bag
 
-rclpy = pytest.importorskip('rclpy')
+rclpy = import_rclpy()
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -41,19 +40,8 @@ pytestmark = pytest.mark.ros
 
 
 @pytest.fixture(scope='module', autouse=True)
-def isolated_ros(tmp_path_factory):
-    """Give this test run a domain of its own, loopback discovery and a temporary ROS_HOME."""
-    old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                          'ROS_HOME')}
-    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_HOME'] = str(tmp_path_factory.mktemp('ros_home'))
-    yield
-    for k, v in old.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
+def _isolated(isolated_ros):
+    """Every test here runs in the module's own ROS domain (see conftest.isolated_ros)."""
 
 
 def run_live(install, bag, timeout=60):

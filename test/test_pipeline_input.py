@@ -77,3 +77,18 @@ def test_a_magnetometer_in_a_foreign_frame_is_dropped():
     q = Pipeline({'mag_frame_id': 'mag_link'})
     q.on_imu(still(1)[0])
     assert q.on_mag(mag_raw(T0 + 5_000_000, 'mag_link', [0.0, 19e-6, -44e-6]))
+
+
+def test_two_unrelated_stray_stamps_in_a_row_are_both_dropped():
+    good = still(400)
+    ref = Pipeline({'use_mag': False})
+    for raw in good:
+        ref.on_imu(raw)
+    p = Pipeline({'use_mag': False})
+    for k, raw in enumerate(good):
+        if k == 300:                                   # far back, then far ahead
+            for off in (-50e9, +7e9):
+                p.on_imu(imu_raw(T0 + int(3e9 + off), 'imu_link', [0.0] * 3, [0.0, 0.0, 9.81]))
+        p.on_imu(raw)
+    assert p.counts['time_outlier'] == 2 and not p.held
+    assert state(p) == state(ref)

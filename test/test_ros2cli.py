@@ -21,9 +21,9 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, install_env
+from conftest import REPO, import_rclpy, install_env
 
-rclpy = pytest.importorskip('rclpy')
+rclpy = import_rclpy()
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

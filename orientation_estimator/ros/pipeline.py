@@ -210,6 +210,7 @@ class Pipeline:
         held = self.held
         if held and not (held[-1].stamp_ns < ns <= held[-1].stamp_ns + self._max_dt_ns):
             self._drop_held('time_outlier')
+            held = self.held
         held.append(m)
         if len(held) < RESTART_CONFIRM:
             return None
@@ -217,7 +218,6 @@ class Pipeline:
         if ns < last:
             self.reset(f'IMU time jumped back by {(last - held[0].stamp_ns) * 1e-9:.3f} s, '
                        f'confirmed by {len(held)} messages (restarted or looped bag?)')
-            self._check_frame(held[0].frame_id)
         return self._fuse_held(held)
 
     def _drop_held(self, key: str) -> None:
@@ -246,7 +246,6 @@ class Pipeline:
         held, self.held = self.held, []
         self.reset(reason)
         if held:
-            self._check_frame(held[0].frame_id)
             self._fuse_held(held)
 
     def _fuse(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
@@ -278,6 +277,8 @@ class Pipeline:
         if f.state.counters[Reject.GAP] != gaps:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
         self.last_imu_ns = ns
+        if self.frame_id is None:
+            self.frame_id = m.frame_id               # the frame of the first fused message
         self.imu_out += 1
         return self._encode(m)
 
@@ -290,7 +291,7 @@ class Pipeline:
         try:
             m = cdr.decode_mag(raw)
         except cdr.CdrError as exc:
-            self._reject('malformed', f'malformed MagneticField message dropped: {exc}')
+            self._reject('mag_malformed', f'malformed MagneticField message dropped: {exc}')
             return False
         return self.on_mag_msg(m)
 
@@ -321,6 +322,12 @@ class Pipeline:
                          f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id)')
             return False
         ns = m.stamp_ns
+        last = self.last_imu_ns
+        if last is not None and not (last - BACKWARDS_RESET_NS <= ns <= last + self._max_dt_ns):
+            # (else one stray future stamp would make every later message "out of order")
+            self._reject('mag_time_outlier', 'magnetometer message off the IMU timeline '
+                         f'({(ns - last) * 1e-9:+.3f} s) dropped')
+            return False
         if self.last_mag_ns is not None and ns <= self.last_mag_ns:
             self._reject('mag_out_of_order', 'magnetometer message out of order dropped')
             return False
@@ -350,8 +357,8 @@ class Pipeline:
         del pend[:k]
 
     def _check_frame(self, frame: str) -> bool:
+        """Return whether ``frame`` is the IMU frame (any frame until a message is fused)."""
         if self.frame_id is None:
-            self.frame_id = frame
             return True
         if frame != self.frame_id:
             self._reject('unexpected_frame', f'IMU message in frame {frame!r} dropped; '
