@@ -2,9 +2,12 @@
 
 from pathlib import Path
 
+import pytest
+
 from bagtools import write_sim_bag
 from orientation_estimator.tools.replay import main as replay_main
 from orientation_estimator.tools.sim import SimConfig
+from conftest import import_rclpy
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -16,3 +19,26 @@ def test_replay_plot_with_a_preset_that_omits_use_mag(tmp_path):
     assert replay_main([str(bag), '--params-file', str(preset), '--plot', str(png),
                         '--no-progress']) == 0
     assert png.stat().st_size > 10_000
+
+
+@pytest.mark.ros
+def test_demo_on_a_bag_without_sidecar_checks_live_equals_offline(tmp_path, capsys,
+                                                                  isolated_ros):
+    import_rclpy()
+    from orientation_estimator.tools.demo import main as demo_main
+    bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=5.0, rate=100.0, seed=2))
+    assert not list(tmp_path.glob('*.json'))
+    code = demo_main(['--bag', str(bag), '--plot', str(tmp_path / 'd.png')])
+    out = capsys.readouterr().out
+    assert 'live == offline replay: True' in out, out
+    assert code == 0
+
+
+def test_calibrate_prints_no_offset_for_a_skipped_fit(tmp_path, capsys):
+    from orientation_estimator.tools.calibrate import main as cal_main
+    assert cal_main([str(REPO / 'data' / 'broad_sample'), '--output',
+                     str(tmp_path / 'c.yaml')]) == 0
+    out = capsys.readouterr()
+    assert 'accelerometer calibration skipped' in out.err            # one pose only
+    assert 'acc: offset' not in out.out and 'acc: not calibrated' in out.out
+    assert 'mag: offset' not in out.out and 'mag: not calibrated' in out.out

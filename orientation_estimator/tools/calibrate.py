@@ -179,9 +179,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     res = calibrate(rec, a.gravity, warn)
     params = res['params']
-    for key, unit, s in (('mag', 'µT', 1e6), ('acc', 'm/s²', 1.0)):
+    for key, unit, s, applied in (('mag', 'µT', 1e6, 'mag_hard_iron'),
+                                  ('acc', 'm/s²', 1.0, 'acc_offset')):
         f = res['fits'].get(key)
-        if f is not None:
+        if f is not None and applied not in params:
+            print(f'{key}: not calibrated (fit skipped, see the warning above); residual RMS '
+                  f'{f.rms_before * s:.4g} {unit}, directions covered {100 * f.coverage:.0f}%')
+        elif f is not None:
             print(f'{key}: offset {np.round(f.offset * s, 4).tolist()} {unit}, norm '
                   f'{f.radius * s:.4g} {unit}; residual RMS {f.rms_before * s:.4g} → '
                   f'{f.rms_after * s:.4g} {unit}; directions covered {100 * f.coverage:.0f}%')

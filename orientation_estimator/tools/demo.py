@@ -22,6 +22,7 @@ import numpy as np
 from ..ros import cdr
 from ..eval.live import play, read_raw, ros_env, start_node, venv_executable
 from ..ros.params import load_params_file, shipped_params_file
+from .bagio import find_sidecar
 from .replay import ReplayResult, plot, replay_bag, score
 
 # The bundled sample lives in the repository (data/), not in the installed package.
@@ -29,7 +30,7 @@ SAMPLE = Path(__file__).resolve().parents[2] / 'data' / 'broad_sample'
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the demo; exit code 0 when the node answered every message."""
+    """Run the demo; exit code 0 when the node answered every message and live == offline."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--bag', default=str(SAMPLE), help='bag to play (default: the sample)')
     ap.add_argument('--plot', default='demo.png', help='PNG to write (default: demo.png)')
@@ -68,18 +69,24 @@ def main(argv: list[str] | None = None) -> int:
     offline = replay_bag(a.bag, values)
     res.gt_ns, res.gt_q = offline.gt_ns, offline.gt_q
     if res.gt_ns:
-        res.metrics = score(res, Path(a.bag).with_suffix('.json'), values['use_mag'])
+        res.metrics = score(res, find_sidecar(Path(a.bag)), values['use_mag'])
         m = res.metrics
         print(f'accuracy over the {m["scored_over"]} ({m["samples_scored"]} samples): total '
               f'{m["total"]:.2f}°, heading {m["heading"]:.2f}°, inclination '
               f'{m["inclination"]:.2f}° RMSE; tilt error inside 2σ: '
               f'{100 * m["inclination_within_2sigma"]:.1f}%')
-    same = len(offline.q) == len(res.q)
+    same = len(offline.q) == len(res.q) > 0
     diff = float(np.max(np.abs(np.array(offline.q) - np.array(res.q)))) if same else float('nan')
-    print(f'live == offline replay: {same and diff == 0.0} (max |Δq| = {diff:.1e})')
+    # DDS does not order the two topics: a magnetometer message that arrives after the next
+    # IMU message is counted as mag_late and fused one step later than replay does.
+    late = "'mag_late'" in (out or '')
+    equal = same and (diff == 0.0 or (late and diff < 1e-9))
+    print(f'live == offline replay: {equal} (max |Δq| = {diff:.1e}'
+          + (', mag_late: equal to 1e-9, not to the bit)' if late else ')'))
     plot(res, a.plot, values['use_mag'])
     print(f'wrote {a.plot}')
-    ok = len(live.imu_out) == n_in and live.odom_out == n_in
+    answered = len(live.imu_out) == n_in and live.odom_out == n_in
+    ok = answered and equal and proc.returncode == 0
     if not ok or os.environ.get('DEMO_VERBOSE'):
         print('node output (tail):\n' + (out or '')[-2000:], file=sys.stderr)
     return 0 if ok else 1
