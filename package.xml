@@ -24,7 +24,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags has no rosdep key: install it with pip (`pip install rosbags`); see README. -->
-  <!-- Optional, used only when importable: tf2_ros (TF broadcast), launch_ros (launch file). -->
+  <!-- TF: through tf2_ros when importable, else tf2_msgs alone; the node runs (with a warning)
+       without either. -->
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

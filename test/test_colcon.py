@@ -86,6 +86,28 @@ def test_node_starts_from_the_install_and_ctrl_c_exits_zero(install, tmp_path):
     assert p.returncode == 0, out + rest
 
 
+def test_a_second_sigint_during_shutdown_is_harmless(install, tmp_path):
+    """Ctrl-C under `ros2 launch` reaches the node twice (terminal and launch)."""
+    env = install_env(install)
+    env.update({'ROS_DOMAIN_ID': str(150 + os.getpid() % 50), 'ROS_HOME': str(tmp_path),
+                'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    path = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
+    p = subprocess.Popen([str(path)], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+    out = ''
+    for needle in ('estimating on', 'messages in'):
+        while needle not in out:
+            line = p.stdout.readline()
+            assert line, out
+            out += line
+        if needle == 'estimating on':
+            time.sleep(1.0)               # spinning by now
+        p.send_signal(signal.SIGINT)      # the first stops spinning; the second lands in
+    rest, _ = p.communicate(timeout=20)   # the clean-up that follows the summary line
+    assert p.returncode == 0, out + rest
+    assert 'Traceback' not in out + rest, out + rest
+
+
 def test_launch_file_compiles_and_is_installed(install):
     src = (install / 'share/orientation_estimator/launch/orientation_estimator.launch.py')
     compile(src.read_text(), str(src), 'exec')

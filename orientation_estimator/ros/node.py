@@ -260,33 +260,33 @@ class OrientationEstimatorNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the node until Ctrl-C or shutdown; exit code 1 when the parameters are unusable."""
     rclpy.init(args=args)
+    node = None
+    code = 0
     try:
         node = OrientationEstimatorNode(
             params_files=ros_params_files(sys.argv if args is None else args))
-    except StartupError as exc:
-        print(f'orientation_estimator_node: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except StartupError as exc:
+        print(f'orientation_estimator_node: {exc}', file=sys.stderr)
+        code = 1
     finally:
         # Ctrl-C in a terminal under `ros2 launch` signals the node twice (terminal and
         # launch): a second SIGINT must not interrupt the clean-up (KeyboardInterrupt inside
         # destroy_node, "process has died ... exit code -2").
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        pl = node.pipeline
-        # The context may already be shut down (Ctrl-C): print, do not log to /rosout.
-        print(f'[orientation_estimator] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
-              f'messages in, {pl.imu_out} estimates out; dropped: {dict(pl.counts)}',
-              file=sys.stderr)
-        executor.shutdown()
-        node.destroy_node()
+        if node is not None:
+            pl = node.pipeline
+            # The context may already be shut down (Ctrl-C): print, do not log to /rosout.
+            print(f'[orientation_estimator] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
+                  f'messages in, {pl.imu_out} estimates out; dropped: {dict(pl.counts)}',
+                  file=sys.stderr)
+            node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':
