@@ -353,8 +353,8 @@ def test_tf_is_broadcast_on_slash_tf_once_aligned(tmp_path, reverse):
     """A real /tf subscriber: one transform per aligned estimate, none before alignment."""
     pytest.importorskip('tf2_msgs', reason='tf2_msgs not installed (../shared/ros2-cli has it)')
     from tf2_msgs.msg import TFMessage
-    flag = str(reverse).lower()
-    h = Harness(params_args(tmp_path, f'    publish_tf: true\n    reverse_tf: {flag}\n'))
+    # publish_tf is left at its default (true, as in imu_filter_madgwick)
+    h = Harness(params_args(tmp_path, f'    reverse_tf: {str(reverse).lower()}\n'))
     tfs = []
     try:
         h.peer.create_subscription(TFMessage, '/tf', tfs.append, QoSProfile(depth=1000))

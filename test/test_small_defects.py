@@ -42,3 +42,30 @@ def test_calibrate_prints_no_offset_for_a_skipped_fit(tmp_path, capsys):
     assert 'accelerometer calibration skipped' in out.err            # one pose only
     assert 'acc: offset' not in out.out and 'acc: not calibrated' in out.out
     assert 'mag: offset' not in out.out and 'mag: not calibrated' in out.out
+
+
+def test_constraints_pin_every_requirement():
+    """requirements.txt names packages; constraints.txt (make constraints) pins each exactly."""
+    import re
+    names = {re.split(r'[\[<>=~ ]', line.strip())[0].lower().replace('_', '-')
+             for line in (REPO / 'requirements.txt').read_text().splitlines()
+             if line.strip() and not line.startswith('#')}
+    pins = {line.split('==')[0].lower().replace('_', '-')
+            for line in (REPO / 'constraints.txt').read_text().splitlines() if '==' in line}
+    assert names <= pins, f'not pinned (run make constraints): {sorted(names - pins)}'
+    assert '-c $(CONSTRAINTS)' in (REPO / 'Makefile').read_text()
+
+
+@pytest.mark.parametrize('ci', ['true', ''])
+def test_a_missing_rclpy_fails_in_ci_and_skips_elsewhere(ci):
+    import os
+    import subprocess
+    import sys
+    code = ("import sys; sys.modules['rclpy'] = None; sys.path.insert(0, 'test')\n"
+            'import conftest, _pytest.outcomes as o\n'
+            'try:\n    conftest.import_rclpy()\n'
+            "except o.Skipped:\n    print('skipped')\n"
+            "except RuntimeError as e:\n    print('error', e)\n")
+    r = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True,
+                       env={**os.environ, 'CI': ci}, timeout=60)
+    assert r.stdout.startswith('error' if ci else 'skipped'), r.stdout + r.stderr

@@ -1,0 +1,34 @@
+"""The diagnostics window without ROS: the expected rate, OK again once a condition clears."""
+
+from bagtools import imu_raw
+from orientation_estimator.ros.diagnostics import ERROR, OK, WARN, Diagnostics
+from orientation_estimator.ros.pipeline import Pipeline
+
+T0 = 1_700_000_000_000_000_000
+
+
+def feed(p, d, k0, n, clock_dt=10_000_000):
+    for k in range(k0, k0 + n):
+        p.on_imu(imu_raw(T0 + k * 10_000_000, 'imu', [0.0] * 3, [0.0, 0.0, 9.81]))
+        d.imu_received(k * clock_dt)
+
+
+def test_expected_rate_parameter_warns_below_half_of_it():
+    for expected, level in ((1000.0, WARN), (120.0, OK)):
+        p = Pipeline({'use_mag': False})
+        d = Diagnostics(p, 0, expected_rate=expected)
+        feed(p, d, 0, 300)                              # 100 Hz on the node's clock
+        r = d.report(300 * 10_000_000)
+        assert r.level == level, r
+        assert level == OK or f'expected {expected:.1f} Hz' in r.message
+
+
+def test_stale_then_back_to_ok():
+    p = Pipeline({'use_mag': False})
+    d = Diagnostics(p, 0)
+    feed(p, d, 0, 300)
+    assert d.report(3_000_000_000).level == OK
+    assert d.report(6_000_000_000).level == ERROR          # 3 s without IMU on this clock
+    feed(p, d, 300, 100, clock_dt=10_000_000)
+    d.last_imu_ns = 6_900_000_000
+    assert d.report(7_000_000_000).level == OK
