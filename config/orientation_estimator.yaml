@@ -3,9 +3,13 @@
 #
 # Frames and conventions (REP-103, REP-105, REP-145):
 # * The estimate is the orientation of the IMU frame (the frame_id of the incoming Imu messages)
-#   in a world frame that is ENU (x east, y north, z up) by default, or NED with
-#   world_frame: ned. Heading is relative to magnetic north with the magnetometer (9D); without
-#   it (use_mag: false, 6D) heading starts at 0 and drifts, and its variance grows accordingly.
+#   in a world frame that is ENU (x east, y north, z up) by default, or NED / NWU with
+#   world_frame: ned | nwu. Heading is relative to magnetic north with the magnetometer (9D),
+#   to true north with declination set; without it (use_mag: false, 6D) heading starts at 0
+#   and drifts, and its variance grows accordingly.
+# * imu_filter_madgwick's keys are accepted (README: "A drop-in for imu_filter_madgwick");
+#   unknown keys stop start-up when addressed to this node by name, and are warned about and
+#   ignored under a wildcard section such as /** (a bringup file shared by several nodes).
 # * Quaternions in messages are (x, y, z, w); the accelerometer reads +9.81 m/s² up at rest.
 # * The published orientation covariance is that of the attitude error about the world x, y, z
 #   axes (rad²); orientation_covariance[0] = -1 until the filter has aligned.

@@ -1,5 +1,8 @@
-"""10⁴ messages of bench/fuzz.py through the live node: it survives, answers or counts every
-IMU message, and ends in the state of the valid samples alone, bit for bit."""
+"""10⁴ messages of bench/fuzz.py through the live node.
+
+It survives, answers or counts every IMU message, and ends in the state of the valid samples
+alone, bit for bit.
+"""
 
 import importlib.util
 

@@ -65,7 +65,7 @@ def readme_section() -> str:
 
 def test_readme_shows_what_these_tests_run():
     sec = ' '.join(readme_section().replace('\\\n', ' ').split())
-    for cmd in [LAUNCH, *(c for c, _ in STEPS), REPLAY, SIM_TIME]:
+    for cmd in [LAUNCH, 'ros2 node list', *(c for c, _ in STEPS), REPLAY, SIM_TIME]:
         assert cmd in sec, f'README "In a ROS 2 Jazzy workspace" lacks: {cmd}'
 
 
@@ -134,6 +134,19 @@ def wait_for(path: Path, needle: str, timeout: float) -> str:
     raise AssertionError(f'{needle!r} not in the launch log:\n{path.read_text()}')
 
 
+def wait_node(name: str, env, cwd, log: Transcript, timeout: float = 30.0) -> None:
+    """Poll ``ros2 node list`` until ``name`` is seen (the daemon's graph lags at first)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        r = subprocess.run([str(ROS2), 'node', 'list'], env=env, cwd=cwd, capture_output=True,
+                           text=True, timeout=60)
+        if name in r.stdout.split():
+            log.add(f'$ ros2 node list\n{r.stdout}')
+            return
+        time.sleep(0.5)
+    raise AssertionError(f'{name} not in ros2 node list:\n{r.stdout}{r.stderr}')
+
+
 def ctrl_c(proc: subprocess.Popen, log_path: Path) -> str:
     """Stop ``ros2 launch`` as Ctrl-C in a terminal does: SIGINT to its whole process group.
 
@@ -178,6 +191,7 @@ def test_launch_param_topic_run(cli_env, tmp_path):
         wait_for(out, 'estimating on', 60)
         log.add(f'$ {LAUNCH} &')
         driver.start()
+        wait_node(NODE, env, work, log)
         for cmd, expect in STEPS:
             text = run(cmd, env, work, log)
             assert expect in text, (cmd, text)
@@ -202,6 +216,7 @@ def test_launch_use_sim_time_argument_reads_any_case(cli_env, tmp_path):
     proc, out = launch(SIM_TIME, env, work)
     try:
         wait_for(out, 'estimating on', 60)
+        wait_node('/orientation_estimator', env, work, log)
         text = run('ros2 param get /orientation_estimator use_sim_time', env, work, log)
     finally:
         launch_log = ctrl_c(proc, out)
