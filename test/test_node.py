@@ -511,7 +511,8 @@ def test_diagnostics_return_to_ok_when_the_condition_clears(tmp_path):
         n = len(h.diag)
         t = stream_for(h, 1.5, t + 5_000_000, mag=False)
         after = diag_status(h)[n:]
-        assert after[0].level == first.WARN and 'non_finite 1' in after[0].message, after[0]
+        warned = [st for st in after if 'non_finite 1' in st.message]
+        assert len(warned) == 1 and warned[0].level == first.WARN, after
         assert after[-1].level == first.OK, after[-1]                 # not latched
         vals = {kv.key: kv.value for kv in after[-1].values}
         assert vals['dropped_non_finite'] == '1'                     # the total stays

@@ -18,7 +18,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import yaml
 
-from ..core.ekf import MODELS, EkfParams
+from ..core import MODELS, EkfParams
 
 NODE_NAME = 'orientation_estimator'
 _DEG = math.pi / 180.0
