@@ -6,7 +6,8 @@ in a temporary workspace; then ``ros2 launch`` with a params file, a preset laye
 namespace and a remapping; ``ros2 param get/set``; ``ros2 topic echo --once``; ``ros2 run ...
 replay``; and Ctrl-C as a terminal sends it (SIGINT to the whole process group). Every ``ros2``
 command run here is in the README's section, verbatim. The transcript is written to
-``ros2cli_transcript.txt`` in the test's temporary directory (and to ``$ROS2CLI_TRANSCRIPT``).
+``ros2cli_transcript.txt`` in the test's temporary directory (the launch run's also to
+``$ROS2CLI_TRANSCRIPT``).
 """
 
 import os
@@ -98,16 +99,16 @@ def cli_env(colcon_install, tmp_path_factory):
 
 
 class Transcript:
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, copy_to: str | None = None):
         self.path = path
+        self.copy_to = copy_to
         self.lines: list[str] = []
 
     def add(self, text: str) -> None:
         self.lines.append(text.rstrip('\n'))
         self.path.write_text('\n'.join(self.lines) + '\n')
-        dest = os.environ.get('ROS2CLI_TRANSCRIPT')
-        if dest:
-            shutil.copy(self.path, dest)
+        if self.copy_to:
+            shutil.copy(self.path, self.copy_to)
 
 
 def run(cmd: str, env, cwd, log: Transcript, timeout=60.0) -> str:
@@ -183,7 +184,7 @@ def publish_imu(stop: threading.Event) -> None:
 
 def test_launch_param_topic_run(cli_env, tmp_path):
     env, work = cli_env
-    log = Transcript(tmp_path / 'ros2cli_transcript.txt')
+    log = Transcript(tmp_path / 'ros2cli_transcript.txt', os.environ.get('ROS2CLI_TRANSCRIPT'))
     proc, out = launch(LAUNCH, env, work)
     stop = threading.Event()
     driver = threading.Thread(target=publish_imu, args=(stop,), daemon=True)
