@@ -112,9 +112,15 @@ class Transcript:
 
 
 def run(cmd: str, env, cwd, log: Transcript, timeout=60.0) -> str:
-    r = subprocess.run(cmd.split(), env=env, cwd=cwd, capture_output=True, text=True,
-                       timeout=timeout)
-    log.add(f'$ {cmd}\n{r.stdout}{r.stderr}')
+    """Run a ros2 command; retry while the daemon's graph does not list the node yet."""
+    for attempt in range(6):
+        r = subprocess.run(cmd.split(), env=env, cwd=cwd, capture_output=True, text=True,
+                           timeout=timeout)
+        if 'Node not found' not in r.stdout + r.stderr:
+            break
+        time.sleep(1.0)
+    again = f'(after {attempt} x "Node not found")\n' if attempt else ''
+    log.add(f'$ {cmd}\n{again}{r.stdout}{r.stderr}')
     return r.stdout + r.stderr
 
 
