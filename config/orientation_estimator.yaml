@@ -3,9 +3,13 @@
 #
 # Frames and conventions (REP-103, REP-105, REP-145):
 # * The estimate is the orientation of the IMU frame (the frame_id of the incoming Imu messages)
-#   in a world frame that is ENU (x east, y north, z up) by default, or NED with
-#   world_frame: ned. Heading is relative to magnetic north with the magnetometer (9D); without
-#   it (use_mag: false, 6D) heading starts at 0 and drifts, and its variance grows accordingly.
+#   in a world frame that is ENU (x east, y north, z up) by default, or NED / NWU with
+#   world_frame: ned | nwu. Heading is relative to magnetic north with the magnetometer (9D),
+#   to true north with declination set; without it (use_mag: false, 6D) heading starts at 0
+#   and drifts, and its variance grows accordingly.
+# * imu_filter_madgwick's keys are accepted (README: "A drop-in for imu_filter_madgwick");
+#   unknown keys stop start-up when addressed to this node by name, and are warned about and
+#   ignored under a wildcard section such as /** (a bringup file shared by several nodes).
 # * Quaternions in messages are (x, y, z, w); the accelerometer reads +9.81 m/s² up at rest.
 # * The published orientation covariance is that of the attitude error about the world x, y, z
 #   axes (rad²); orientation_covariance[0] = -1 until the filter has aligned.
@@ -28,9 +32,15 @@
     # estimator model (see the header above) [read-only]
     #   default orientation, one of orientation | orientation_rate | rigid_body
     model: orientation
-    # convention of the published orientation (REP-103 enu, or ned) [read-only]
-    #   default enu, one of enu | ned
+    # axes of the published orientation: enu (REP-103), ned or nwu (imu_filter_madgwick's choices) [read-only]
+    #   default enu, one of enu | ned | nwu
     world_frame: enu
+    # magnetic declination, rad, east positive: with it the published heading is relative to true north (as imu_filter_madgwick) [read-only]
+    #   default 0.0, range [-3.14159, 3.14159]
+    declination: 0.0
+    # rotation about the world z axis added to the published orientation, rad (as imu_filter_madgwick: heading + yaw_offset - declination) [read-only]
+    #   default 0.0, range [-3.14159, 3.14159]
+    yaw_offset: 0.0
     # frame_id of the odometry header and the TF parent [read-only]
     #   default odom
     fixed_frame: odom
@@ -40,6 +50,9 @@
     # IMU messages in another frame_id are dropped with a warning; empty = the first seen [read-only]
     #   default ''
     expected_frame_id: ''
+    # magnetometer messages in another frame_id are dropped with a warning (no rotation is applied: its axes must be the IMU ones); empty = the IMU frame [read-only]
+    #   default ''
+    mag_frame_id: ''
     # input sensor_msgs/Imu topic [read-only]
     #   default imu/data_raw
     imu_topic: imu/data_raw
@@ -55,12 +68,24 @@
     # replay only: ground-truth orientation topic for the metrics [read-only]
     #   default /ground_truth/orientation
     ground_truth_topic: /ground_truth/orientation
-    # broadcast fixed_frame → child_frame on /tf (needs tf2_ros) [read-only]
+    # broadcast fixed_frame → child_frame on /tf once aligned (tf2_msgs/TFMessage) [read-only]
+    #   default true
+    publish_tf: true
+    # broadcast child_frame → fixed_frame instead (the inverse), for a tree where the IMU frame already has a parent (as imu_filter_madgwick) [read-only]
     #   default false
-    publish_tf: false
+    reverse_tf: false
     # period of /diagnostics, s [read-only]
     #   default 1.0, range [0.05, 60]
     diagnostics_period: 1.0
+    # hardware_id of the diagnostics; empty = expected_frame_id, else the IMU frame_id (the IMU topic until the first message) [read-only]
+    #   default ''
+    hardware_id: ''
+    # IMU rate the diagnostics expect, Hz (WARN below half of it); 0 = learn it from the header stamps [read-only]
+    #   default 0.0, range [0, 100000]
+    expected_imu_rate: 0.0
+    # 9D: without magnetometer messages for this long, warn that heading cannot align (use_mag: false for a 6-axis IMU), s [read-only]
+    #   default 5.0, range [0.1, 3600]
+    mag_timeout: 5.0
     # fuse the magnetometer (9D); false = 6D, heading drifts [read-only]
     #   default true
     use_mag: true

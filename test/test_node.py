@@ -8,7 +8,6 @@
 """
 
 import math
-import os
 import signal
 import time
 
@@ -17,15 +16,16 @@ from scipy.spatial.transform import Rotation
 import pytest
 
 from bagtools import imu_raw, mag_raw
-from conftest import install_env, ros2_run_path
+from conftest import import_rclpy, install_env, ros2_run_path
 from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
 from orientation_estimator.eval.live import play, read_raw, start_node
-from orientation_estimator.ros.params import load_params_file, shipped_params_file
+from orientation_estimator.ros.params import (load_params_file, ros_params_files,
+                                              shipped_params_file)
 from orientation_estimator.ros.pipeline import Pipeline
 from orientation_estimator.tools.replay import replay_bag
 
-rclpy = pytest.importorskip('rclpy')
+rclpy = import_rclpy()
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -42,19 +42,8 @@ pytestmark = pytest.mark.ros
 
 
 @pytest.fixture(scope='module', autouse=True)
-def isolated_ros(tmp_path_factory):
-    """Give this test run a domain of its own, loopback discovery and a temporary ROS_HOME."""
-    old = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                          'ROS_HOME')}
-    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_HOME'] = str(tmp_path_factory.mktemp('ros_home'))
-    yield
-    for k, v in old.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
+def _isolated(isolated_ros):
+    """Every test here runs in the module's own ROS domain (see conftest.isolated_ros)."""
 
 
 def run_live(install, bag, timeout=60):
@@ -94,7 +83,8 @@ class Harness:
         self.ctx = Context()
         rclpy.init(context=self.ctx, args=args)
         self.node = None
-        self.node = OrientationEstimatorNode(context=self.ctx)
+        self.node = OrientationEstimatorNode(params_files=ros_params_files(args or []),
+                                             context=self.ctx)
         self.peer = rclpy.create_node('peer', context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -132,9 +122,9 @@ class Harness:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def params_args(tmp_path, body):
+def params_args(tmp_path, body, section='/**'):
     f = tmp_path / 'p.yaml'
-    f.write_text('/**:\n  ros__parameters:\n' + body)
+    f.write_text(section + ':\n  ros__parameters:\n' + body)
     return ['--ros-args', '--params-file', str(f)]
 
 
@@ -142,15 +132,16 @@ def params_args(tmp_path, body):
     ('    gyro_noise_densty: 0.004\n', 'gyro_noise_densty'),
     ("    gyro_noise_density: 'fast'\n", 'gyro_noise_density'),
     ('    max_dt: 1000.0\n', 'max_dt'),
-    ('    world_frame: nwu\n', 'world_frame'),
+    ('    world_frame: nue\n', 'world_frame'),
     ('    use_mag: 3\n', 'use_mag'),
 ])
 def test_bad_params_file_stops_startup_naming_the_key(tmp_path, body, needle):
     ctx = Context()
-    rclpy.init(context=ctx, args=params_args(tmp_path, body))
+    args = params_args(tmp_path, body, section='orientation_estimator')
+    rclpy.init(context=ctx, args=args)
     try:
         with pytest.raises(StartupError, match=needle):
-            OrientationEstimatorNode(context=ctx)
+            OrientationEstimatorNode(params_files=ros_params_files(args), context=ctx)
     finally:
         rclpy.try_shutdown(context=ctx)
 
@@ -158,7 +149,8 @@ def test_bad_params_file_stops_startup_naming_the_key(tmp_path, body, needle):
 def test_bad_params_file_exits_nonzero(colcon_install, tmp_path):
     env = install_env(colcon_install)
     exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
-    proc = start_node(exe, None, env, params_args(tmp_path, '    acc_noise_densty: 1.0\n')[1:])
+    proc = start_node(exe, None, env, params_args(tmp_path, '    acc_noise_densty: 1.0\n',
+                                                  '/**/orientation_estimator')[1:])
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 1
     assert 'acc_noise_densty' in out
@@ -232,11 +224,13 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
                                 [0.0, 0.0, 9.81], acc_cov0=-1.0))])
         assert h.wait(lambda: len(h.out) >= 602, 5)
         assert c['zero_acc'] == 1 and c['no_linear_acceleration'] == 1
-        h.diag.clear()
-        assert h.wait(lambda: len(h.diag) > 0, 5)
-        st = h.diag[-1].status[0]
-        vals = {kv.key: kv.value for kv in st.values}
-        assert st.level == st.WARN and 'magnetometer not in tesla' in st.message
+        n = len(h.diag)
+        assert h.wait(lambda: len(h.diag) > n, 5)
+        # The window that saw the µT message says so; the totals keep it.
+        seen = [d.status[0] for d in h.diag
+                if 'window_mag_units' in {kv.key for kv in d.status[0].values}]
+        assert len(seen) == 1 and seen[0].level == seen[0].WARN
+        vals = {kv.key: kv.value for kv in h.diag[-1].status[0].values}
         assert int(vals['dropped_mag_units']) >= 1 and vals['status'] == 'running'
         for raw in h.out:
             _, q, _ = cdr.decode_imu_orientation(raw)
@@ -250,12 +244,30 @@ def test_time_going_backwards_resets_and_realigns(tmp_path):
     try:
         h.send([x for x in good_stream(300) if x[0] == 'imu'])
         assert h.node.pipeline.ekf.aligned
-        h.send([x for x in good_stream(5, t0=1_600_000_000_000_000_000) if x[0] == 'imu'])
+        h.send([x for x in good_stream(10, t0=1_600_000_000_000_000_000) if x[0] == 'imu'])
         assert h.node.pipeline.counts['resets'] == 1
-        assert not h.node.pipeline.ekf.aligned
-        assert h.wait(lambda: len(h.out) == 305, 5)
-        _, _, cov = cdr.decode_imu_orientation(h.out[-1])
-        assert cov[0] == -1.0                               # not aligned: covariance unknown
+        # the first RESTART_CONFIRM - 1 messages of the new timeline confirm it, unpublished
+        assert h.wait(lambda: len(h.out) == 306, 5), len(h.out)
+        assert h.node.pipeline.counts['restart_held'] == 4
+        _, _, cov = cdr.decode_imu_orientation(h.out[300])
+        assert cov[0] == -1.0                               # re-aligning: covariance unknown
+    finally:
+        h.close()
+
+
+def test_sim_clock_jumping_back_resets(tmp_path):
+    from rosgraph_msgs.msg import Clock
+    h = Harness(params_args(tmp_path, '    use_sim_time: true\n    use_mag: false\n'))
+    try:
+        pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
+        h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
+        for sec in (1000, 1001, 1002, 900):                 # the bag looped: 102 s back
+            c = Clock()
+            c.clock.sec = sec
+            pub_clock.publish(c)
+            h.wait(lambda: h.node.get_clock().now().nanoseconds == sec * 10**9, 2)
+        assert h.node.get_clock().now().nanoseconds == 900 * 10**9
+        assert h.node.pipeline.counts['resets'] == 1
     finally:
         h.close()
 
@@ -349,19 +361,48 @@ def test_use_sim_time_drives_the_diagnostics_from_clock(tmp_path):
         h.close()
 
 
-def test_publish_tf_is_optional(tmp_path, capfd):
-    h = Harness(params_args(tmp_path, '    publish_tf: true\n'))
+@pytest.mark.parametrize('reverse', [False, True])
+def test_tf_is_broadcast_on_slash_tf_once_aligned(tmp_path, reverse):
+    """A real /tf subscriber: one transform per aligned estimate, none before alignment."""
+    pytest.importorskip('tf2_msgs', reason='tf2_msgs not installed (../shared/ros2-cli has it)')
+    from tf2_msgs.msg import TFMessage
+    # publish_tf is left at its default (true, as in imu_filter_madgwick)
+    h = Harness(params_args(tmp_path, f'    reverse_tf: {str(reverse).lower()}\n'))
+    tfs = []
     try:
-        try:
-            import tf2_ros  # noqa: F401
-            assert h.node._tf is not None
-        except ImportError:
-            assert h.node._tf is None              # guarded: a warning, and the node runs
-            assert 'tf2_ros is not importable' in capfd.readouterr().err
-        h.send(good_stream(50))
-        assert h.wait(lambda: len(h.out) >= 50, 5)
+        h.peer.create_subscription(TFMessage, '/tf', tfs.append, QoSProfile(depth=1000))
+        assert h.wait(lambda: h.peer.count_publishers('/tf') > 0, 5)
+        h.send(good_stream(300))
+        assert h.wait(lambda: len(h.out) >= 300, 10)
+        aligned = [cdr.decode_imu_orientation(r) for r in h.out]
+        aligned = [(ns, q) for ns, q, cov in aligned if cov[0] != -1.0]
+        assert 0 < len(aligned) < 300                    # some estimates before alignment
+        assert h.wait(lambda: len(tfs) >= len(aligned), 5)
+        assert len(tfs) == len(aligned)
+        parent, child = ('imu_link', 'odom') if reverse else ('odom', 'imu_link')
+        for (ns, (w, x, y, z)), m in zip(aligned, tfs):
+            t = m.transforms[0]
+            assert (t.header.frame_id, t.child_frame_id) == (parent, child)
+            assert t.header.stamp.sec * 10**9 + t.header.stamp.nanosec == ns
+            r = t.transform.rotation
+            sign = -1.0 if reverse else 1.0                  # the inverse: the conjugate
+            assert (r.w, r.x, r.y, r.z) == (w, sign * x, sign * y, sign * z)
     finally:
         h.close()
+
+
+def test_tf_reverse_is_the_inverse_transform():
+    from scipy.spatial.transform import Rotation
+    from orientation_estimator.ros.tf import transform
+    q = Rotation.from_euler('xyz', [0.3, -0.5, 2.0])
+    p = np.array([1.0, -2.0, 0.5])
+    w_x_y_z = tuple(q.as_quat(scalar_first=True))
+    t = transform(5, 'odom', 'imu', tuple(p), w_x_y_z, reverse=True)
+    tr, rot = t.transform.translation, t.transform.rotation
+    inv = Rotation.from_quat([rot.x, rot.y, rot.z, rot.w])
+    assert np.allclose((inv * q).as_quat(canonical=True), [0, 0, 0, 1], atol=1e-12)
+    assert np.allclose([tr.x, tr.y, tr.z], -q.inv().apply(p), atol=1e-12)
+    assert (t.header.frame_id, t.child_frame_id) == ('imu', 'odom')
 
 
 @pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])
@@ -426,3 +467,130 @@ def test_every_model_runs_live_and_equals_offline(tmp_path, model):
                                            [c[2], c[4], c[5]]])
         assert np.array_equal(tc[3:, 3:].ravel(), e.rate_cov)
     assert (v.angular.x, v.angular.y, v.angular.z) == e.rate
+
+
+NODE_VS_REPLAY = {
+    'int_for_double': ('/**:\n  ros__parameters:\n    max_dt: 1\n    gravity: 10\n', []),
+    'namespaced': ('/robot/orientation_estimator:\n  ros__parameters:\n    max_dt: 2.0\n'
+                   '/**/orientation_estimator:\n  ros__parameters:\n    use_mag: false\n'
+                   '/**:\n  ros__parameters:\n    camera_fps: 30\n', ['-r', '__ns:=/robot']),
+    'madgwick': (None, ['-r', '__node:=imu_filter']),
+    'typo_by_name': ('/robot/orientation_estimator:\n  ros__parameters:\n    max_dtt: 2.0\n',
+                     ['-r', '__ns:=/robot']),
+}
+
+
+@pytest.mark.parametrize('case', sorted(NODE_VS_REPLAY))
+def test_node_and_replay_read_params_files_alike(tmp_path, case):
+    """One reader: the node and `replay` give the same values, warnings and errors."""
+    from test_params import MADGWICK_YAML
+    from orientation_estimator.ros.params import ParameterError, defaults, load_params_files
+    text, remap = NODE_VS_REPLAY[case]
+    f = tmp_path / 'p.yaml'
+    f.write_text(text or MADGWICK_YAML)
+    fqn = '/imu_filter' if case == 'madgwick' else (
+        '/robot/orientation_estimator' if '__ns:=/robot' in remap else '/orientation_estimator')
+    offline_warnings = []
+    try:
+        offline = {**defaults(), **load_params_files([str(f)], fqn, offline_warnings.append)}
+    except ParameterError as exc:
+        offline = str(exc)
+    args = ['--ros-args', '--params-file', str(f), *remap]
+    ctx = Context()
+    rclpy.init(context=ctx, args=args)
+    try:
+        try:
+            n = OrientationEstimatorNode(params_files=ros_params_files(args), context=ctx)
+        except StartupError as exc:
+            assert str(exc) == offline
+            return
+        assert n.get_fully_qualified_name() == fqn
+        live = {k: n.get_parameter(k).value for k in defaults()}
+        live = {k: list(v) if isinstance(defaults()[k], list) else v for k, v in live.items()}
+        assert live == offline and n.pipeline.values == offline
+        assert n.startup_warnings == offline_warnings
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def diag_status(h):
+    return [d.status[0] for d in h.diag]
+
+
+def stream_for(h, seconds, t0, imu=True, mag=True, rate=100.0):
+    """Send a still 9D stream in real time for ``seconds``; return the next stamp."""
+    end = time.monotonic() + seconds
+    k = 0
+    while time.monotonic() < end:
+        ns = t0 + int(k * 1e9 / rate)
+        if imu:
+            h.pub_imu.publish(imu_raw(ns, 'imu_link', [0.001, -0.002, 0.0005],
+                                      [0.0, 0.0, 9.81]))
+        if mag:
+            h.pub_mag.publish(mag_raw(ns, 'imu_link', [0.0, 19e-6, -44e-6]))
+        h.wait(lambda: False, 1.0 / rate)
+        k += 1
+    return t0 + int(k * 1e9 / rate)
+
+
+def test_diagnostics_return_to_ok_when_the_condition_clears(tmp_path):
+    h = Harness(params_args(tmp_path, '    diagnostics_period: 0.25\n    use_mag: false\n'
+                                      '    expected_frame_id: imu_link\n'))
+    try:
+        assert h.wait(lambda: len(h.diag) > 0, 5)
+        first = h.diag[0].status[0]
+        assert first.level == first.WARN and first.hardware_id == 'imu_link'
+        t = stream_for(h, 1.5, 1_700_000_000_000_000_000, mag=False)
+        assert diag_status(h)[-1].level == first.OK, diag_status(h)[-1]
+        h.pub_imu.publish(imu_raw(t, 'imu_link', [math.nan, 0.0, 0.0], [0.0, 0.0, 9.81]))
+        n = len(h.diag)
+        t = stream_for(h, 1.5, t + 5_000_000, mag=False)
+        after = diag_status(h)[n:]
+        warned = [st for st in after if 'non_finite 1' in st.message]
+        assert len(warned) == 1 and warned[0].level == first.WARN, after
+        assert after[-1].level == first.OK, after[-1]                 # not latched
+        vals = {kv.key: kv.value for kv in after[-1].values}
+        assert vals['dropped_non_finite'] == '1'                     # the total stays
+        assert 95.0 < float(vals['expected_imu_rate_hz']) < 105.0    # learned from stamps
+    finally:
+        h.close()
+
+
+def test_9d_without_a_magnetometer_says_why(tmp_path):
+    h = Harness(params_args(tmp_path, '    diagnostics_period: 0.25\n    mag_timeout: 0.5\n'))
+    try:
+        stream_for(h, 1.5, 1_700_000_000_000_000_000, mag=False)
+        st = diag_status(h)[-1]
+        assert st.level == st.WARN, st
+        assert '/imu/mag' in st.message and 'use_mag: false' in st.message, st.message
+    finally:
+        h.close()
+
+
+def test_stale_check_runs_on_the_node_clock(tmp_path):
+    """A bag paused under use_sim_time is not stale: the ROS clock stopped too."""
+    from rosgraph_msgs.msg import Clock
+    h = Harness(params_args(tmp_path, '    use_sim_time: true\n    diagnostics_period: 0.2\n'
+                                      '    use_mag: false\n'))
+    try:
+        pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
+        h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
+        t0 = 1_700_000_000_000_000_000
+
+        def play(k0, n):
+            for k in range(k0, k0 + n):                  # 100 Hz of bag time
+                ns = t0 + k * 10_000_000
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = divmod(ns, 10**9)
+                pub_clock.publish(c)
+                h.pub_imu.publish(imu_raw(ns, 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81]))
+                h.wait(lambda: False, 0.005)
+        play(0, 100)
+        h.wait(lambda: False, 2.0)                      # paused: 2 s of wall time
+        n = len(h.diag)
+        play(100, 60)
+        assert len(h.diag) > n
+        assert all(st.level != st.ERROR for st in diag_status(h)[n:]), diag_status(h)[n:]
+    finally:
+        h.close()

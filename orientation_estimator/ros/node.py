@@ -11,10 +11,12 @@ are taken and published as serialised bytes, through the same code as ``replay``
 
 from __future__ import annotations
 
+import array
+import signal
 import sys
 import time
 from collections import deque
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -23,26 +25,23 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
+from rclpy.clock import JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
-from .params import BY_NAME, NODE_NAME, SCHEMA, ParameterError, validate
+from .diagnostics import Diagnostics
+from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
+                     file_entries, resolve, ros_params_files, validate)
 from .pipeline import Pipeline
-
-_RCLError = _rclpy_impl.RCLError
-
-STALE_AFTER = 1.0
-"""Seconds without IMU messages after which diagnostics report ERROR."""
+from .tf import make_broadcaster, transform
 
 QUEUE_DEPTH = 200
 """Depth of the input and output queues (messages)."""
-
-_ALLOWED_EXTRA = ('use_sim_time', 'start_type_description_service')
 
 
 class StartupError(RuntimeError):
@@ -68,10 +67,18 @@ def _descriptor(p) -> ParameterDescriptor:
 
 
 class OrientationEstimatorNode(Node):
-    """The estimator node; construct it after ``rclpy.init``."""
+    """The estimator node; construct it after ``rclpy.init``.
 
-    def __init__(self, **kwargs: Any) -> None:
+    ``params_files`` are the ``--params-file`` paths of its command line (see
+    :func:`~.params.ros_params_files`): they tell keys addressed to this node by name (an
+    unknown one stops start-up) from keys of a wildcard section (an unknown one is warned
+    about). The values themselves come from rcl, as for any node.
+    """
+
+    def __init__(self, params_files: Sequence[str] = (), **kwargs: Any) -> None:
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(NODE_NAME, **kwargs)
+        self._params_files = list(params_files)
         values = self._declare_all()
         self._tf = None
         self.pipeline = Pipeline(values, warn=self.get_logger().warning)
@@ -92,10 +99,16 @@ class OrientationEstimatorNode(Node):
         self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, qin, raw=True)
         self.srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._diag_prev = (time.monotonic(), 0, 0)
-        self._last_imu_wall: float | None = None
+        self.diag = Diagnostics(self.pipeline, self.get_clock().now().nanoseconds,
+                                v['expected_imu_rate'], v['mag_timeout'],
+                                self.sub_mag.topic_name if self.sub_mag else v['mag_topic'])
+        self._imu_topic = self.sub_imu.topic_name
         self._latency_ns: deque[int] = deque(maxlen=100_000)
         self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
+        # Under use_sim_time a looped bag turns the ROS clock back: reset at once.
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=False), post_callback=self._on_clock_jump)
         if v['publish_tf']:
             self._setup_tf()
         self.get_logger().info(
@@ -106,28 +119,43 @@ class OrientationEstimatorNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _declare_all(self) -> dict[str, Any]:
-        overrides = getattr(self, '_parameter_overrides', {})
-        unknown = sorted(k for k in overrides if k not in BY_NAME and k not in _ALLOWED_EXTRA
-                         and not k.startswith('qos_overrides.'))
-        if unknown:
-            raise StartupError(f'unknown parameter(s) {unknown}; known: '
-                               f'{sorted(BY_NAME)}')
-        values: dict[str, Any] = {}
-        for p in SCHEMA:
+        """Check every override through :func:`~.params.resolve`, then declare the schema."""
+        fqn = self.get_fully_qualified_name()
+        wildcard, named = set(), set()
+        for f in self._params_files:
             try:
-                par = self.declare_parameter(p.name, p.default, _descriptor(p))
-            except Exception as exc:  # InvalidParameterTypeException, ...ValueException
-                raise StartupError(f'parameter {p.name!r}: {exc}') from exc
-            values[p.name] = list(par.value) if isinstance(p.default, list) else par.value
+                entries = file_entries(f, fqn, require=False)
+            except ParameterError as exc:
+                raise StartupError(str(exc)) from exc
+            for k, _, by_name in entries:
+                (named if by_name else wildcard).add(k)
+        overrides = {}
+        for name in self.list_parameters([], 0).names:
+            if name in ROS_KEYS or name.startswith('qos_overrides.'):
+                continue
+            v = self.get_parameter(name).value
+            overrides[name] = list(v) if isinstance(v, (array.array, list, tuple)) else v
+        entries = [(k, v, k in named or k not in wildcard) for k, v in overrides.items()]
+        self.startup_warnings: list[str] = []
+
+        def warn(message: str) -> None:
+            self.startup_warnings.append(message)
+            self.get_logger().warning(message)
         try:
-            return validate(values)
+            values = resolve(entries, warn, ', '.join(self._params_files))
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
+        for name in overrides:                       # re-declared below with descriptors
+            self.undeclare_parameter(name)
+        for p in SCHEMA:
+            self.declare_parameter(p.name, values.get(p.name, p.default), _descriptor(p),
+                                   ignore_override=True)
+        return validate({**defaults(), **values})
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes = {}
         for p in params:
-            if p.name in _ALLOWED_EXTRA:
+            if p.name in ROS_KEYS:
                 continue
             spec = BY_NAME.get(p.name)
             if spec is None:
@@ -148,7 +176,7 @@ class OrientationEstimatorNode(Node):
     # -- callbacks -----------------------------------------------------------------------------
 
     def _on_imu(self, raw: bytes) -> None:
-        self._last_imu_wall = time.monotonic()
+        self.diag.imu_received(self.get_clock().now().nanoseconds)
         out = self.pipeline.on_imu(raw)
         if out is None:
             return
@@ -162,7 +190,12 @@ class OrientationEstimatorNode(Node):
             self._broadcast_tf()
 
     def _on_mag(self, raw: bytes) -> None:
+        self.diag.mag_received(self.get_clock().now().nanoseconds)
         self.pipeline.on_mag(raw)
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        self.pipeline.on_time_jump(f'ROS clock jumped back by '
+                                   f'{-jump.delta.nanoseconds * 1e-9:.3f} s (use_sim_time)')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -171,59 +204,37 @@ class OrientationEstimatorNode(Node):
         response.message = 'filter reset; re-aligning on the next IMU messages'
         return response
 
-    # -- TF (optional) -------------------------------------------------------------------------
+    # -- TF ------------------------------------------------------------------------------------
 
     def _setup_tf(self) -> None:
-        try:
-            from tf2_ros import TransformBroadcaster
-        except ImportError:
-            self.get_logger().warning('publish_tf is true but tf2_ros is not importable; '
-                                      'no TF will be broadcast')
-            return
-        self._tf = TransformBroadcaster(self)
+        self._tf = make_broadcaster(self)
+        if self._tf is None:
+            self.get_logger().warning('publish_tf is true but neither tf2_ros nor tf2_msgs is '
+                                      'importable; no TF will be broadcast')
 
     def _broadcast_tf(self) -> None:
-        from geometry_msgs.msg import TransformStamped
         pl = self.pipeline
-        t = TransformStamped()
-        ns = pl.last_imu_ns or 0
-        t.header.stamp.sec, t.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        t.header.frame_id = pl.values['fixed_frame']
-        t.child_frame_id = pl.values['child_frame'] or (pl.frame_id or '')
-        (px, py, pz), (w, x, y, z) = pl.last_pose            # as published (ENU or NED)
-        t.transform.translation.x, t.transform.translation.y = px, py
-        t.transform.translation.z = pz
-        t.transform.rotation.w, t.transform.rotation.x = w, x
-        t.transform.rotation.y, t.transform.rotation.z = y, z
-        self._tf.sendTransform(t)
+        if not pl.ekf.aligned:                       # no transform before alignment
+            return
+        v = pl.values
+        position, q = pl.last_pose                   # as published (world_frame axes)
+        self._tf(transform(pl.last_imu_ns or 0, v['fixed_frame'],
+                           v['child_frame'] or (pl.frame_id or ''), position, q,
+                           v['reverse_tf']))
 
     # -- diagnostics ---------------------------------------------------------------------------
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """Return the current diagnostic status (also published on /diagnostics)."""
         pl = self.pipeline
-        summ = pl.summary()
-        now = time.monotonic()
-        t_prev, imu_prev, mag_prev = self._diag_prev
-        dt = max(now - t_prev, 1e-6)
-        imu_rate = (pl.imu_in - imu_prev) / dt
-        mag_rate = (pl.mag_in - mag_prev) / dt
-        self._diag_prev = (now, pl.imu_in, pl.mag_in)
-        level, msg = DiagnosticStatus.OK, 'running'
-        dropped = sum(n for k, n in pl.counts.items() if k != 'resets')
-        if self._last_imu_wall is None:
-            level, msg = DiagnosticStatus.WARN, 'no IMU messages received yet'
-        elif now - self._last_imu_wall > STALE_AFTER:
-            level, msg = DiagnosticStatus.ERROR, (
-                f'no IMU messages for {now - self._last_imu_wall:.1f} s')
-        elif summ['status'] != 'running':
-            level, msg = DiagnosticStatus.WARN, f'{summ["status"]} (orientation not yet valid)'
-        elif pl.counts.get('mag_units'):
-            level, msg = DiagnosticStatus.WARN, 'magnetometer not in tesla: messages dropped'
-        elif dropped:
-            level, msg = DiagnosticStatus.WARN, f'{dropped} input messages dropped (see values)'
-        st = DiagnosticStatus(level=level, name=f'{self.get_name()}: orientation filter',
-                              message=msg, hardware_id=pl.frame_id or '')
+        now = self.get_clock().now().nanoseconds
+        rep = self.diag.report(now)
+        if rep.message.startswith('9D'):
+            pl.warn('no_mag', rep.message)
+        v = pl.values
+        hw = v['hardware_id'] or v['expected_frame_id'] or pl.frame_id or self._imu_topic
+        st = DiagnosticStatus(level=bytes([rep.level]), name=f'{self.get_name()}: orientation '
+                              'filter', message=rep.message, hardware_id=hw)
         lat = np.array(self._latency_ns, dtype=float)
         self._latency_ns.clear()
         if len(lat):
@@ -231,11 +242,10 @@ class OrientationEstimatorNode(Node):
                                          for x in np.percentile(lat, [50, 99, 100]))
         else:
             lat_p50 = lat_p99 = lat_max = float('nan')
-        vals = {'imu_rate_hz': imu_rate, 'mag_rate_hz': mag_rate,
-                'latency_p50_ms': lat_p50, 'latency_p99_ms': lat_p99, 'latency_max_ms': lat_max,
-                'latency_samples': len(lat),
+        vals = {**rep.values, 'latency_p50_ms': lat_p50, 'latency_p99_ms': lat_p99,
+                'latency_max_ms': lat_max, 'latency_samples': len(lat),
                 'last_imu_stamp_ns': pl.last_imu_ns or 0, 'last_mag_stamp_ns': pl.last_mag_ns or 0,
-                **summ}
+                **pl.summary()}
         st.values = [KeyValue(key=k, value=(f'{v:.6g}' if isinstance(v, float) else str(v)))
                      for k, v in vals.items()]
         return st
@@ -253,23 +263,21 @@ def main(args: list[str] | None = None) -> int:
     node = None
     code = 0
     try:
-        node = OrientationEstimatorNode()
-        # An executor of our own: rclpy.spin() takes the global one, which is None when
-        # Ctrl-C shut the context down between here and there (seen once in CI).
+        node = OrientationEstimatorNode(
+            params_files=ros_params_files(sys.argv if args is None else args))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except _RCLError:
-        # Ctrl-C shuts the context down from rclpy's signal handler; an executor that was
-        # just building its wait set then raises this instead of ExternalShutdownException.
-        if node is None or node.context.ok():
-            raise
     except StartupError as exc:
         print(f'orientation_estimator_node: {exc}', file=sys.stderr)
         code = 1
     finally:
+        # Ctrl-C in a terminal under `ros2 launch` signals the node twice (terminal and
+        # launch): a second SIGINT must not interrupt the clean-up (KeyboardInterrupt inside
+        # destroy_node, "process has died ... exit code -2").
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             pl = node.pipeline
             # The context may already be shut down (Ctrl-C): print, do not log to /rosout.

@@ -24,7 +24,10 @@ WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
 
 BACKWARDS_RESET_NS = 1_000_000_000
-"""A stamp this much older than the last one is a restarted (looped) source: reset."""
+"""A stamp this much older than the last one leaves the timeline (smaller steps back: dropped)."""
+
+RESTART_CONFIRM = 5
+"""Consecutive messages on a new timeline that confirm a restart (a looped bag) or a pause."""
 
 MAG_NORM_RANGE = (1e-7, 1e-3)
 """Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
@@ -35,14 +38,43 @@ MAX_PENDING_MAG = 64
 UNKNOWN_VARIANCE = 1e6
 """Variance published for quantities the model does not estimate (position, velocity)."""
 
-_C_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-"""Maps ENU world vectors to NED."""
+_WORLD_AXES = {
+    'ned': ((0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0),
+            ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0))),
+    'nwu': ((math.sqrt(0.5), 0.0, 0.0, -math.sqrt(0.5)),
+            ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))),
+}
+"""world_frame → (quaternion, matrix) rotating ENU world vectors into its axes."""
 
-_T_NED = np.kron(np.eye(2), _C_NED_ENU)
-"""Maps the pose error [δp, δθ] from ENU to NED axes."""
 
-_S = math.sqrt(0.5)
-_Q_NED_ENU = (0.0, _S, _S, 0.0)   # rotates ENU world vectors into NED
+def world_rotation(values: Mapping[str, Any]
+                   ) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...]] | None:
+    r"""Return ``(q, C)`` rotating ENU world vectors into the published world, or None (ENU).
+
+    The published world is ENU turned about z by ``yaw_offset - declination`` (true north, as
+    imu_filter_madgwick), then re-axed to ``world_frame``: :math:`q_{ow} = q_{axes} \otimes
+    q_z(\psi)`, ``C`` its matrix.
+    """
+    yaw = values['yaw_offset'] - values['declination']
+    axes = values['world_frame']
+    if yaw == 0.0 and axes == 'enu':
+        return None
+    c, s = math.cos(yaw), math.sin(yaw)
+    q_yaw = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    R_yaw = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+    q_ax, C_ax = _WORLD_AXES.get(axes, ((1.0, 0.0, 0.0, 0.0), tuple(map(tuple, np.eye(3)))))
+    C = tuple(tuple(sum(C_ax[i][k] * R_yaw[k][j] for k in range(3)) for j in range(3))
+              for i in range(3))
+    return rotation.mul(q_ax, q_yaw), C
+
+
+def _rotate_cov(C: tuple[tuple[float, ...], ...], c00: float, c01: float, c02: float,
+                c11: float, c12: float, c22: float) -> tuple[float, ...]:
+    """Return the upper triangle (00, 01, 02, 11, 12, 22) of ``C P Cᵀ``, P symmetric."""
+    P = ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))
+    M = [[sum(C[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    r = [[sum(M[i][k] * C[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+    return r[0][0], r[0][1], r[0][2], r[1][1], r[1][2], r[2][2]
 
 
 class Pipeline:
@@ -54,10 +86,22 @@ class Pipeline:
         self.ekf = make_filter(ekf_params(self.values))
         self.model = self.values['model']
         self._twist_map = np.eye(6)
-        self.ned = self.values['world_frame'] == 'ned'
+        self._world = world_rotation(self.values)
+        self._ned_axes_only = (self.values['world_frame'] == 'ned'
+                               and self.values['yaw_offset'] == self.values['declination'])
+        if self._world is not None:
+            C = np.array(self._world[1])
+            self._world_C = C
+            self._world_T6 = np.kron(np.eye(2), C)           # the pose error [δp, δθ]
+        self._max_dt_ns = int(self.values['max_dt'] * 1e9)
         self._warn_cb = warn
         self._warned: dict[str, float] = {}
         self.counts: Counter[str] = Counter()
+        # Totals since start (a reset keeps them).
+        self.imu_in = 0
+        self.imu_out = 0
+        self.mag_in = 0
+        self.mag_used = 0
         self.reset_state()
 
     # -- housekeeping --------------------------------------------------------------------------
@@ -73,10 +117,7 @@ class Pipeline:
         self.last_pose: tuple[tuple[float, ...], tuple[float, ...]] = (
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.last_estimate: Estimate | None = None     # of the last published sample
-        self.imu_in = 0
-        self.imu_out = 0
-        self.mag_in = 0
-        self.mag_used = 0
+        self.held: list[cdr.ImuIn] = []
 
     def reset(self, reason: str) -> None:
         """Reset and re-align (the node's reset service, a looped bag)."""
@@ -108,6 +149,7 @@ class Pipeline:
         new = ekf_params(merged)
         self.ekf.set_params(new)
         self.values = merged
+        self._max_dt_ns = int(merged['max_dt'] * 1e9)
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -122,7 +164,14 @@ class Pipeline:
         return self.on_imu_msg(m)
 
     def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
-        """Process one decoded IMU message (see :meth:`on_imu`)."""
+        """Process one decoded IMU message (see :meth:`on_imu`).
+
+        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or more than
+        ``max_dt`` ahead) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
+        new timeline, the source restarted (a looped bag) or paused, and the held messages are
+        fused (after a reset when time went back); if a message on the old timeline comes
+        first, the held ones were outliers and are dropped, the state untouched.
+        """
         if not self._check_frame(m.frame_id):
             return None
         ns = m.stamp_ns
@@ -130,24 +179,70 @@ class Pipeline:
             self._reject('zero_stamp', 'IMU message with a zero stamp dropped (driver not '
                          'setting header.stamp?)')
             return None
-        if self.last_imu_ns is not None and ns <= self.last_imu_ns:
-            if ns < self.last_imu_ns - BACKWARDS_RESET_NS:
-                self.reset(f'IMU time jumped back by {(self.last_imu_ns - ns) * 1e-9:.3f} s '
-                           '(restarted or looped bag?)')
-                self._check_frame(m.frame_id)
-            else:
-                key = 'duplicate_stamp' if ns == self.last_imu_ns else 'out_of_order'
-                self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
-                             f'({(ns - self.last_imu_ns) * 1e-9:+.6f} s)')
-                return None
         if m.gyr_cov0 == -1.0:
             self._reject('no_angular_velocity', 'IMU message without angular velocity '
                          '(angular_velocity_covariance[0] = -1) dropped')
             return None
-        gyr, acc = m.gyr, m.acc
-        if not cdr.is_finite(*gyr):
+        if not cdr.is_finite(*m.gyr):
             self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
             return None
+        last = self.last_imu_ns
+        if last is None:
+            return self._fuse(m)
+        if last < ns <= last + self._max_dt_ns:
+            if self.held:
+                self._drop_held('time_outlier')
+            return self._fuse(m)
+        if last - BACKWARDS_RESET_NS <= ns <= last:
+            key = 'duplicate_stamp' if ns == last else 'out_of_order'
+            self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
+                         f'({(ns - last) * 1e-9:+.6f} s)')
+            return None
+        held = self.held
+        if held and not (held[-1].stamp_ns < ns <= held[-1].stamp_ns + self._max_dt_ns):
+            self._drop_held('time_outlier')
+            held = self.held
+        held.append(m)
+        if len(held) < RESTART_CONFIRM:
+            return None
+        self.held = []
+        if ns < last:
+            self.reset(f'IMU time jumped back by {(last - held[0].stamp_ns) * 1e-9:.3f} s, '
+                       f'confirmed by {len(held)} messages (restarted or looped bag?)')
+        return self._fuse_held(held)
+
+    def _drop_held(self, key: str) -> None:
+        """Count the held messages under ``key`` and forget them."""
+        n = len(self.held)
+        self.counts[key] += n
+        last = (self.last_imu_ns or 0) * 1e-9
+        self.warn(key, f'{n} IMU message(s) off the timeline dropped as outliers (stamp '
+                  f'{self.held[0].stamp_ns * 1e-9:.3f} s, last {last:.3f} s)')
+        self.held = []
+
+    def _fuse_held(self, held: list[cdr.ImuIn]) -> tuple[bytes, bytes] | None:
+        """Fuse the messages held while confirming a new timeline; return the last output.
+
+        The earlier ones are fused but not published (counted as ``restart_held``).
+        """
+        out = None
+        for k, h in enumerate(held):
+            out = self._fuse(h)
+            if k < len(held) - 1 and out is not None:
+                self.counts['restart_held'] += 1
+        return out
+
+    def on_time_jump(self, reason: str) -> None:
+        """Reset for a jump of the ROS clock itself (``use_sim_time``, a looped bag)."""
+        held, self.held = self.held, []
+        self.reset(reason)
+        if held:
+            self._fuse_held(held)
+
+    def _fuse(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
+        """Run the filter on one IMU message whose frame, stamp and rate are checked."""
+        ns = m.stamp_ns
+        gyr, acc = m.gyr, m.acc
         use_acc = True
         if m.acc_cov[0] == -1.0:
             self.counts['no_linear_acceleration'] += 1
@@ -173,6 +268,8 @@ class Pipeline:
         if f.counters[Reject.GAP] != gaps:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
         self.last_imu_ns = ns
+        if self.frame_id is None:
+            self.frame_id = m.frame_id               # the frame of the first fused message
         self.imu_out += 1
         return self._encode(m)
 
@@ -185,7 +282,7 @@ class Pipeline:
         try:
             m = cdr.decode_mag(raw)
         except cdr.CdrError as exc:
-            self._reject('malformed', f'malformed MagneticField message dropped: {exc}')
+            self._reject('mag_malformed', f'malformed MagneticField message dropped: {exc}')
             return False
         return self.on_mag_msg(m)
 
@@ -210,7 +307,18 @@ class Pipeline:
         if self.epoch_ns is None:
             self.counts['mag_before_imu'] += 1
             return False
+        frame = self.values['mag_frame_id'] or self.frame_id
+        if m.frame_id != frame:
+            self._reject('mag_unexpected_frame', f'magnetometer message in frame '
+                         f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id)')
+            return False
         ns = m.stamp_ns
+        last = self.last_imu_ns
+        if last is not None and not (last - BACKWARDS_RESET_NS <= ns <= last + self._max_dt_ns):
+            # (else one stray future stamp would make every later message "out of order")
+            self._reject('mag_time_outlier', 'magnetometer message off the IMU timeline '
+                         f'({(ns - last) * 1e-9:+.3f} s) dropped')
+            return False
         if self.last_mag_ns is not None and ns <= self.last_mag_ns:
             self._reject('mag_out_of_order', 'magnetometer message out of order dropped')
             return False
@@ -240,8 +348,8 @@ class Pipeline:
         del pend[:k]
 
     def _check_frame(self, frame: str) -> bool:
+        """Return whether ``frame`` is the IMU frame (any frame until a message is fused)."""
         if self.frame_id is None:
-            self.frame_id = frame
             return True
         if frame != self.frame_id:
             self._reject('unexpected_frame', f'IMU message in frame {frame!r} dropped; '
@@ -256,10 +364,14 @@ class Pipeline:
         v = self.values
         c00, c01, c02, c11, c12, c22 = e.attitude_cov
         q = e.q
-        if self.ned:
-            q = rotation.mul(_Q_NED_ENU, q)
-            # Covariance in NED axes: x↔y swapped, z negated.
-            c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
+        if self._world is not None:
+            q = rotation.mul(self._world[0], q)
+            if self._ned_axes_only:
+                # Covariance in NED axes: x↔y swapped, z negated (exactly).
+                c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
+            else:
+                c00, c01, c02, c11, c12, c22 = _rotate_cov(self._world[1], c00, c01, c02,
+                                                           c11, c12, c22)
         if e.status == Status.RUNNING:
             ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
         else:
@@ -299,9 +411,9 @@ class Pipeline:
         R = rotation.quat_to_matrix(e.q)                       # body → ENU
         Pp = e.pose_cov                                        # [δp, δθ]
         p_w = np.array(e.position)
-        if self.ned:
-            Pp = _T_NED @ Pp @ _T_NED.T
-            p_w = _C_NED_ENU @ p_w
+        if self._world is not None:
+            Pp = self._world_T6 @ Pp @ self._world_T6.T
+            p_w = self._world_C @ p_w
         B = self._twist_map                                    # [δv_w, δω] → [δv_b, δω]
         B[:3, :3] = R.T
         Pt = B @ e.twist_cov @ B.T

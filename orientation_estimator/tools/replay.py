@@ -30,7 +30,8 @@ from .bagio import (IMU_TYPE, BagError, BagWriter, bag_path, find_sidecar, input
                     iter_messages, open_bag)
 from ..eval import groundtruth
 from ..ros import cdr
-from ..ros.params import ParameterError, load_params_file, parse_override, shipped_params_file
+from ..ros.params import (ParameterError, ekf_params, load_params_files, parse_override,
+                          shipped_params_file)
 from ..ros.pipeline import Pipeline
 
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
@@ -300,9 +301,8 @@ def load_values(params_files: str | Sequence[str] | None, overrides: Iterable[st
     """Return the parameters: the shipped file (or the given files, in order), then ``-p``."""
     if isinstance(params_files, str):
         params_files = [params_files]
-    values: dict[str, Any] = {}
-    for f in params_files or [shipped_params_file()]:
-        values.update(load_params_file(f))
+    values = load_params_files(list(params_files or [shipped_params_file()]),
+                               warn=lambda m: print(f'replay: warning: {m}', file=sys.stderr))
     for text in overrides:
         k, val = parse_override(text)
         values[k] = val
@@ -578,7 +578,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.output:
             print(f'wrote {args.output}')
     if args.plot:
-        plot(res, args.plot, values['use_mag'])
+        plot(res, args.plot, ekf_params(values).use_mag)
         if not args.json:
             print(f'wrote {args.plot}')
     return 0
