@@ -33,7 +33,7 @@ from orientation_estimator.core import MODELS, make_filter  # noqa: E402
 from orientation_estimator.tools.demo import SAMPLE  # noqa: E402
 from orientation_estimator.ros.params import (ekf_params, load_params_file,  # noqa: E402
                                               shipped_params_file)
-from orientation_estimator.tools.replay import replay_bag  # noqa: E402
+from orientation_estimator.tools.playback import replay_bag  # noqa: E402
 
 
 HANDHELD = Path(__file__).resolve().parents[1] / 'config' / 'rigid_body_handheld.yaml'

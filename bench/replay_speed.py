@@ -31,7 +31,7 @@ from orientation_estimator.ros import cdr  # noqa: E402
 from orientation_estimator.ros.params import ekf_params  # noqa: E402
 from orientation_estimator.ros.pipeline import Pipeline  # noqa: E402
 from orientation_estimator.tools.bagio import open_bag  # noqa: E402
-from orientation_estimator.tools.replay import load_values, replay_bag  # noqa: E402
+from orientation_estimator.tools.playback import load_values, replay_bag  # noqa: E402
 
 TRIAL_01 = (Path(__file__).resolve().parents[2] / 'shared' / 'broad'
             / '01_undisturbed_slow_rotation_A')

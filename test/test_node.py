@@ -23,7 +23,7 @@ from orientation_estimator.eval.live import play, read_raw, start_node
 from orientation_estimator.ros.params import (load_params_file, ros_params_files,
                                               shipped_params_file)
 from orientation_estimator.ros.pipeline import Pipeline
-from orientation_estimator.tools.replay import replay_bag
+from orientation_estimator.tools.playback import replay_bag
 
 rclpy = import_rclpy()
 

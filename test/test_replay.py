@@ -9,7 +9,8 @@ from rosbags.rosbag2 import Writer
 
 from bagtools import TS, write_sim_bag
 from orientation_estimator.tools.demo import SAMPLE
-from orientation_estimator.tools.replay import main, replay_bag
+from orientation_estimator.tools.playback import replay_bag
+from orientation_estimator.tools.replay import main
 from orientation_estimator.tools.sim import SimConfig
 
 

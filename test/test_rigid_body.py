@@ -15,7 +15,8 @@ from orientation_estimator.core.models.common import rotation_noise
 from orientation_estimator.core.models.rigid_body import RigidBodyEKF, translation_discrete
 from orientation_estimator.core.kinematics.discretize import van_loan
 from orientation_estimator.ros.params import ParameterError, load_params_file, validate
-from orientation_estimator.tools.replay import main as replay_main, replay_bag
+from orientation_estimator.tools.playback import replay_bag
+from orientation_estimator.tools.replay import main as replay_main
 from orientation_estimator.tools.sim import SimConfig, simulate
 from orientation_estimator.tools.simulate import main as simulate_main
 

@@ -23,7 +23,7 @@ from ..ros import cdr
 from ..eval.live import play, read_raw, ros_env, start_node, venv_executable
 from ..ros.params import load_params_file, shipped_params_file
 from .bagio import find_sidecar
-from .replay import ReplayResult, plot, replay_bag, score
+from .playback import ReplayResult, plot, replay_bag, score
 
 # The bundled sample lives in the repository (data/), not in the installed package.
 SAMPLE = Path(__file__).resolve().parents[2] / 'data' / 'broad_sample'

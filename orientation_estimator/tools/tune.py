@@ -30,7 +30,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from .bagio import BagError, ImuRecording, read_recording
-from .replay import absolute_topic, expand_bags
+from .playback import absolute_topic
+from .replay import expand_bags
 from ..eval import groundtruth
 from ..eval.broad import Ours
 from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_params_file,
