@@ -129,3 +129,17 @@ def test_journal_storage_and_plots(tmp_path):
     assert journal.stat().st_size > 0
     for what in ('history', 'importances'):
         assert Path(f'{prefix}_{what}.png').stat().st_size > 5_000
+
+
+@pytest.mark.parametrize('mode', ['9D', '6D'])
+def test_tune_objective_equals_replay_total_on_the_sample_bag(mode):
+    from orientation_estimator.tools.playback import load_values, replay_bag
+    bag = str(REPO / 'data' / 'broad_sample')
+    start = dict(load_values(None, []), use_mag=mode == '9D')
+    setup = Setup(train=[bag], validation=[bag], model=start['model'], mode=mode,
+                  params=['gyro_noise_density'], start=start,
+                  gt_topic='/ground_truth/orientation', align='auto')
+    objective = Data(setup).bag_error(bag, start)
+    res = replay_bag(bag, start)
+    assert res.metrics['alignment'] == ('none' if mode == '9D' else 'heading')
+    assert objective == pytest.approx(res.metrics['total'], abs=1e-6), (objective, res.metrics)

@@ -33,6 +33,22 @@ ALIGNMENTS = ('auto', 'rotation', 'heading', 'none')
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 
 
+def effective_align(align: str, use_mag: bool, sidecar: bool) -> str:
+    """Return the world alignment ``align`` stands for: ``auto`` resolved, others as they are.
+
+    ``auto`` is ``heading`` in 6D; in 9D it is ``none`` for a recording with a BROAD sidecar
+    (its ground truth is ENU already: BROAD's own 9D metric) and ``rotation`` otherwise.
+    ``replay`` and ``tune`` both score through this, so they agree on one bag.
+    """
+    if align not in ALIGNMENTS:
+        raise ValueError(f'align must be one of {ALIGNMENTS}, not {align!r}')
+    if align != 'auto':
+        return align
+    if not use_mag:
+        return 'heading'
+    return 'none' if sidecar else 'rotation'
+
+
 @dataclass
 class GroundTruth:
     """A ground-truth orientation track: header stamps (ns, increasing) and ``q_wb`` (K, 4)."""
@@ -201,15 +217,15 @@ def score(stamps_ns: NDArray[np.int64], q_est: Array, gt: GroundTruth, mask: Arr
           cov_xy: Array | None = None) -> dict[str, float]:
     """Return the RMSEs (deg) of ``q_est`` against ``gt`` over ``mask``, after alignment.
 
+    ``align='auto'`` here means ``rotation`` in 9D (no sidecar known): callers that know of a
+    BROAD sidecar resolve it first with :func:`effective_align`.
+
     ``mask`` (N,) marks the samples to score (movement phases, filter aligned); samples
     without ground truth are left out. Keys: ``total``, ``heading``, ``inclination``,
     ``samples_scored``, ``world_alignment_deg``, ``mounting_deg`` and, with ``cov_xy``
     (N, 2, 2), ``inclination_within_2sigma``.
     """
-    if align not in ALIGNMENTS:
-        raise ValueError(f'align must be one of {ALIGNMENTS}, not {align!r}')
-    if align == 'auto':
-        align = 'rotation' if use_mag else 'heading'
+    align = effective_align(align, use_mag, False)
     q_est = np.asarray(q_est, dtype=float)
     q_gt = slerp_onto(gt, stamps_ns)
     m = (np.asarray(mask, dtype=bool) & np.all(np.isfinite(q_gt), axis=1)

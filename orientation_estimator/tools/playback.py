@@ -225,15 +225,14 @@ def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = '
                 mv |= (st >= a) & (st <= b)
             mask &= mv
             where = 'movement phases'
-    if align == 'auto' and use_mag and sidecar is not None:
-        align = 'none'      # a BROAD-style recording: its ground truth is in ENU already
+    align = groundtruth.effective_align(align, use_mag, sidecar is not None)
     c = np.array(res.cov_xy)
     cov = np.stack((np.stack((c[:, 0], c[:, 1]), 1), np.stack((c[:, 1], c[:, 2]), 1)), 1)
     gt = groundtruth.GroundTruth(np.array(res.gt_ns, dtype=np.int64), np.array(res.gt_q))
     m: dict[str, Any] = groundtruth.score(st, np.array(res.q), gt, mask, use_mag, align,
                                           mounting, cov)
     m['scored_over'] = where
-    m['alignment'] = ('rotation' if use_mag else 'heading') if align == 'auto' else align
+    m['alignment'] = align
     return m
 
 

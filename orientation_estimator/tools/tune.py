@@ -29,7 +29,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .bagio import BagError, ImuRecording, read_recording
+from .bagio import BagError, ImuRecording, find_sidecar, read_recording
 from .playback import absolute_topic
 from .replay import expand_bags
 from ..eval import groundtruth
@@ -117,7 +117,9 @@ class Data:
             q, _ = est(rec, use_mag)
             mask = rec.movement_mask(rec.t_imu) & est.aligned
             gt = groundtruth.GroundTruth(rec.gt_stamps_ns, rec.q_gt)
-            m = groundtruth.score(rec.stamps_ns, q, gt, mask, use_mag, self.setup.align)
+            align = groundtruth.effective_align(self.setup.align, use_mag,
+                                                find_sidecar(rec.path) is not None)
+            m = groundtruth.score(rec.stamps_ns, q, gt, mask, use_mag, align)
             # Nothing scored (the filter never aligned): the worst error there is.
             errs.append(m['total'] if math.isfinite(m['total']) else NOT_ALIGNED)
         return float(np.mean(errs))
