@@ -86,3 +86,27 @@ def test_lean_writer_writes_what_rosbags_writes(tmp_path):
     assert new == ref.replace(b'ref.mcap', b'new.mcap')
     meta = (tmp_path / 'ref' / 'metadata.yaml').read_text().replace('ref.mcap', 'new.mcap')
     assert (tmp_path / 'new' / 'metadata.yaml').read_text() == meta
+
+
+def test_single_bag_summary_is_written(tmp_path, capsys):
+    a = write_sim_bag(tmp_path / 'a', SimConfig(duration=2.0))
+    summary = tmp_path / 'one.csv'
+    assert main([str(a), '--summary', str(summary), '--no-progress']) == 0
+    assert f'wrote {summary}' in capsys.readouterr().out
+    with open(summary) as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 1 and rows[0]['bag'] == str(a) and rows[0]['status'] == 'ok'
+    assert int(rows[0]['imu_out']) == 400 and float(rows[0]['total_deg']) > 0
+
+
+def test_batch_refuses_colliding_output_names_and_a_bag_listed_twice(tmp_path, capsys):
+    for d in ('x', 'y'):
+        (tmp_path / d).mkdir()
+    a = write_sim_bag(tmp_path / 'x' / 'run', SimConfig(duration=2.0))
+    b = write_sim_bag(tmp_path / 'y' / 'run', SimConfig(duration=2.0, seed=2))
+    out = tmp_path / 'out'
+    assert main([str(a), str(b), '--output-dir', str(out), '--no-progress']) == 2
+    assert 'would both write' in capsys.readouterr().err
+    assert not out.exists()                    # refused before anything was written
+    assert main([str(a), str(tmp_path / 'x' / '..' / 'x' / 'run'), '--no-progress']) == 2
+    assert 'listed twice' in capsys.readouterr().err

@@ -25,7 +25,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .bagio import BagError
-from .playback import load_values, plot, replay_bag
+from .playback import ReplayResult, load_values, plot, replay_bag
 from ..eval import groundtruth
 from ..ros.params import ParameterError, ekf_params
 
@@ -77,7 +77,14 @@ def replay_one(job: tuple[Path, dict[str, Any], Path | None, str | None, str, bo
     except Exception as exc:  # noqa: BLE001 - one bad bag must not stop the batch
         row['error'] = f'{type(exc).__name__}: {exc}'
         return row
+    row.update(result_row(res))
+    return row
+
+
+def result_row(res: ReplayResult) -> dict[str, Any]:
+    """Return the summary-row fields (:data:`SUMMARY_COLUMNS`) of one successful replay."""
     m = res.metrics
+    row: dict[str, Any] = {}
     row.update(status='ok', imu_in=res.imu_in, imu_out=res.imu_out, mag_used=res.mag_used,
                duration_s=round(res.bag_duration_s, 3), wall_s=round(res.wall_s, 3),
                speed_x=round(res.bag_duration_s / res.wall_s, 1) if res.wall_s > 0 else '',
@@ -93,6 +100,29 @@ def replay_one(job: tuple[Path, dict[str, Any], Path | None, str | None, str, bo
     return row
 
 
+def check_batch(bags: Sequence[Path], output_dir: Path | None) -> None:
+    """Refuse a batch that names one bag twice, or two bags whose outputs would collide.
+
+    Raises :class:`ValueError` naming them: the output bags are written to
+    ``output_dir / <bag name>`` and the rows are keyed by the bag's path.
+    """
+    seen: dict[Path, Path] = {}
+    for b in bags:
+        key = Path(b).resolve()
+        if key in seen:
+            raise ValueError(f'bag {b} is listed twice (as {seen[key]} and {b})')
+        seen[key] = Path(b)
+    if output_dir is None:
+        return
+    names: dict[str, Path] = {}
+    for b in bags:
+        n = _bag_name(Path(b))
+        if n in names:
+            raise ValueError(f'bags {names[n]} and {b} would both write {output_dir / n}: '
+                             'rename one, or replay them into separate --output-dir')
+        names[n] = Path(b)
+
+
 def replay_many(bags: Sequence[Path], values: dict[str, Any], output_dir: Path | None,
                 jobs: int = 1, ground_truth: str | None = None, align: str = 'auto',
                 mounting: bool = False, log=None) -> list[dict[str, Any]]:
@@ -102,6 +132,7 @@ def replay_many(bags: Sequence[Path], values: dict[str, Any], output_dir: Path |
     """
     from multiprocessing import get_context
 
+    check_batch(bags, output_dir)
     if output_dir is not None:
         output_dir.mkdir(parents=True, exist_ok=True)
     work = [(b, values, output_dir, ground_truth, align, mounting) for b in bags]
@@ -187,6 +218,11 @@ def _batch_main(args: argparse.Namespace, values: dict[str, Any]) -> int:
                          + f'{_bag_name(Path(row["bag"]))} {what}' + ('\x1b[K' if tty else '\n'))
         sys.stderr.flush()
 
+    try:
+        check_batch(bags, out_dir)
+    except ValueError as exc:
+        print(f'replay: {exc}', file=sys.stderr)
+        return 2
     rows = replay_many(bags, values, out_dir, args.jobs, args.ground_truth, args.align,
                        args.mounting, log)
     if tty:
@@ -229,7 +265,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--output', help='output bag directory to write (MCAP; one input bag)')
     ap.add_argument('--output-dir', help='many bags: write each output bag and summary.csv here')
     ap.add_argument('--jobs', type=int, default=1, help='bags replayed in parallel (processes)')
-    ap.add_argument('--summary', help='many bags: the summary CSV (default DIR/summary.csv)')
+    ap.add_argument('--summary', help='the summary CSV (many bags: default DIR/summary.csv; '
+                    'one bag: its one row)')
     ap.add_argument('--ground-truth', metavar='TOPIC',
                     help='ground-truth orientation topic (QuaternionStamped, PoseStamped, '
                     'Odometry or Imu); required to be present (default: the ground_truth_topic '
@@ -298,6 +335,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'{m["position_final_m"]:.2f} m')
         if args.output:
             print(f'wrote {args.output}')
+    if args.summary:
+        write_summary([{'bag': args.bag[0], **result_row(res)}], Path(args.summary))
+        if not args.json:
+            print(f'wrote {args.summary}')
     if args.plot:
         plot(res, args.plot, ekf_params(values).use_mag)
         if not args.json:
