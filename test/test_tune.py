@@ -143,3 +143,44 @@ def test_tune_objective_equals_replay_total_on_the_sample_bag(mode):
     res = replay_bag(bag, start)
     assert res.metrics['alignment'] == ('none' if mode == '9D' else 'heading')
     assert objective == pytest.approx(res.metrics['total'], abs=1e-6), (objective, res.metrics)
+
+
+def _params_file(path: Path, **values) -> str:
+    path.write_text('/**:\n  ros__parameters:\n' + ''.join(
+        f'    {k}: {v}\n' for k, v in values.items()))
+    return str(path)
+
+
+def test_topics_come_from_the_params_file(tmp_path, capsys):
+    from bagtools import write_sim_bag
+    bags = []
+    for s in (1, 2):
+        bags.append(str(write_sim_bag(tmp_path / f'b{s}', SimConfig(duration=4.0, seed=s),
+                                      imu_topic='/sensor/imu')))
+    pf = _params_file(tmp_path / 'p.yaml', imu_topic='/sensor/imu',
+                      ground_truth_topic='/ground_truth/orientation')
+    args = bags + ['--trials', '1', '--mode', '9D', '--params', 'acc_noise_density',
+                   '--storage', f'sqlite:///{tmp_path / "t.db"}', '--no-progress',
+                   '--output', str(tmp_path / 'o.yaml')]
+    assert main(args + ['--params-file', pf]) == 0
+    pf2 = _params_file(tmp_path / 'p2.yaml', imu_topic='/sensor/imu',
+                       ground_truth_topic='/nope')
+    assert main(args + ['--params-file', pf2, '--study', 'other']) == 2
+    assert "no ground-truth topic '/nope'" in capsys.readouterr().err
+
+
+def test_a_study_refuses_other_fixed_starting_values(tmp_path, capsys):
+    bags = [str(b) for b in _bags(tmp_path / 'bags', n=2, duration=4.0)]
+    args = bags + ['--trials', '1', '--mode', '9D', '--params', 'acc_noise_density',
+                   '--storage', f'sqlite:///{tmp_path / "t.db"}', '--study', 's',
+                   '--no-progress', '--output', str(tmp_path / 'o.yaml')]
+    a = _params_file(tmp_path / 'a.yaml', gyro_noise_density=0.004)
+    b = _params_file(tmp_path / 'b.yaml', gyro_noise_density=0.008)
+    assert main(args + ['--params-file', a]) == 0
+    assert main(args + ['--params-file', a]) == 0            # the same settings: one study
+    capsys.readouterr()
+    assert main(args + ['--params-file', b]) == 2
+    assert 'starting values of gyro_noise_density' in capsys.readouterr().err
+    # The searched parameter's start is the study's first trial, not part of its identity.
+    c = _params_file(tmp_path / 'c.yaml', gyro_noise_density=0.004, acc_noise_density=0.01)
+    assert main(args + ['--params-file', c]) == 0

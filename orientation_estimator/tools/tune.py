@@ -18,6 +18,7 @@ so that clearly worse trials are pruned. Bags are held out for validation (every
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import socket
@@ -60,9 +61,17 @@ class Setup:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def identity(self) -> dict[str, Any]:
-        """Return the settings two workers on one study must share."""
-        return {'train': self.train, 'model': self.model, 'mode': self.mode,
-                'params': sorted(self.params), 'gt_topic': self.gt_topic, 'align': self.align}
+        """Return the settings two workers on one study must share (JSON values).
+
+        Besides the bags, model, mode, searched names, topics and alignment, the starting
+        value of every parameter that is not searched: it is part of the objective, so two
+        workers with different params files must not share a study.
+        """
+        fixed = {k: v for k, v in sorted(self.start.items()) if k not in self.params}
+        return json.loads(json.dumps(
+            {'train': self.train, 'model': self.model, 'mode': self.mode,
+             'params': sorted(self.params), 'gt_topic': self.gt_topic, 'align': self.align,
+             'imu_topic': self.imu_topic, 'mag_topic': self.mag_topic, 'start': fixed}))
 
 
 def search_names(model: str, mode: str, only: Sequence[str] | None = None) -> list[str]:
@@ -203,6 +212,11 @@ def load_study(storage_url: str, name: str, setup: Setup, sampler: str, seed: in
         study.set_user_attr('setup', mine)
     elif theirs != mine:
         diff = sorted(k for k in mine if theirs.get(k) != mine[k])
+        if 'start' in diff:
+            old = theirs.get('start') or {}
+            names = sorted(k for k in set(old) | set(mine['start'])
+                           if old.get(k) != mine['start'].get(k))
+            diff[diff.index('start')] = 'starting values of ' + ', '.join(names)
         raise ParameterError(f'study {name!r} in {storage_url} was started with other '
                              f'{", ".join(diff)}; use another --study (or the same settings)')
     return study
@@ -338,8 +352,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--mode', choices=tuple(MODES), default='both')
     ap.add_argument('--params', nargs='+', metavar='NAME', help='search only these tunables')
     ap.add_argument('--params-file', help='starting parameters (default: the shipped ones)')
-    ap.add_argument('--ground-truth', default='/ground_truth/orientation', metavar='TOPIC',
-                    help='ground-truth topic (QuaternionStamped, PoseStamped, Odometry, Imu)')
+    ap.add_argument('--ground-truth', default=None, metavar='TOPIC',
+                    help='ground-truth topic (QuaternionStamped, PoseStamped, Odometry, Imu; '
+                    'default: the ground_truth_topic parameter)')
     ap.add_argument('--align', choices=groundtruth.ALIGNMENTS, default='auto',
                     help='world alignment (default: rotation in 9D, heading in 6D)')
     ap.add_argument('--sampler', choices=('tpe', 'random', 'cmaes'), default='tpe')
@@ -370,7 +385,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         setup = Setup(train=train, validation=val, model=model, mode=a.mode,
                       params=search_names(model, a.mode, a.params), start=start,
-                      gt_topic=absolute_topic(a.ground_truth), align=a.align)
+                      gt_topic=absolute_topic(a.ground_truth or start['ground_truth_topic']),
+                      align=a.align, imu_topic=absolute_topic(start['imu_topic']),
+                      mag_topic=absolute_topic(start['mag_topic']))
         data = Data(setup)
         for b in train + val:
             data.recording(b)                                # clear errors before the study
