@@ -8,8 +8,10 @@ On one bag (default BROAD trial 01), in one run, best of ``--repeat``:
 * ``replay`` as users run it (bag in, bag out, metrics), and ``replay`` without an output bag;
 * the split: read (iterate the input messages), decode (the CDR decoders), filter
   (:func:`run_batch` on the decoded arrays: the same update calls), pipeline (the node's
-  per-message path: checks, filter, encode), write (the encoded output into an MCAP bag),
-  compression (the same with zstd chunks, the input bags' setting).
+  per-message path: checks, filter, encode), write (the encoded output into an MCAP bag with
+  :class:`~orientation_estimator.tools.bagio.BagWriter`, as ``replay`` writes it; beside it
+  rosbags' own ``Writer.write``), compression (rosbags' writer with zstd chunks, the input
+  bags' setting, over its uncompressed write).
 
 Times are wall-clock on a machine shared with other work: compare the ratios printed in one
 run, not figures across runs.
@@ -30,7 +32,7 @@ import numpy as np  # noqa: E402
 from orientation_estimator.ros import cdr  # noqa: E402
 from orientation_estimator.ros.params import ekf_params  # noqa: E402
 from orientation_estimator.ros.pipeline import Pipeline  # noqa: E402
-from orientation_estimator.tools.bagio import open_bag  # noqa: E402
+from orientation_estimator.tools.bagio import BagWriter, open_bag  # noqa: E402
 from orientation_estimator.tools.playback import load_values, replay_bag  # noqa: E402
 
 TRIAL_01 = (Path(__file__).resolve().parents[2] / 'shared' / 'broad'
@@ -121,8 +123,20 @@ def run_pipeline(values, msgs) -> list[tuple[int, bytes, bytes]]:
     return out
 
 
-def write_out(encoded, out: Path, compress: bool = False) -> None:
-    """Write the encoded output into an MCAP bag."""
+def write_out(encoded, out: Path) -> None:
+    """Write the encoded output into an MCAP bag with :class:`BagWriter`, as ``replay`` does."""
+    w = BagWriter(out, [('/imu/data', 'sensor_msgs/msg/Imu'),
+                        ('/odometry/imu', 'nav_msgs/msg/Odometry')])
+    try:
+        for t, a, b in encoded:
+            w.write(0, t, a)
+            w.write(1, t, b)
+    finally:
+        w.close()
+
+
+def write_out_rosbags(encoded, out: Path, compress: bool = False) -> None:
+    """Write the encoded output with rosbags' own ``Writer`` (the writer's floor, and zstd)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
     from rosbags.typesys import Stores, get_typestore
@@ -170,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         t_filt, _ = best_of(lambda: run_filter(values, imu, mag), rep)
         t_pipe, enc = best_of(lambda: run_pipeline(values, msgs), rep)
         t_write, _ = best_of(lambda: write_out(enc, fresh()), rep)
-        t_zstd, _ = best_of(lambda: write_out(enc, fresh(), True), rep)
+        t_write_rb, _ = best_of(lambda: write_out_rosbags(enc, fresh()), rep)
+        t_zstd, _ = best_of(lambda: write_out_rosbags(enc, fresh(), True), rep)
         t_floor_z, _ = best_of(lambda: copy_bag(bag, fresh(), True), rep)
     dur = res.bag_duration_s
     print(f'{bag.name}: {dur:.1f} s of data, {n_msgs} input messages, {res.imu_out} IMU '
@@ -186,11 +201,12 @@ def main(argv: list[str] | None = None) -> int:
         ('  filter (run_batch on the arrays)', t_filt),
         ('  pipeline (decode + checks + filter + encode)', t_pipe),
         ('  encode + checks (pipeline - filter - IMU/mag decode)', t_pipe - t_filt - t_dec_in),
-        ('  write the output (MCAP, uncompressed)', t_write),
-        ('  compression (zstd chunks, extra)', t_zstd - t_write),
+        ('  write the output (BagWriter, as replay; MCAP, uncompressed)', t_write),
+        ('    the same with rosbags Writer.write (its floor)', t_write_rb),
+        ('    compression (rosbags, zstd chunks, extra)', t_zstd - t_write_rb),
     ]
     for name, t in rows:
-        print(f'{name:56s} {t:7.3f} s  {dur / t if t > 0 else float("inf"):7.1f}x real time')
+        print(f'{name:62s} {t:7.3f} s  {dur / t if t > 0 else float("inf"):7.1f}x real time')
     print(f'replay / floor = {t_replay / t_floor:.2f}; replay: {dur / t_replay:.0f}x real time '
           f'(target 100x)')
     return 0
