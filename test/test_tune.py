@@ -184,3 +184,32 @@ def test_a_study_refuses_other_fixed_starting_values(tmp_path, capsys):
     # The searched parameter's start is the study's first trial, not part of its identity.
     c = _params_file(tmp_path / 'c.yaml', gyro_noise_density=0.004, acc_noise_density=0.01)
     assert main(args + ['--params-file', c]) == 0
+
+
+class _NeverAligns(Data):
+    def bag_error(self, path, values):
+        return 180.0
+
+
+def test_no_prune_keeps_a_never_aligning_trial():
+    setup = Setup(train=['a', 'b'], validation=['c'], model='orientation', mode='9D',
+                  params=[], start={}, gt_topic='/gt', align='auto')
+    study = optuna.create_study()
+    with pytest.raises(optuna.TrialPruned):
+        _NeverAligns(setup).mean_error(setup.train, {}, study.ask())
+    assert _NeverAligns(setup, prune=False).mean_error(setup.train, {}, study.ask()) == 180.0
+
+
+def test_explicit_bags_sorted_and_params_files_repeated(tmp_path, capsys):
+    bags = [str(b) for b in _bags(tmp_path / 'bags', n=2, duration=4.0)]
+    a = _params_file(tmp_path / 'a.yaml', gyro_noise_density=0.004)
+    b = _params_file(tmp_path / 'b.yaml', acc_lowpass_tau=0.02)
+    out = tmp_path / 'o.yaml'
+    assert main(bags[::-1] + ['--trials', '1', '--mode', '9D', '--params', 'acc_noise_density',
+                              '--storage', f'sqlite:///{tmp_path / "t.db"}', '--no-progress',
+                              '--params-file', a, '--params-file', b, '--output',
+                              str(out)]) == 0
+    text = capsys.readouterr().out
+    assert 'training bags (1): b0' in text and 'validation bags (1): b1' in text, text
+    tuned = load_params_file(out)
+    assert tuned['gyro_noise_density'] == 0.004 and tuned['acc_lowpass_tau'] == 0.02

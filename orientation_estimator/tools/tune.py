@@ -35,7 +35,7 @@ from .playback import absolute_topic
 from .replay import expand_bags
 from ..eval import groundtruth
 from ..eval.broad import Ours
-from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_params_file,
+from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_params_files,
                           render_yaml, validate)
 
 DEFAULT_STORAGE = 'sqlite:///tune.db'
@@ -102,8 +102,9 @@ def suggest(trial, names: Sequence[str]) -> dict[str, Any]:
 class Data:
     """The bags of a study, read once per process, and the objective on them."""
 
-    def __init__(self, setup: Setup) -> None:
+    def __init__(self, setup: Setup, prune: bool = True) -> None:
         self.setup = setup
+        self.prune = prune
         self.cache: dict[str, ImuRecording] = {}
 
     def recording(self, path: str) -> ImuRecording:
@@ -140,9 +141,9 @@ class Data:
         errs = []
         for k, b in enumerate(bags):
             errs.append(self.bag_error(b, values))
-            if trial is not None and errs[-1] >= NOT_ALIGNED:
+            if trial is not None and self.prune and errs[-1] >= NOT_ALIGNED:
                 raise optuna.TrialPruned(f'the filter never aligned on {Path(b).name}')
-            if trial is not None:
+            if trial is not None and self.prune:
                 trial.report(float(np.mean(errs)), k)
                 if trial.should_prune():
                     raise optuna.TrialPruned(f'pruned after {k + 1} of {len(bags)} bags')
@@ -228,7 +229,7 @@ def _worker(job: tuple[str, str, Setup, str, int | None, bool, int, float | None
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = load_study(storage, name, setup, sampler, seed, prune)
-    data = Data(setup)
+    data = Data(setup, prune)
     study.optimize(data.objective, n_trials=n_trials, timeout=timeout, catch=(BagError,))
     return n_trials
 
@@ -236,7 +237,11 @@ def _worker(job: tuple[str, str, Setup, str, int | None, bool, int, float | None
 def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
               sampler: str = 'tpe', seed: int | None = None, prune: bool = True,
               timeout: float | None = None, progress=None):
-    """Add ``trials`` trials to the study with ``jobs`` processes; return the study."""
+    """Add ``trials`` trials to the study with ``jobs`` processes; return the study.
+
+    ``progress(study, trial)`` is called after each trial with one process only (``jobs`` 1):
+    worker processes do not report back.
+    """
     from multiprocessing import get_context
 
     import optuna
@@ -251,7 +256,7 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
              timeout) for k, n in enumerate(share)]
     if jobs == 1:
         cb = [progress] if progress is not None else None
-        data = Data(setup)
+        data = Data(setup, prune)
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         study.optimize(data.objective, n_trials=trials, timeout=timeout, callbacks=cb,
                        catch=(BagError,))
@@ -345,13 +350,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help=f'Optuna storage URL or FILE.journal (default {DEFAULT_STORAGE})')
     ap.add_argument('--study', default=None, help='study name (default: MODEL-MODE)')
     ap.add_argument('--trials', type=int, default=100, help='trials this run adds')
-    ap.add_argument('--jobs', type=int, default=1, help='worker processes')
+    ap.add_argument('--jobs', type=int, default=1,
+                    help='worker processes (more than 1: no per-trial progress lines)')
     ap.add_argument('--timeout', type=float, default=None, help='s per worker')
     ap.add_argument('--model', choices=MODELS, default=None,
                     help='estimator model (default: that of --params-file, else orientation)')
     ap.add_argument('--mode', choices=tuple(MODES), default='both')
     ap.add_argument('--params', nargs='+', metavar='NAME', help='search only these tunables')
-    ap.add_argument('--params-file', help='starting parameters (default: the shipped ones)')
+    ap.add_argument('--params-file', action='append', default=None,
+                    help='starting parameters (repeatable, later files win; default: the '
+                    'shipped ones)')
     ap.add_argument('--ground-truth', default=None, metavar='TOPIC',
                     help='ground-truth topic (QuaternionStamped, PoseStamped, Odometry, Imu; '
                     'default: the ground_truth_topic parameter)')
@@ -359,7 +367,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help='world alignment (default: rotation in 9D, heading in 6D)')
     ap.add_argument('--sampler', choices=('tpe', 'random', 'cmaes'), default='tpe')
     ap.add_argument('--seed', type=int, default=None)
-    ap.add_argument('--no-prune', action='store_true', help='do not prune trials')
+    ap.add_argument('--no-prune', action='store_true',
+                    help=f'do not prune trials (a bag where the filter never aligns then '
+                    f'counts {NOT_ALIGNED:.0f} deg)')
     ap.add_argument('--output', default='tuned.yaml', help='params file of the best set')
     ap.add_argument('--plot', metavar='PREFIX',
                     help='write PREFIX_history.png and PREFIX_importances.png')
@@ -368,12 +378,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.trials < 0 or a.jobs < 1:
         ap.error('--trials must be >= 0 and --jobs >= 1')
     try:
-        start = {**defaults(), **(load_params_file(a.params_file) if a.params_file else {})}
+        start = {**defaults(), **(load_params_files(a.params_file) if a.params_file else {})}
         model = a.model or start['model']
         start['model'] = model
         if a.mode != 'both':
             start['use_mag'] = a.mode == '9D'
-        bags = [str(b) for b in expand_bags(a.bags)]
+        bags = sorted((str(b) for b in expand_bags(a.bags)), key=lambda b: (Path(b).name, b))
         if a.validation:
             val = [str(b) for b in expand_bags(a.validation)]
             train = [b for b in bags if b not in val]
