@@ -91,6 +91,21 @@ def test_slerp_onto_against_scipy_exact_at_shared_stamps_and_none_across_gaps(rn
     assert np.array_equal(out[shared], q[np.searchsorted(g_ns, t_ns[shared])])
 
 
+def test_out_of_order_and_duplicate_ground_truth_stamps_are_sorted_first(rng):
+    g_ns = np.arange(0, 1_000_000_000, 20_000_000, dtype=np.int64)
+    q = _rot(rng, len(g_ns))
+    t_ns = np.arange(0, 1_000_000_000, 7_000_000, dtype=np.int64)
+    want = groundtruth.slerp_onto(groundtruth.GroundTruth(g_ns, q), t_ns)
+    order = rng.permutation(len(g_ns))
+    dup = order[:5]                                   # five samples recorded twice
+    gt = groundtruth.GroundTruth(np.concatenate((g_ns[order], g_ns[dup])),
+                                 np.concatenate((q[order], q[dup])))
+    assert np.array_equal(gt.stamps_ns, g_ns)
+    out = groundtruth.slerp_onto(gt, t_ns)
+    assert np.array_equal(np.isnan(out), np.isnan(want))
+    assert np.allclose(out[np.isfinite(out)], want[np.isfinite(want)], atol=1e-12)
+
+
 def test_fit_alignment_recovers_world_and_mounting(rng):
     q_est = _rot(rng, 500)
     A, M = _rot(rng), _rot(rng)
