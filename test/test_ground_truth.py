@@ -129,6 +129,23 @@ def test_fit_alignment_recovers_world_and_mounting(rng):
     assert m9['total'] < 1e-4 and m9['world_alignment_deg'] > 60       # deg
 
 
+def test_plot_draws_the_aligned_estimate(tmp_path, rng):
+    from orientation_estimator.tools.playback import plot, replay_bag
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    rec = simulate(SimConfig(duration=10.0, rate=100.0, seed=4))
+    A, M = _rot(rng), _rot(rng)
+    bag = _write_gt_bag(tmp_path / 'bag', rec, 'sensor_msgs/msg/Imu', '/mocap/orientation', A, M)
+    res = replay_bag(bag, ground_truth='/mocap/orientation', mounting=True)
+    png = tmp_path / 'p.png'
+    err = plot(res, png, use_mag=True, mounting=True)
+    assert png.stat().st_size > 10_000
+    ok = np.isfinite(err) & np.array(res.aligned)
+    assert ok.sum() > 500
+    # The errors drawn are the ones scored: their RMS is the replay's total RMSE.
+    assert np.sqrt(np.mean(err[ok] ** 2)) == pytest.approx(res.metrics['total'], rel=1e-6)
+    assert res.metrics['total'] < 1.0
+
+
 def _write_gt_bag(path, rec, msgtype, topic, A, M, every=4):
     """Write IMU and magnetometer of ``rec``, and A ⊗ q_true ⊗ M as ``msgtype`` every 4th."""
     from rosbags.rosbag2 import Writer

@@ -212,6 +212,33 @@ def fit_alignment(q_est: Array, q_gt: Array, world: str = 'rotation',
     return al
 
 
+@dataclass
+class Aligned:
+    """The estimate in the ground truth's world and body, beside the ground truth.
+
+    ``q_est`` (N, 4) is ``world ⊗ q_est ⊗ mounting``, ``q_gt`` (N, 4) the ground truth
+    slerped onto the estimates' stamps (NaN where there is none), ``mask`` (N,) the samples
+    scored (and fitted on).
+    """
+
+    q_est: Array
+    q_gt: Array
+    mask: NDArray[np.bool_]
+    alignment: Alignment
+
+
+def align_to(stamps_ns: NDArray[np.int64], q_est: Array, gt: GroundTruth, mask: Array,
+             use_mag: bool, align: str = 'auto', mounting: bool = False) -> Aligned:
+    """Return ``q_est`` aligned to ``gt`` as :func:`score` scores it (its fit over ``mask``)."""
+    align = effective_align(align, use_mag, False)
+    q_est = np.asarray(q_est, dtype=float)
+    q_gt = slerp_onto(gt, stamps_ns)
+    m = (np.asarray(mask, dtype=bool) & np.all(np.isfinite(q_gt), axis=1)
+         & np.all(np.isfinite(q_est), axis=1))
+    al = fit_alignment(q_est[m], q_gt[m], align, mounting)
+    return Aligned(al.apply(q_est), q_gt, m, al)
+
+
 def score(stamps_ns: NDArray[np.int64], q_est: Array, gt: GroundTruth, mask: Array,
           use_mag: bool, align: str = 'auto', mounting: bool = False,
           cov_xy: Array | None = None) -> dict[str, float]:
@@ -225,13 +252,8 @@ def score(stamps_ns: NDArray[np.int64], q_est: Array, gt: GroundTruth, mask: Arr
     ``samples_scored``, ``world_alignment_deg``, ``mounting_deg`` and, with ``cov_xy``
     (N, 2, 2), ``inclination_within_2sigma``.
     """
-    align = effective_align(align, use_mag, False)
-    q_est = np.asarray(q_est, dtype=float)
-    q_gt = slerp_onto(gt, stamps_ns)
-    m = (np.asarray(mask, dtype=bool) & np.all(np.isfinite(q_gt), axis=1)
-         & np.all(np.isfinite(q_est), axis=1))
-    al = fit_alignment(q_est[m], q_gt[m], align, mounting)
-    q_al = al.apply(q_est)
+    a = align_to(stamps_ns, q_est, gt, mask, use_mag, align, mounting)
+    q_al, q_gt, m, al = a.q_est, a.q_gt, a.mask, a.alignment
     total, heading, incl = error_angles(q_al, q_gt)
     out = {'total': rmse_deg(total, m), 'heading': rmse_deg(heading, m),
            'inclination': rmse_deg(incl, m), 'samples_scored': int(np.sum(m)),

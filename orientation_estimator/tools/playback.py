@@ -19,6 +19,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from numpy.typing import NDArray
+
 from .bagio import (IMU_TYPE, BagError, BagWriter, bag_path, find_sidecar, input_connections,
                     iter_messages, open_bag)
 from ..eval import groundtruth
@@ -206,14 +208,9 @@ def position_errors(res: ReplayResult) -> dict[str, float]:
             'position_final_m': float(err[-1])}
 
 
-def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = 'auto',
-          mounting: bool = False) -> dict[str, Any]:
-    """Return the metrics of a replay against its ground truth (movement phases if known).
-
-    The ground truth is slerped onto the estimates and the worlds aligned (``align``, and the
-    mounting if asked) as :func:`orientation_estimator.eval.groundtruth.score` does; ``auto``
-    with a BROAD sidecar in 9D aligns nothing (its ground truth is ENU: BROAD's own metric).
-    """
+def _scored(res: ReplayResult, sidecar: Path | None
+            ) -> tuple[NDArray[np.int64], NDArray[np.bool_], str, groundtruth.GroundTruth]:
+    """Return the stamps, the mask scored, what it covers and the ground truth of a replay."""
     st = np.array(res.stamps_ns, dtype=np.int64)
     mask = np.array(res.aligned, dtype=bool)
     where = 'all aligned samples'
@@ -225,10 +222,22 @@ def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = '
                 mv |= (st >= a) & (st <= b)
             mask &= mv
             where = 'movement phases'
+    gt = groundtruth.GroundTruth(np.array(res.gt_ns, dtype=np.int64), np.array(res.gt_q))
+    return st, mask, where, gt
+
+
+def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = 'auto',
+          mounting: bool = False) -> dict[str, Any]:
+    """Return the metrics of a replay against its ground truth (movement phases if known).
+
+    The ground truth is slerped onto the estimates and the worlds aligned (``align``, and the
+    mounting if asked) as :func:`orientation_estimator.eval.groundtruth.score` does; ``auto``
+    with a BROAD sidecar in 9D aligns nothing (its ground truth is ENU: BROAD's own metric).
+    """
+    st, mask, where, gt = _scored(res, sidecar)
     align = groundtruth.effective_align(align, use_mag, sidecar is not None)
     c = np.array(res.cov_xy)
     cov = np.stack((np.stack((c[:, 0], c[:, 1]), 1), np.stack((c[:, 1], c[:, 2]), 1)), 1)
-    gt = groundtruth.GroundTruth(np.array(res.gt_ns, dtype=np.int64), np.array(res.gt_q))
     m: dict[str, Any] = groundtruth.score(st, np.array(res.q), gt, mask, use_mag, align,
                                           mounting, cov)
     m['scored_over'] = where
@@ -236,39 +245,52 @@ def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = '
     return m
 
 
-def plot(res: ReplayResult, path: str | Path, use_mag: bool) -> None:
-    """Draw estimate vs ground truth (Euler angles) and the errors into a PNG."""
+def plot(res: ReplayResult, path: str | Path, use_mag: bool, align: str = 'auto',
+         mounting: bool = False, sidecar: Path | None = None) -> NDArray[np.float64] | None:
+    """Draw estimate vs ground truth (Euler angles) and the errors into a PNG.
+
+    With a ground truth the estimate is drawn as scored (:func:`score`: slerped ground truth,
+    the world aligned by ``align``, the mounting if asked), in the ground truth's world; the
+    total error drawn (deg, (N,), NaN without ground truth) is returned.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     from ..core.kinematics.euler import euler_from_quat
-    from ..eval.metrics import error_angles, remove_heading_offset
+    from ..eval.metrics import error_angles
 
     st = np.array(res.stamps_ns, dtype=np.int64)
     t = (st - st[0]) * 1e-9
     q = np.array(res.q)
+    drawn = None
+    a = None
+    if res.gt_ns:
+        _, mask, _, gt = _scored(res, sidecar)
+        a = groundtruth.align_to(st, q, gt, mask, use_mag,
+                                 groundtruth.effective_align(align, use_mag,
+                                                             sidecar is not None), mounting)
+        q = a.q_est
     fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
     eul = np.degrees(np.array([euler_from_quat(x) for x in q[::10]]))
     names = ('roll', 'pitch', 'yaw')
     for k in range(3):
         axes[0].plot(t[::10], eul[:, k], lw=0.8, label=f'{names[k]} estimate')
-    if res.gt_ns:
-        gns = np.array(res.gt_ns, dtype=np.int64)
-        gq = np.array(res.gt_q)
-        tg = (gns - st[0]) * 1e-9
-        geul = np.degrees(np.array([euler_from_quat(x) for x in gq[::10]]))
+    if a is not None:
+        gq = a.q_gt
+        have = np.all(np.isfinite(gq), axis=1)
+        sub = np.flatnonzero(have)[::10]
+        geul = np.degrees(np.array([euler_from_quat(x) for x in gq[sub]]).reshape(-1, 3))
         for k in range(3):
-            axes[0].plot(tg[::10], geul[:, k], 'k--', lw=0.6,
+            axes[0].plot(t[sub], geul[:, k], 'k--', lw=0.6,
                          label='ground truth' if k == 0 else None)
-        idx = np.clip(np.searchsorted(st, gns), 0, len(st) - 1)
-        qe = q[idx]
-        if not use_mag:
-            qe = remove_heading_offset(qe, gq)
-        tot, head, inc = (np.degrees(e) for e in error_angles(qe, gq))
-        axes[1].plot(tg, tot, lw=0.6, label='total')
-        axes[1].plot(tg, head, lw=0.6, label='heading')
-        axes[1].plot(tg, inc, lw=0.6, label='inclination')
+        gq_or_q = np.where(have[:, None], gq, q)          # no NaN into arccos
+        tot, head, inc = (np.degrees(e) for e in error_angles(q, gq_or_q))
+        tot, head, inc = (np.where(have, e, np.nan) for e in (tot, head, inc))
+        drawn = tot
+        axes[1].plot(t, tot, lw=0.6, label='total')
+        axes[1].plot(t, head, lw=0.6, label='heading')
+        axes[1].plot(t, inc, lw=0.6, label='inclination')
         axes[1].set_ylabel('error (deg)')
         axes[1].legend(loc='upper right')
         if res.metrics:
@@ -285,6 +307,7 @@ def plot(res: ReplayResult, path: str | Path, use_mag: bool) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+    return drawn
 
 
 def load_values(params_files: str | Sequence[str] | None, overrides: Iterable[str]

@@ -24,7 +24,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .bagio import BagError
+from .bagio import BagError, bag_path, find_sidecar
 from .playback import ReplayResult, load_values, plot, replay_bag
 from ..eval import groundtruth
 from ..ros.params import ParameterError, ekf_params
@@ -340,7 +340,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not args.json:
             print(f'wrote {args.summary}')
     if args.plot:
-        plot(res, args.plot, ekf_params(values).use_mag)
+        plot(res, args.plot, ekf_params(values).use_mag, args.align, args.mounting,
+             find_sidecar(bag_path(args.bag[0])))
         if not args.json:
             print(f'wrote {args.plot}')
     return 0
