@@ -7,9 +7,11 @@ CDR bytes, loopback, a private domain), so both see the same messages under the 
 
 * the floor: a minimal rclpy relay (raw subscription → raw publish of every IMU and
   magnetometer message, SingleThreadedExecutor);
-* a candidate: ``OrientationEstimatorNode`` (the shipped parameters) with the
-  SingleThreadedExecutor or rclpy's EventsExecutor (``rclpy.experimental``), or the same relay
-  with the EventsExecutor (does that executor lower the floor itself?).
+* a candidate: ``OrientationEstimatorNode`` (the shipped parameters with ``publish_tf:=false``,
+  as the relay publishes no TF) with the SingleThreadedExecutor or rclpy's EventsExecutor
+  (``rclpy.experimental``); the node with the shipped ``publish_tf: true`` (TF's own cost: the
+  difference to the first; TF needs tf2_msgs installed); or the same relay with the
+  EventsExecutor (does that executor lower the floor itself?).
 
 CPU is user + system time of each process from /proc over the window (after a warm-up),
 divided by the IMU messages it received in the window (each process counts them; the share of
@@ -39,7 +41,10 @@ from orientation_estimator.ros.params import shipped_params_file  # noqa: E402
 from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 
 HERE = Path(__file__).resolve()
-CANDIDATES = (('node', 'single'), ('node', 'events'), ('relay', 'events'))
+CANDIDATES = (('node', 'single'), ('node', 'events'), ('node+tf', 'single'),
+              ('relay', 'events'))
+"""``node``: the shipped parameters with ``publish_tf:=false`` (the relay publishes no TF);
+``node+tf``: the shipped parameters as they are (``publish_tf: true``), TF's cost beside it."""
 
 
 def _executor(kind: str):
@@ -64,6 +69,8 @@ def serve(what: str, executor: str, profile: str | None, counter: str | None = N
     from sensor_msgs.msg import Imu, MagneticField
 
     args = ['--ros-args', '--params-file', str(shipped_params_file())]
+    if what == 'node':
+        args += ['-p', 'publish_tf:=false']
     s = qos_profile_sensor_data                     # the node's input QoS, its queue depth
     qin = QoSProfile(depth=200, reliability=s.reliability, durability=s.durability,
                      history=s.history)
@@ -264,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--repeat', type=int, default=3)
     ap.add_argument('--rate', type=float, default=1000.0)
     ap.add_argument('--profile', action='store_true')
-    ap.add_argument('--serve', choices=('node', 'relay'), help=argparse.SUPPRESS)
+    ap.add_argument('--serve', choices=('node', 'node+tf', 'relay'), help=argparse.SUPPRESS)
     ap.add_argument('--executor', choices=('single', 'events'), default='single',
                     help=argparse.SUPPRESS)
     ap.add_argument('--profile-out', help=argparse.SUPPRESS)
