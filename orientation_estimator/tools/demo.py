@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     equal = same and (diff == 0.0 or (late and diff < 1e-9))
     print(f'live == offline replay: {equal} (max |Δq| = {diff:.1e}'
           + (', mag_late: equal to 1e-9, not to the bit)' if late else ')'))
-    plot(res, a.plot, values['use_mag'])
+    plot(res, a.plot, values['use_mag'], sidecar=find_sidecar(Path(a.bag)))
     print(f'wrote {a.plot}')
     answered = len(live.imu_out) == n_in and live.odom_out == n_in
     ok = answered and equal and proc.returncode == 0
