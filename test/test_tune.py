@@ -74,7 +74,7 @@ def test_tune_finds_the_known_best_within_its_budget(tmp_path):
     setup = Setup(train=bags[0::2], validation=bags[1::2], model='orientation', mode='9D',
                   params=['gyro_noise_density'], start=dict(load_params_file(
                       REPO / 'config' / 'orientation_estimator.yaml'), use_mag=True),
-                  gt_topic='/ground_truth/orientation', align='auto')
+                  gt_topic='/ground_truth/orientation', align='rotation')
     data = Data(setup)
     grid = np.logspace(-3, -1, 17)
     errs = [data.mean_error(setup.train, {**setup.start, 'gyro_noise_density': g})
@@ -84,7 +84,10 @@ def test_tune_finds_the_known_best_within_its_budget(tmp_path):
     assert min(errs) < errs[0] - 0.03 and min(errs) < errs[-1] - 0.03, errs
     out = tmp_path / 'tuned.yaml'
     db = f'sqlite:///{tmp_path / "t.db"}'
+    # align rotation: with 'auto' the simulated bags' sidecar means BROAD's metric (no world
+    # fitted), where a constant world offset of ~2 deg (seed 0) swamps the optimum.
     assert main(bags + ['--storage', db, '--trials', '30', '--mode', '9D', '--seed', '3',
+                        '--align', 'rotation',
                         '--params', 'gyro_noise_density', '--output', str(out),
                         '--no-progress']) == 0
     study = optuna.load_study(study_name='orientation-9D', storage=db)
