@@ -2,13 +2,14 @@
 
     tune BAG_OR_FOLDER... [--validation BAG...] [--storage URL] [--study NAME] [--trials 100]
         [--jobs K] [--model orientation] [--mode both] [--params NAME ...] [--output tuned.yaml]
-        [--plot PREFIX]
+        [--params-file YAML ...] [--ground-truth TOPIC] [--align auto] [--plot PREFIX]
 
 A study lives in an Optuna storage (default the SQLite file ``tune.db`` here; a path ending in
 ``.journal`` is a journal file; any URL Optuna accepts, e.g. PostgreSQL): started twice with the
 same storage and study name, ``tune`` works on one study, on one machine or several. The
 search space is :data:`~orientation_estimator.ros.params.SEARCH_SPACE` (every tunable the model
-reads; magnetometer settings only with 9D), or ``--params``. The objective is the mean over the
+reads; magnetometer settings only with 9D), or ``--params``; the other parameters and the
+topics come from the params files. The objective is the mean over the
 training bags of the total RMSE (deg; 9D, 6D or their mean), scored as
 :mod:`orientation_estimator.eval.groundtruth` does; after each bag the running mean is reported
 so that clearly worse trials are pruned. Bags are held out for validation (every other one, or
