@@ -205,9 +205,20 @@ def load_study(storage_url: str, name: str, setup: Setup, sampler: str, seed: in
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     pruner = (optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0)
               if prune else optuna.pruners.NopPruner())
-    study = optuna.create_study(storage=open_storage(storage_url), study_name=name,
-                                direction='minimize', load_if_exists=True,
-                                sampler=make_sampler(sampler, seed), pruner=pruner)
+    from sqlalchemy.exc import SQLAlchemyError
+
+    storage = open_storage(storage_url)
+    for attempt in range(10):
+        try:
+            study = optuna.create_study(storage=storage, study_name=name,
+                                        direction='minimize', load_if_exists=True,
+                                        sampler=make_sampler(sampler, seed), pruner=pruner)
+            break
+        except SQLAlchemyError:
+            # Two workers creating one new study race on its rows: the loser retries.
+            if attempt == 9 or '://' not in storage_url:
+                raise
+            time.sleep(0.1 * (attempt + 1))
     mine = setup.identity()
     theirs = study.user_attrs.get('setup')
     if theirs is None:
