@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import math
 from abc import ABC, abstractmethod
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -41,6 +42,8 @@ class Filter(ABC):
         self.params = params if params is not None else EkfParams()
         self.params.validate()
         self.front = FrontEnd(self.params)
+        # The front end's update_mag bound to this model (no wrapper frame on the hot path).
+        self.update_mag = partial(self.front.update_mag, self)      # type: ignore[method-assign]
         self.reset()
 
     # -- the interface -------------------------------------------------------------------------
@@ -59,7 +62,7 @@ class Filter(ABC):
 
         Returns whether it was used; the reasons for not using it are counted.
         """
-        return self.front.update_mag(self, self.state.q, t, mag)
+        return self.front.update_mag(self, t, mag)
 
     @abstractmethod
     def estimate(self) -> Estimate:

@@ -243,8 +243,8 @@ class FrontEnd:
 
     # -- magnetometer --------------------------------------------------------------------------
 
-    def update_mag(self, model: Filter, q: list[float], t: float, mag: ArrayLike) -> bool:
-        """Test one magnetometer sample ``mag`` (T, body) at ``q``; fuse its heading in ``model``.
+    def update_mag(self, model: Filter, t: float, mag: ArrayLike) -> bool:
+        """Test one magnetometer sample ``mag`` (T, body); fuse its heading into ``model``.
 
         Returns whether it was used; the reasons for not using it are counted.
         """
@@ -269,7 +269,7 @@ class FrontEnd:
         if s.status == Status.UNINITIALISED:
             s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
             return False
-        q0, q1, q2, q3 = q
+        q0, q1, q2, q3 = model.state.q
         # World-frame field: rows of R_wb applied to m.
         wx = ((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * mx + 2 * (q1 * q2 - q0 * q3) * my
               + 2 * (q1 * q3 + q0 * q2) * mz)
