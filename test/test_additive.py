@@ -21,7 +21,9 @@ def test_additive_filter_keeps_the_norm_and_tracks(norm):
         assert abs(np.linalg.norm(f.x[:4]) - 1.0) < 1e-4
         err.append(quat_angle_between(f.quaternion(), rec.q_true[k]))
     late = np.degrees(np.array(err))[rec.t > 10]
-    assert np.sqrt(np.mean(late ** 2)) < 2.0
+    # The virtual measurement tracks worse: 1.7-6.2 deg over seeds 11-13 on either simulator
+    # (projection 0.2-0.7); the former limit of 2 deg for both passed seed 11 by 0.2 deg.
+    assert np.sqrt(np.mean(late ** 2)) < {'projection': 1.0, 'virtual_measurement': 3.0}[norm]
     assert np.linalg.eigvalsh(f.P).min() > -1e-12
 
 

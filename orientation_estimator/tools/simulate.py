@@ -2,13 +2,17 @@
 
     ros2 run orientation_estimator simulate OUT [--duration 60] [--rate 200] [--translation 1]
         [--rest-every 10] [--rest-length 3] [--gyro-bias X Y Z] [--acc-bias X Y Z] ...
+        [--hard-iron X Y Z --iron-start 30] [--dipole X Y Z MX MY MZ] [--mag-spike-rate 0.1]
+        [--tap-rate 0.5] [--vibration-amplitude 3] [--gyro-bias-walk 1e-4] ...
 
 Topics: ``/imu/data_raw`` (``sensor_msgs/Imu``, frame ``imu_link``), ``/imu/mag``
 (``sensor_msgs/MagneticField``, tesla, at ``--mag-rate``), ``/ground_truth/orientation``
 (``geometry_msgs/QuaternionStamped``, ENU) and ``/ground_truth/odometry`` (``nav_msgs/Odometry``:
 pose in ``odom``, ENU; twist in ``imu_link``). Beside the bag, ``OUT.json`` holds the movement
 intervals (BROAD's sidecar format), so that ``replay`` and the benchmarks score it like BROAD.
-The sensor models, noise and biases are those of :mod:`orientation_estimator.tools.sim`.
+The sensor models, noise, biases and disturbances (body-fixed iron appearing at a chosen time,
+world-fixed dipoles, field spikes, taps, vibration, bias random walk) are those of
+:mod:`orientation_estimator.tools.sim`.
 """
 
 from __future__ import annotations
@@ -133,6 +137,59 @@ def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None
     return path
 
 
+def add_disturbance_args(ap: argparse.ArgumentParser) -> None:
+    """Add the disturbance options of :class:`~orientation_estimator.tools.sim.SimConfig`."""
+    d = SimConfig()
+    g = ap.add_argument_group('disturbances (all off by default)')
+    g.add_argument('--motion-ramp', type=float, default=d.motion_ramp,
+                   help='s, smooth start and end of each motion')
+    g.add_argument('--gyro-bias-walk', type=float, default=d.gyro_bias_walk,
+                   help='random walk of each gyro-bias axis, rad/s/√s')
+    g.add_argument('--gyro-scale', type=float, nargs=3, default=d.gyro_scale,
+                   metavar=('X', 'Y', 'Z'), help='gyro scale-factor errors (0.01 = 1 %%)')
+    g.add_argument('--hard-iron', type=float, nargs=3, default=d.hard_iron,
+                   metavar=('X', 'Y', 'Z'), help='body-fixed field offset, T')
+    g.add_argument('--soft-iron', type=float, nargs=9, default=d.soft_iron,
+                   metavar='M', help='body-fixed soft-iron matrix, row-major')
+    g.add_argument('--iron-start', type=float, default=d.iron_start,
+                   help='s, when the hard/soft iron appears (0 = throughout)')
+    g.add_argument('--dipole', type=float, nargs=6, action='append', default=[],
+                   metavar=('X', 'Y', 'Z', 'MX', 'MY', 'MZ'),
+                   help='world-fixed dipole: position (m, ENU) and moment (A·m²); repeatable')
+    g.add_argument('--mag-spike-rate', type=float, default=d.mag_spike_rate,
+                   help='transient field changes per s (Poisson)')
+    g.add_argument('--mag-spike-duration', type=float, default=d.mag_spike_duration, help='s')
+    g.add_argument('--mag-spike-amplitude', type=float, default=d.mag_spike_amplitude, help='T')
+    g.add_argument('--tap-rate', type=float, default=d.tap_rate, help='taps per s (Poisson)')
+    g.add_argument('--tap-amplitude', type=float, default=d.tap_amplitude,
+                   help='peak acceleration of a tap, m/s²')
+    g.add_argument('--vibration-amplitude', type=float, default=d.vibration_amplitude,
+                   help='m/s², body-fixed vibration')
+    g.add_argument('--vibration-gyro-amplitude', type=float,
+                   default=d.vibration_gyro_amplitude, help='rad/s, its angular part')
+    g.add_argument('--vibration-frequency', type=float, default=d.vibration_frequency,
+                   help='Hz')
+    g.add_argument('--vibration-burst', type=float, default=d.vibration_burst,
+                   help='s on then s off (0 = throughout)')
+
+
+def disturbance_kwargs(a: argparse.Namespace) -> dict:
+    """Return the :class:`SimConfig` keywords of the options of :func:`add_disturbance_args`."""
+    for name in ('mag_spike_duration', 'vibration_frequency'):
+        if not getattr(a, name) > 0:
+            raise ValueError(f'--{name.replace("_", "-")} must be > 0')
+    return dict(motion_ramp=a.motion_ramp, gyro_bias_walk=a.gyro_bias_walk,
+                gyro_scale=tuple(a.gyro_scale), hard_iron=tuple(a.hard_iron),
+                soft_iron=tuple(a.soft_iron), iron_start=a.iron_start,
+                dipoles=tuple(tuple(x) for x in a.dipole), mag_spike_rate=a.mag_spike_rate,
+                mag_spike_duration=a.mag_spike_duration,
+                mag_spike_amplitude=a.mag_spike_amplitude, tap_rate=a.tap_rate,
+                tap_amplitude=a.tap_amplitude, vibration_amplitude=a.vibration_amplitude,
+                vibration_gyro_amplitude=a.vibration_gyro_amplitude,
+                vibration_frequency=a.vibration_frequency,
+                vibration_burst=a.vibration_burst)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the ``simulate`` command line."""
     d = SimConfig()
@@ -162,17 +219,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--seed', type=int, default=d.seed)
     ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     ap.add_argument('--force', action='store_true', help='replace OUT if it exists')
+    add_disturbance_args(ap)
     a = ap.parse_args(argv)
     for name in ('duration', 'rate'):
         if not getattr(a, name) > 0:
             ap.error(f'--{name} must be > 0')
     if a.mag_rate is not None and not 0 < a.mag_rate <= a.rate:
         ap.error('--mag-rate must be in (0, --rate]')
+    try:
+        disturbances = disturbance_kwargs(a)
+    except ValueError as exc:
+        ap.error(str(exc))
     cfg = SimConfig(duration=a.duration, rate=a.rate, rest_every=a.rest_every,
                     rest_length=a.rest_length, first_rest=a.first_rest, max_rate=a.max_rate,
                     gyro_bias=tuple(a.gyro_bias), acc_bias=tuple(a.acc_bias),
                     gyro_noise=a.gyro_noise, acc_noise=a.acc_noise, mag_noise=a.mag_noise,
-                    translation=a.translation, seed=a.seed)
+                    translation=a.translation, seed=a.seed, **disturbances)
     out = Path(a.output)
     if out.exists() and a.force:
         shutil.rmtree(out)
