@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orientation_estimator.core.ekf import MODELS, run_batch  # noqa: E402
+from orientation_estimator.core import MODELS, run_batch  # noqa: E402
 from orientation_estimator.eval.metrics import (broad_metrics,  # noqa: E402
                                                 inclination_within_2sigma)
 from orientation_estimator.ros.params import (ekf_params, load_params_file,  # noqa: E402

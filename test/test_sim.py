@@ -7,7 +7,7 @@ import numpy as np
 from scipy.integrate import quad, solve_ivp
 from scipy.spatial.transform import Rotation
 
-from orientation_estimator.core.quaternion import quat_zoh_step
+from orientation_estimator.core.rotation import quat_zoh_step
 from orientation_estimator.tools import sim
 from orientation_estimator.tools.sim import EARTH_FIELD_ENU, SimConfig, dipole_field, simulate
 
