@@ -104,8 +104,12 @@ CV_GRID = {
     'mag_dip_tolerance': (0.5, 2.0),
     'mag_heading_gate': (0.5, 2.0),
     'mag_gate_timeout': (0.5, 2.0),
+    'mag_iron_window': (0.5, 2.0),
+    'mag_iron_min_offset': (0.5, 2.0),
+    'mag_hard_iron_online': (False,),
 }
-"""Keys searched by ``--cv`` and the factors applied to their shipped value."""
+"""Keys searched by ``--cv`` and the factors applied to their shipped value (switches: the
+values tried instead)."""
 
 
 def trial_class(groups: list[str]) -> str:
@@ -135,7 +139,11 @@ def cv_candidates(base: Mapping[str, Any], grid: Mapping[str, tuple[float, ...]]
     out = {'shipped': dict(base)}
     for key, factors in grid.items():
         for f in factors:
-            out[f'{key}×{f:g}'] = {**base, key: base[key] * f}
+            if isinstance(base[key], bool):
+                if f != base[key]:
+                    out[f'{key}={f}'] = {**base, key: f}
+            else:
+                out[f'{key}×{f:g}'] = {**base, key: base[key] * f}
     return out
 
 
@@ -232,7 +240,7 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
             [0.5 * (scores[t][c]['9D']['total'] + scores[t][c]['6D']['total'])
              for t in trials]))
         print(f'\n== {model}: leave-one-class-out over {len(set(classes.values()))} classes, '
-              f'{len(cands)} candidates (shipped values and {", ".join(grid)} ×{{0.5, 2}})')
+              f'{len(cands)} candidates (shipped values and one key changed: {", ".join(grid)})')
         print('chosen per left-out class: '
               + ', '.join(f'{c}: {k}' for c, k in chosen.items()))
         print(f'chosen on all trials (in-sample): {insample_best}')

@@ -10,6 +10,10 @@ the simulation (white noise only; for ``rigid_body`` also the process model, see
 ``δθᵀ P⁻¹ δθ`` (3 dof; also its tilt (2) and heading (1) parts alone) and, for ``rigid_body``,
 the NEES of the position (3 dof, from where navigation started) and of the velocity (3 dof,
 while moving: at rest the zero-velocity pseudo-measurement makes it ~0 by construction).
+``--config shipped`` runs the same trajectories with the shipped configuration instead (its
+noise figures, low-pass, gates and online hard iron), and prints the share of tilt errors
+inside the published 2σ ellipse; ``both`` (the default) runs both. The simulator integrates a
+continuous-time truth (:mod:`orientation_estimator.tools.sim`), not the filter's ZOH step.
 Averaged over R runs, R·NEES follows χ²(R·dof): the script prints the share of time steps whose
 average lies inside the two-sided 95 % band, and plots the averages over time.
 """
@@ -29,6 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.core import EkfParams, MODELS, make_filter  # noqa: E402
 from orientation_estimator.eval.metrics import error_quaternion  # noqa: E402
+from orientation_estimator.ros.params import (ekf_params, load_params_file,  # noqa: E402
+                                              shipped_params_file)
 from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 
 GYRO_BIAS_STD = 0.01      # rad/s, the filters' default prior
@@ -66,13 +72,22 @@ def matched_params(model: str, cfg: SimConfig, extra: dict | None = None) -> Ekf
     return EkfParams(**v)
 
 
-def run(model: str, cfg: SimConfig, extra: dict | None = None) -> tuple[np.ndarray, ...]:
+def shipped_params(model: str, extra: dict | None = None) -> EkfParams:
+    """Return the shipped configuration of ``model`` (low-pass, gates, online iron and all)."""
+    return ekf_params({**load_params_file(shipped_params_file()), 'model': model,
+                       **(extra or {})})
+
+
+def run(model: str, cfg: SimConfig, extra: dict | None = None,
+        config: str = 'matched') -> tuple[np.ndarray, ...]:
     """Return the NEES series of one simulated run, and the filter's cost.
 
     Attitude, position+velocity (NaN unless rigid_body), µs per sample, tilt, heading.
+    ``config``: ``matched`` (:func:`matched_params`) or ``shipped`` (:func:`shipped_params`).
     """
     rec = simulate(cfg)
-    f = make_filter(matched_params(model, cfg, extra))
+    f = make_filter(matched_params(model, cfg, extra) if config == 'matched'
+                    else shipped_params(model, extra))
     n = len(rec.t)
     att = np.full(n, np.nan)
     pos = np.full(n, np.nan)
@@ -136,10 +151,14 @@ def main() -> int:
     ap.add_argument('--plot', help='PNG of the run-averaged NEES and the bands')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                     help='override a parameter (numbers only), e.g. -p jerk_noise_density:=1')
+    ap.add_argument('--config', choices=('matched', 'shipped', 'both'), default='both',
+                    help='matched: noise parameters of the simulation, no low-pass or gates; '
+                         'shipped: config/orientation_estimator.yaml as it ships')
     a = ap.parse_args()
     extra = {k: float(v) for k, v in (x.split(':=', 1) for x in a.param)}
     results, curves = [], []
-    for model in a.model:
+    configs = ('matched', 'shipped') if a.config == 'both' else (a.config,)
+    for config, model in [(c, m) for c in configs for m in a.model]:
         att, navs, costs, tilts, heads = [], [], [], [], []
         rng = np.random.default_rng(7)
         for k in range(a.runs):
@@ -151,7 +170,7 @@ def main() -> int:
                             gyro_bias=tuple(rng.normal(scale=GYRO_BIAS_STD, size=3)),
                             acc_bias=tuple(rng.normal(scale=ACC_BIAS_STD, size=3))
                             if nav else (0.0, 0.0, 0.0))
-            x, y, c, ti, he = run(model, cfg, extra)
+            x, y, c, ti, he = run(model, cfg, extra, config)
             att.append(x)
             navs.append(y)
             costs.append(c)
@@ -164,13 +183,19 @@ def main() -> int:
                      ('velocity (moving)', 3, np.vstack([v for _, v in navs]))]
         for what, dof, arr in rows:
             mean, inside, (lo, hi), curve = band_share(arr, dof)
-            print(f'{model:16s} {what:18s} {a.runs} runs × {a.seconds:.0f} s: mean NEES '
-                  f'{mean:.2f} ({dof} expected), inside the 95 % band [{lo:.2f}, {hi:.2f}] at '
-                  f'{100 * inside:.1f} % of the steps')
-            results.append({'model': model, 'states': what, 'dof': dof, 'runs': a.runs,
-                            'mean_nees': mean, 'band': [lo, hi], 'inside_share': inside,
-                            'us_per_sample': float(np.median(costs))})
-            curves.append((f'{model} {what}', curve / dof, lo / dof, hi / dof))
+            print(f'{config:8s} {model:16s} {what:18s} {a.runs} runs × {a.seconds:.0f} s: mean '
+                  f'NEES {mean:.2f} ({dof} expected), inside the 95 % band [{lo:.2f}, {hi:.2f}]'
+                  f' at {100 * inside:.1f} % of the steps')
+            results.append({'config': config, 'model': model, 'states': what, 'dof': dof,
+                            'runs': a.runs, 'mean_nees': mean, 'band': [lo, hi],
+                            'inside_share': inside, 'us_per_sample': float(np.median(costs))})
+            curves.append((f'{config} {model} {what}', curve / dof, lo / dof, hi / dof))
+        tilt = np.vstack(tilts)
+        cover = float(np.mean(tilt[np.isfinite(tilt)] <= 6.18))
+        print(f'{config:8s} {model:16s} tilt errors inside the published 2σ ellipse: '
+              f'{100 * cover:.1f} % (95.4 % if consistent)')
+        results.append({'config': config, 'model': model, 'states': 'tilt 2σ coverage',
+                        'share': cover})
     if a.plot:
         import matplotlib
         matplotlib.use('Agg')

@@ -28,23 +28,9 @@ from orientation_estimator.eval.metrics import (broad_metrics,  # noqa: E402
                                                 inclination_within_2sigma)
 from orientation_estimator.ros.params import (ekf_params, load_params_file,  # noqa: E402
                                               shipped_params_file)
-from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
+from orientation_estimator.tools.sim import SimConfig, random_dipoles, simulate  # noqa: E402
 
 from cost import HANDHELD  # noqa: E402
-
-
-def _dipoles_around_path(seed: int, count: int = 6) -> tuple[tuple[float, ...], ...]:
-    """Return dipoles 0.4-1.2 m off the origin (steel, speakers): a field disturbed all over."""
-    rng = np.random.default_rng([seed, 7])
-    out = []
-    for _ in range(count):
-        u = rng.normal(size=3)
-        u /= np.linalg.norm(u)
-        p = u * rng.uniform(0.4, 1.2)
-        m = rng.normal(size=3)
-        m *= rng.uniform(1.0, 3.0) / np.linalg.norm(m)
-        out.append((*p, *m))
-    return tuple(out)
 
 
 def classes(seed: int) -> dict[str, dict]:
@@ -57,7 +43,7 @@ def classes(seed: int) -> dict[str, dict]:
         'iron_appears': dict(hard_iron=hard, soft_iron=soft, iron_start=25.0),
         'iron_throughout': dict(hard_iron=hard, soft_iron=soft),
         'dipole_near_path': dict(translation=0.6, dipoles=((0.4, 0.2, 0.0, 0.0, 0.0, 2.0),)),
-        'disturbed_throughout': dict(translation=0.6, dipoles=_dipoles_around_path(seed)),
+        'disturbed_throughout': dict(translation=0.6, dipoles=random_dipoles(seed)),
         'field_spikes': dict(mag_spike_rate=0.2, mag_spike_duration=0.5,
                              mag_spike_amplitude=20e-6),
         'taps': dict(tap_rate=0.5, tap_amplitude=40.0),

@@ -190,6 +190,12 @@
     # magnetometer soft-iron correction, 3×3 row-major
     #   default [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], range [-10, 10]
     mag_soft_iron: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    # refine the hard-iron offset online (sphere fit over distinct directions)
-    #   default false
-    mag_hard_iron_online: false
+    # apply an online hard-iron offset where windowed sphere fits evidence a body-fixed field change (magnet attached to the sensor)
+    #   default true
+    mag_hard_iron_online: true
+    # online hard iron: length of each sphere-fit window, s
+    #   default 10.0, range [1, 600]
+    mag_iron_window: 10.0
+    # online hard iron: smallest offset applied, T (the distortion of the sensor itself is smaller)
+    #   default 3.0e-06, range [1e-07, 0.001]
+    mag_iron_min_offset: 3.0e-06

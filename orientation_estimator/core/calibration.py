@@ -9,6 +9,8 @@ r"""Sensor calibration (slide "Sensor model": stand-still detection and ellipse 
 * :func:`allan_deviation` and :func:`noise_from_allan`: noise density and bias instability.
 * :class:`HardIronEstimator`: a slow online sphere fit (recursive least squares with forgetting)
   of the magnetometer offset.
+* :class:`BodyIronTest`: windowed sphere fits of the magnetometer, an offset applied only when a
+  body-fixed field change is evidenced (the filter's online hard iron).
 """
 
 from __future__ import annotations
@@ -232,3 +234,139 @@ class HardIronEstimator:
     def offset(self) -> Array:
         """Return the offset estimate (T)."""
         return self.theta[:3] * 1e-6
+
+
+class BodyIronTest:
+    r"""Online hard-iron offset, applied only where the body-fixed hypothesis is evidenced.
+
+    A magnet or steel part fixed to the sensor adds an offset ``b`` (body frame): the measured
+    field then lies on a sphere :math:`\|m - b\| = r` whose radius is the Earth field's, while a
+    field disturbed in the world (a magnet near the path) does not. Every ``window`` seconds
+    the samples of the window (at most 20 per second) are fitted by linear least squares
+    (``2 m·b + c = |m|²``, sufficient statistics only); the fit's offset is applied from then on
+    if every test holds:
+
+    * well determined: the standard error of each offset axis is below :data:`SE_MAX` (the
+      directions span the sphere; at rest the fit is degenerate and is ignored);
+    * a sphere explains the window: geometric residual below :data:`RESIDUAL_MAX` (clean BROAD
+      windows: 0.6-1 µT, the sensor's own distortion) and a radius within ``norm_tolerance`` of
+      the reference norm (the Earth field did not change, only the offset);
+    * the attitude agrees: the field's vertical component ``u·m`` (``u`` the body-frame up
+      from the filter's tilt) is, if the offset is body-fixed, ``u·b`` plus a constant; that
+      second, norm-free least-squares estimate of ``b`` must match the sphere's within
+      :data:`AGREE_MAX` (a field changed in the world, e.g. while moving near a magnet, fits
+      some sphere but not this);
+    * the offset matters: ``|b| > min_offset`` and the raw norms scatter about the reference
+      by more than 3 residuals (else the window sets the offset back to zero: magnet removed);
+    * it persists: two successive windows agree on it within :data:`AGREE_MAX`;
+    * it appeared after the reference was learnt: if ``b`` also explains the field the
+      reference was learnt on (``| |m_ref - b| - r | < | |m_ref| - r |``), the offset is the
+      device's own (a phone) and belongs in the static calibration; it is not applied, as
+      that would turn the heading reference mid-run.
+
+    Field in µT internally (well scaled); :attr:`offset` in T. ``accepted`` and ``rejected``
+    count the windows.
+    """
+
+    SE_MAX = 1.0          # µT, standard error of each offset axis
+    RESIDUAL_MAX = 1.5    # µT, geometric RMS residual of the sphere
+    RAW_MIN = 2.0         # µT, least RMS of the raw norm about the reference to call it offset
+    AGREE_MAX = 2.0       # µT, largest difference of the sphere's and the vertical's offsets
+
+    def __init__(self, window: float = 10.0, min_offset: float = 3e-6,
+                 norm_tolerance: float = 0.08) -> None:
+        self.window, self.min_offset, self.tol = window, min_offset * 1e6, norm_tolerance
+        self.offset = (0.0, 0.0, 0.0)
+        self.accepted = self.rejected = 0
+        self.candidate: Array | None = None
+        self.ref_sum = [0.0, 0.0, 0.0, 0.0]
+        self._clear(math.nan)
+
+    def _clear(self, t0: float) -> None:
+        self.t0, self.t_next = t0, -math.inf
+        self.S = np.zeros((4, 4))
+        self.Sy = np.zeros(4)
+        self.Syy = 0.0
+        self.Sraw = 0.0
+        self.U = np.zeros((4, 4))
+        self.Uy = np.zeros(4)
+        self.n = 0
+
+    def note_reference(self, m: tuple[float, float, float]) -> None:
+        """Add a sample (T, body, before the online offset) of the reference learning."""
+        s = self.ref_sum
+        s[0] += m[0] * 1e6
+        s[1] += m[1] * 1e6
+        s[2] += m[2] * 1e6
+        s[3] += 1.0
+
+    def update(self, t: float, m: tuple[float, float, float], ref_norm: float,
+               up_b: tuple[float, float, float]) -> None:
+        """Feed one sample (T, body, before the online offset) at ``t``.
+
+        ``ref_norm`` (T) is the reference norm (0 while unknown), ``up_b`` the world vertical in
+        the body frame (unit) at the current estimate.
+        """
+        if not ref_norm > 0 or self.ref_sum[3] == 0:
+            return
+        if math.isnan(self.t0):
+            self._clear(t)
+        if t >= self.t0 + self.window:
+            self._decide(ref_norm * 1e6)
+            self._clear(t)
+        if t < self.t_next:
+            return
+        self.t_next = t + 0.05
+        x, y, z = m[0] * 1e6, m[1] * 1e6, m[2] * 1e6
+        phi = np.array((2 * x, 2 * y, 2 * z, 1.0))
+        yy = x * x + y * y + z * z
+        self.S += np.outer(phi, phi)
+        self.Sy += phi * yy
+        self.Syy += yy * yy
+        self.Sraw += (math.sqrt(yy) - ref_norm * 1e6) ** 2
+        psi = np.array((up_b[0], up_b[1], up_b[2], 1.0))
+        self.U += np.outer(psi, psi)
+        self.Uy += psi * (up_b[0] * x + up_b[1] * y + up_b[2] * z)
+        self.n += 1
+
+    def _decide(self, ref: float) -> None:
+        if self.n < 20:
+            return
+        try:
+            Si = np.linalg.inv(self.S)
+        except np.linalg.LinAlgError:
+            self.rejected += 1
+            return
+        th = Si @ self.Sy
+        b = th[:3]
+        r2 = th[3] + b @ b
+        ss = self.Syy - 2 * th @ self.Sy + th @ self.S @ th
+        if not r2 > 0 or not ss >= 0:
+            self.rejected += 1
+            return
+        r = math.sqrt(r2)
+        s2 = ss / (self.n - 4)
+        se = math.sqrt(s2 * max(Si[0, 0], Si[1, 1], Si[2, 2]))
+        residual = math.sqrt(s2) / (2 * r)
+        try:
+            b_up = np.linalg.solve(self.U, self.Uy)[:3]
+        except np.linalg.LinAlgError:
+            b_up = np.full(3, np.inf)
+        if (se > self.SE_MAX or residual > self.RESIDUAL_MAX or abs(r / ref - 1) > self.tol
+                or not float(np.linalg.norm(b_up - b)) < self.AGREE_MAX):
+            self.rejected += 1
+            return
+        self.accepted += 1
+        raw = math.sqrt(self.Sraw / self.n)
+        c = self.ref_sum
+        m_ref = np.array(c[:3]) / c[3]
+        own = abs(np.linalg.norm(m_ref - b) - r) < abs(np.linalg.norm(m_ref) - r)
+        if (float(np.linalg.norm(b)) > self.min_offset and raw > max(self.RAW_MIN, 3 * residual)
+                and not own):
+            # Persistent: applied once two successive windows agree on it.
+            if self.candidate is not None and np.linalg.norm(b - self.candidate) < self.AGREE_MAX:
+                self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)
+            self.candidate = b
+        else:
+            self.offset = (0.0, 0.0, 0.0)
+            self.candidate = None

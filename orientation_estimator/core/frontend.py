@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 from numpy.typing import ArrayLike
 
-from .calibration import HardIronEstimator
+from .calibration import BodyIronTest
 from .estimate import Reject, Status
 from .params import EkfCoefficients, EkfParams
 
@@ -80,6 +80,7 @@ class FrontEnd:
         """Forget everything but the parameters."""
         p = self.params
         self.state = s = FrontState()
+        self.hard_iron = None
         self.set_params(p)
         s.mag_ref_norm = p.mag_reference_norm
         s.mag_ref_dip = p.mag_reference_dip
@@ -92,8 +93,14 @@ class FrontEnd:
         self.acc_cal = (p.acc_offset, p.acc_matrix) if (
             any(p.acc_offset) or p.acc_matrix != _EYE) else None
         self.mag_cal = (p.mag_hard_iron, p.mag_soft_iron) if (
-            any(p.mag_hard_iron) or p.mag_soft_iron != _EYE or p.mag_hard_iron_online) else None
-        self.hard_iron = HardIronEstimator() if p.mag_hard_iron_online else None
+            any(p.mag_hard_iron) or p.mag_soft_iron != _EYE) else None
+        keep = getattr(self, 'hard_iron', None)
+        if not p.mag_hard_iron_online:
+            self.hard_iron = None
+        elif keep is None or (keep.window, keep.min_offset, keep.tol) != (
+                p.mag_iron_window, p.mag_iron_min_offset * 1e6, p.mag_norm_tolerance):
+            self.hard_iron = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset,
+                                          p.mag_norm_tolerance)
 
     # -- IMU -----------------------------------------------------------------------------------
 
@@ -256,12 +263,16 @@ class FrontEnd:
             s.counters[Reject.NON_FINITE] += 1
             return False
         if self.mag_cal is not None:
-            cal = self.mag_cal
-            if self.hard_iron is not None:
-                self.hard_iron.update((mx, my, mz))
-                if self.hard_iron.ready:
-                    cal = (tuple(self.hard_iron.offset()), cal[1])
-            mx, my, mz = apply_calibration(cal, mx, my, mz)
+            mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
+        iron = self.hard_iron
+        if iron is not None:
+            # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
+            q0, q1, q2, q3 = q
+            iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
+                        (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
+                         q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3))
+            o = iron.offset
+            mx, my, mz = mx - o[0], my - o[1], mz - o[2]
         mn = math.sqrt(mx * mx + my * my + mz * mz)
         if mn < 1e-9:
             s.counters[Reject.ZERO_VECTOR] += 1
@@ -287,6 +298,8 @@ class FrontEnd:
                 s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
                 return False
             self._learn_mag_reference(mn, dip)
+            if self.hard_iron is not None:
+                self.hard_iron.note_reference((mx, my, mz))
         elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
             s.counters[Reject.MAG_NORM] += 1
             s.t_mag_disturbed = t

@@ -66,7 +66,9 @@ class EkfParams:
     acc_matrix: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     mag_hard_iron: tuple[float, ...] = (0.0, 0.0, 0.0)                    # T
     mag_soft_iron: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-    mag_hard_iron_online: bool = False         # refine the hard-iron offset online
+    mag_hard_iron_online: bool = True          # online hard iron where evidenced (BodyIronTest)
+    mag_iron_window: float = 10.0              # s, window of each online sphere fit
+    mag_iron_min_offset: float = 3e-6          # T, smallest online offset applied
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> 'EkfParams':
@@ -106,7 +108,8 @@ class EkfParams:
                     'rest_bias_noise_density', 'init_tilt_std', 'init_heading_std',
                     'aligned_tilt_std', 'aligned_heading_std', 'max_dt',
                     'angular_acc_noise_density', 'jerk_noise_density', 'acc_bias_random_walk',
-                    'acc_bias_init_std', 'rest_rate_std', 'rest_velocity_std')
+                    'acc_bias_init_std', 'rest_rate_std', 'rest_velocity_std',
+                    'mag_iron_window', 'mag_iron_min_offset')
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):

@@ -162,8 +162,15 @@ SCHEMA: tuple[Param, ...] = (
        -1e-3, 1e-3),
     _p('mag_soft_iron', list(_E.mag_soft_iron),
        'magnetometer soft-iron correction, 3×3 row-major', -10.0, 10.0),
+    # issue 15: the online hard iron (core/calibration.py BodyIronTest).
     _p('mag_hard_iron_online', _E.mag_hard_iron_online,
-       'refine the hard-iron offset online (sphere fit over distinct directions)'),
+       'apply an online hard-iron offset where windowed sphere fits evidence a body-fixed '
+       'field change (magnet attached to the sensor)'),
+    _p('mag_iron_window', _E.mag_iron_window,
+       'online hard iron: length of each sphere-fit window, s', 1.0, 600.0),
+    _p('mag_iron_min_offset', _E.mag_iron_min_offset,
+       'online hard iron: smallest offset applied, T (the distortion of the sensor itself is '
+       'smaller)', 1e-7, 1e-3),
 )
 BY_NAME = {p.name: p for p in SCHEMA}
 EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}

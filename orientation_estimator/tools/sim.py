@@ -247,6 +247,20 @@ def dipole_field(p_w: Array, dipoles) -> Array:
     return out
 
 
+def random_dipoles(seed: int, count: int = 6) -> tuple[tuple[float, ...], ...]:
+    """Return ``count`` dipoles 0.4-1.2 m off the origin, 1-3 A·m² (steel, speakers, ...)."""
+    rng = np.random.default_rng([seed, 7])
+    out = []
+    for _ in range(count):
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        p = u * rng.uniform(0.4, 1.2)
+        m = rng.normal(size=3)
+        m *= rng.uniform(1.0, 3.0) / np.linalg.norm(m)
+        out.append((*(float(x) for x in p), *(float(x) for x in m)))
+    return tuple(out)
+
+
 def _events(rng: np.random.Generator, rate: float, duration: float) -> Array:
     """Return the times of a Poisson process (1/s) over ``[0, duration]``."""
     if rate <= 0:

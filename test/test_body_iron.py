@@ -1,0 +1,82 @@
+"""The online hard iron (BodyIronTest): applied for body-fixed offsets, not world-fixed ones."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from orientation_estimator.core import EkfParams, make_filter, run_batch
+from orientation_estimator.eval.metrics import error_angles
+from orientation_estimator.tools.sim import SimConfig, random_dipoles, simulate
+
+HARD = np.array([8e-6, -5e-6, 4e-6])              # T, bench/robustness.py's attached magnet
+BASE = SimConfig(duration=60.0, seed=1, hard_iron=tuple(HARD), iron_start=25.0)
+
+
+def run(rec, online=True):
+    p = EkfParams(mag_hard_iron_online=online)
+    f = make_filter(p)
+    return f, run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+
+
+@pytest.fixture(scope='module')
+def appears():
+    return simulate(BASE)
+
+
+def test_an_offset_that_appears_is_found_and_corrects_the_heading(appears):
+    f, r = run(appears)
+    iron = f.front.hard_iron
+    assert np.linalg.norm(np.array(iron.offset) - HARD) < 1e-6
+    late = appears.t > 55.0                  # the heading then converges in some 10 s
+    _, plain = run(appears, online=False)
+    head_on = np.degrees(error_angles(r.q[late], appears.q_true[late])[1])
+    head_off = np.degrees(error_angles(plain.q[late], appears.q_true[late])[1])
+    assert np.sqrt(np.mean(head_on ** 2)) < 0.5 * np.sqrt(np.mean(head_off ** 2))
+
+
+def test_no_offset_without_iron_at_rest_or_for_a_field_changed_in_the_world():
+    quiet = simulate(dataclasses.replace(BASE, hard_iron=(0.0, 0.0, 0.0), rest_every=0.0,
+                                         first_rest=60.0))          # at rest throughout
+    f, _ = run(quiet)
+    assert f.front.hard_iron.offset == (0.0, 0.0, 0.0) and f.front.hard_iron.accepted == 0
+    # Moving near dipoles (bench/robustness.py's disturbed_throughout, seed 3): a sphere fits
+    # one window there, the field's vertical does not agree with it.
+    world = simulate(dataclasses.replace(BASE, seed=3, hard_iron=(0.0, 0.0, 0.0),
+                                         translation=0.6, dipoles=random_dipoles(3)))
+    seen = []
+    f = make_filter(EkfParams())
+    for k in range(len(world.t)):
+        f.update_imu(world.t[k], world.gyr[k], world.acc[k])
+        f.update_mag(world.t[k], world.mag[k])
+        seen.append(f.front.hard_iron.offset)
+    assert not np.any(seen)
+
+
+def feed(iron, b, m_ref, n=2000):
+    """Feed ``BodyIronTest`` a reference sample, then 2 windows of a tumbling body (T)."""
+    from scipy.spatial.transform import Rotation
+    earth = np.array([0.0, 19e-6, -44e-6])
+    iron.note_reference(tuple(m_ref))
+    R = Rotation.random(n, random_state=1).as_matrix()
+    m_b = np.einsum('nji,j->ni', R, earth) + b + np.random.default_rng(2).normal(
+        scale=0.3e-6, size=(n, 3))
+    up_b = R[:, 2, :]
+    for k in range(n):
+        iron.update(0.011 * k, tuple(m_b[k]), float(np.linalg.norm(m_ref)), tuple(up_b[k]))
+    return iron
+
+
+@pytest.mark.parametrize('present_at_start', [False, True])
+def test_an_offset_present_when_the_reference_was_learnt_is_left_to_calibration(
+        present_at_start):
+    from orientation_estimator.core.calibration import BodyIronTest
+    b = np.array([10e-6, -6e-6, 5e-6])
+    earth = np.array([0.0, 19e-6, -44e-6])
+    m_ref = earth + b if present_at_start else earth
+    iron = feed(BodyIronTest(window=10.0, norm_tolerance=0.2), b, m_ref)
+    assert iron.accepted >= 2
+    if present_at_start:                     # the device's own field: for `calibrate`
+        assert iron.offset == (0.0, 0.0, 0.0)
+    else:
+        assert np.linalg.norm(np.array(iron.offset) - b) < 0.3e-6
