@@ -1,6 +1,8 @@
-"""Accuracy on the 17 BROAD trials must not get worse (thresholds in data/broad_expected.yaml).
+"""A regression guard: BROAD accuracy must not get worse (thresholds in data/broad_expected.yaml).
 
-Skipped, with a message, where ../shared/broad is absent (set BROAD_DIR to point elsewhere).
+The defaults were chosen on these trials, so passing says nothing about unseen recordings:
+``bench/accuracy.py --cv`` gives the out-of-fold figures. Skipped, with a message, where
+../shared/broad is absent (set BROAD_DIR to point elsewhere).
 """
 
 from pathlib import Path

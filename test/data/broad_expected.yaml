@@ -1,10 +1,13 @@
-# Regression thresholds for test/test_broad_regression.py: total RMSE (deg) over the
-# movement phases with the shipped defaults, as measured by bench/accuracy.py when these
-# were set, plus a margin of 0.25 deg per trial; the means must not exceed the mean limits.
-# Measured means when set: 9D 1.814, 6D 2.193 (VQF real-time: 2.363, 2.244). The magnetometer's
-# tilt Jacobian (Schmidt update, for consistent covariances) then moved 9D to 1.820 and trial 21
-# 9D from 3.88 to 4.23 (its limit raised to 4.48).
-mean_total_9d_max: 1.90
+# A REGRESSION GUARD, not an accuracy claim: test/test_broad_regression.py fails when the
+# shipped defaults get worse on the 17 bundled BROAD trials than when these were set. The
+# defaults were chosen on these same trials, so these in-sample figures flatter them; the
+# honest figures are the out-of-fold ones of bench/accuracy.py --cv (leave one class out).
+# Limits: total RMSE (deg) over the movement phases with the shipped defaults, as measured
+# when set, plus 0.25 deg per trial; the means must not exceed the mean limits.
+# Set by issue 15 (online hard iron on), bench/accuracy.py --cv in one run with VQF:
+# in-sample 9D 1.714, 6D 2.193; out-of-fold 9D 1.701, 6D 2.166
+# (VQF real-time 2.363, 2.244). Before it: 9D 1.817 (trial 32 1.91, 34 2.78, 36 1.77, 26 1.52).
+mean_total_9d_max: 1.80
 mean_total_6d_max: 2.25
 # The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
@@ -15,20 +18,20 @@ mean_total_9d_max_rigid_body: 1.82
 # now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials); limit +0.1.
 mean_total_9d_max_rigid_body_defaults: 2.34
 per_trial_total_max:
-  01_undisturbed_slow_rotation_A: {9D: 2.11, 6D: 5.08}
-  03_undisturbed_slow_rotation_C: {9D: 2.22, 6D: 1.59}
-  05_undisturbed_slow_rotation_with_breaks_B: {9D: 1.09, 6D: 0.83}
-  07_undisturbed_fast_rotation_B: {9D: 2.37, 6D: 1.80}
-  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.71, 6D: 1.42}
-  10_undisturbed_slow_translation_A: {9D: 2.10, 6D: 1.01}
-  12_undisturbed_slow_translation_C: {9D: 1.57, 6D: 1.59}
-  14_undisturbed_slow_translation_with_breaks_B: {9D: 0.99, 6D: 0.83}
-  16_undisturbed_fast_translation_B: {9D: 1.12, 6D: 0.91}
+  01_undisturbed_slow_rotation_A: {9D: 1.92, 6D: 5.08}
+  03_undisturbed_slow_rotation_C: {9D: 2.19, 6D: 1.59}
+  05_undisturbed_slow_rotation_with_breaks_B: {9D: 1.04, 6D: 0.83}
+  07_undisturbed_fast_rotation_B: {9D: 2.27, 6D: 1.80}
+  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.67, 6D: 1.42}
+  10_undisturbed_slow_translation_A: {9D: 2.05, 6D: 1.01}
+  12_undisturbed_slow_translation_C: {9D: 1.58, 6D: 1.59}
+  14_undisturbed_slow_translation_with_breaks_B: {9D: 0.92, 6D: 0.83}
+  16_undisturbed_fast_translation_B: {9D: 1.05, 6D: 0.91}
   21_undisturbed_fast_combined: {9D: 4.48, 6D: 4.02}
-  24_disturbed_tapping_A: {9D: 1.45, 6D: 1.21}
-  26_disturbed_phone_vibration_A: {9D: 1.78, 6D: 1.31}
-  28_disturbed_stationary_magnet_A: {9D: 2.12, 6D: 3.94}
-  30_disturbed_stationary_magnet_C: {9D: 3.27, 6D: 5.51}
-  32_disturbed_attached_magnet_1cm: {9D: 2.17, 6D: 2.06}
-  34_disturbed_attached_magnet_3cm: {9D: 3.06, 6D: 3.85}
-  36_disturbed_attached_magnet_5cm: {9D: 1.81, 6D: 4.57}
+  24_disturbed_tapping_A: {9D: 1.41, 6D: 1.21}
+  26_disturbed_phone_vibration_A: {9D: 2.22, 6D: 1.31}
+  28_disturbed_stationary_magnet_A: {9D: 2.18, 6D: 3.94}
+  30_disturbed_stationary_magnet_C: {9D: 3.39, 6D: 5.51}
+  32_disturbed_attached_magnet_1cm: {9D: 1.11, 6D: 2.06}
+  34_disturbed_attached_magnet_3cm: {9D: 1.85, 6D: 3.85}
+  36_disturbed_attached_magnet_5cm: {9D: 2.06, 6D: 4.57}
