@@ -92,7 +92,6 @@ def run(model: str, cfg: SimConfig, extra: dict | None = None,
     att = np.full(n, np.nan)
     pos = np.full(n, np.nan)
     vel = np.full(n, np.nan)
-    nav_idx = [9, 10, 11, 12, 13, 14]
     t0 = time.perf_counter()
     gyr, acc, mag, tl = rec.gyr.tolist(), rec.acc.tolist(), rec.mag.tolist(), rec.t.tolist()
     qs = np.empty((n, 4))
@@ -101,13 +100,16 @@ def run(model: str, cfg: SimConfig, extra: dict | None = None,
     navs = []
     for k in range(n):
         f.update_imu(tl[k], gyr[k], acc[k])
-        s = f.state
-        qs[k] = s.q
-        P = s.P
-        covs[k] = ((P[0], P[1], P[2]), (P[1], P[6], P[7]), (P[2], P[7], P[11]))
-        status[k] = s.status
+        e = f.estimate()
+        qs[k] = e.q
+        P = e.attitude_cov
+        covs[k] = ((P[0], P[1], P[2]), (P[1], P[3], P[4]), (P[2], P[4], P[5]))
+        status[k] = e.status
         if model == 'rigid_body':
-            navs.append((s.x[0:6], s.P_full[np.ix_(nav_idx, nav_idx)]))
+            Pn = np.zeros((6, 6))
+            Pn[:3, :3] = e.pose_cov[:3, :3]
+            Pn[3:, 3:] = e.twist_cov[:3, :3]
+            navs.append((np.array((*e.position, *e.velocity)), Pn))
         f.update_mag(tl[k], mag[k])
     cost = (time.perf_counter() - t0) / n * 1e6
     d = attitude_error(qs, rec.q_true)
@@ -120,7 +122,7 @@ def run(model: str, cfg: SimConfig, extra: dict | None = None,
     if model == 'rigid_body':
         x = np.array([a for a, _ in navs])
         P = np.array([b for _, b in navs])
-        origin = int(np.searchsorted(rec.t, f.state.origin_t))    # where navigation started
+        origin = int(np.searchsorted(rec.t, f.estimate().origin_t))   # navigation's start
         e = np.hstack((x[:, :3] - (rec.p_true - rec.p_true[origin]), x[:, 3:6] - rec.v_true))
         for sl, out in ((slice(0, 3), pos), (slice(3, 6), vel)):
             out[:] = np.einsum('ni,nij,nj->n', e[:, sl], np.linalg.inv(P[:, sl, sl]), e[:, sl])
