@@ -267,7 +267,7 @@ class FrontEnd:
         iron = self.hard_iron
         if iron is not None:
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
-            q0, q1, q2, q3 = q
+            q0, q1, q2, q3 = model.state.q
             iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
                         (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
                          q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3))
