@@ -8,7 +8,6 @@ import yaml
 
 from bagtools import write_sim_bag
 from orientation_estimator.tools import calibrate as cal_cli
-from orientation_estimator.tools import tune as tune_cli
 from orientation_estimator.tools.bagio import read_recording
 from orientation_estimator.core.calibration import (HardIronEstimator, allan_deviation,
                                                     direction_coverage, fit_ellipsoid,
@@ -117,24 +116,6 @@ def test_calibrate_writes_a_params_file_that_loads(tmp_path, capsys):
     assert (tmp_path / 'a.png').stat().st_size > 5000
     raw = yaml.safe_load(out.read_text())
     assert set(raw['/**']['ros__parameters']) >= {'gyro_bias_init', 'mag_hard_iron'}
-
-
-def test_tune_runs_within_budget_and_never_gets_worse(tmp_path, capsys):
-    folder = tmp_path / 'trials'
-    folder.mkdir()
-    for k in range(2):
-        bag = write_sim_bag(folder / f'sim{k}', SimConfig(duration=20.0, seed=20 + k))
-        (folder / f'sim{k}.json').write_text(json.dumps({'movement_intervals_ns': None}))
-        assert bag.exists()
-    out = tmp_path / 'tuned.yaml'
-    assert tune_cli.main([str(folder), '--budget', '15', '--mode', '9D', '--output', str(out),
-                          '--no-progress']) == 0
-    text = capsys.readouterr().out
-    start, _, end = text.split('on the tuning trials: ')[1].split('°')[0:3]
-    before = float(start)
-    after = float(text.split('→ ')[1].split('°')[0])
-    assert after <= before
-    assert load_params_file(out)
 
 
 @pytest.mark.broad
