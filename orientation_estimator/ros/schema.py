@@ -1,0 +1,256 @@
+"""The parameter table: every parameter's default, unit, range, and where ``tune`` searches it.
+
+:data:`SCHEMA` gives every parameter's default, type, unit, range and whether it is structural
+(read-only in the node); :data:`SEARCH_SPACE` beside it gives the range ``tune`` searches for
+each tunable, :data:`NOT_SEARCHED` the tunables it leaves alone and why. Validation, params
+files and the generated ``config/orientation_estimator.yaml`` are in :mod:`.params`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ..core import MODELS, EkfParams
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: default, unit and meaning, allowed range or choices, structural or not."""
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+
+def _p(name: str, default: Any, description: str, low: float | None = None,
+       high: float | None = None, choices: tuple[str, ...] | None = None,
+       read_only: bool = False) -> Param:
+    return Param(name, default, description, low, high, choices, read_only)
+
+
+_E = EkfParams()
+SCHEMA: tuple[Param, ...] = (
+    # Structural: frames, topics, model (read-only in the node).
+    _p('model', _E.model, 'estimator model (see the header above)',
+       choices=MODELS, read_only=True),
+    _p('world_frame', 'enu', 'axes of the published orientation: enu (REP-103), ned or nwu '
+       "(imu_filter_madgwick's choices)", choices=('enu', 'ned', 'nwu'), read_only=True),
+    _p('declination', 0.0, 'magnetic declination, rad, east positive: with it the published '
+       'heading is relative to true north (as imu_filter_madgwick)', -math.pi, math.pi,
+       read_only=True),
+    _p('yaw_offset', 0.0, 'rotation about the world z axis added to the published '
+       'orientation, rad (as imu_filter_madgwick: heading + yaw_offset - declination)',
+       -math.pi, math.pi, read_only=True),
+    _p('fixed_frame', 'odom', 'frame_id of the odometry header and the TF parent',
+       read_only=True),
+    _p('child_frame', '', 'child_frame_id of the odometry; empty = the IMU message frame_id',
+       read_only=True),
+    _p('expected_frame_id', '',
+       'IMU messages in another frame_id are dropped with a warning; empty = the first seen',
+       read_only=True),
+    _p('mag_frame_id', '', 'magnetometer messages in another frame_id are dropped with a '
+       'warning (no rotation is applied: its axes must be the IMU ones); empty = the IMU frame',
+       read_only=True),
+    _p('imu_topic', 'imu/data_raw', 'input sensor_msgs/Imu topic', read_only=True),
+    _p('mag_topic', 'imu/mag', 'input sensor_msgs/MagneticField topic (tesla)', read_only=True),
+    _p('output_imu_topic', 'imu/data', 'output sensor_msgs/Imu topic', read_only=True),
+    _p('odometry_topic', 'odometry/imu', 'output nav_msgs/Odometry topic', read_only=True),
+    _p('ground_truth_topic', '/ground_truth/orientation',
+       'replay only: ground-truth orientation topic for the metrics', read_only=True),
+    _p('publish_tf', True, 'broadcast fixed_frame → child_frame on /tf once aligned '
+       '(tf2_msgs/TFMessage)', read_only=True),
+    _p('reverse_tf', False, 'broadcast child_frame → fixed_frame instead (the inverse), for a '
+       'tree where the IMU frame already has a parent (as imu_filter_madgwick)',
+       read_only=True),
+    _p('diagnostics_period', 1.0, 'period of /diagnostics, s', 0.05, 60.0, read_only=True),
+    _p('hardware_id', '', 'hardware_id of the diagnostics; empty = expected_frame_id, else the '
+       'IMU frame_id (the IMU topic until the first message)', read_only=True),
+    _p('expected_imu_rate', 0.0, 'IMU rate the diagnostics expect, Hz (WARN below half of it); '
+       '0 = learn it from the header stamps', 0.0, 1e5, read_only=True),
+    _p('mag_timeout', 5.0, '9D: without magnetometer messages for this long, warn that heading '
+       'cannot align (use_mag: false for a 6-axis IMU), s', 0.1, 3600.0, read_only=True),
+    _p('use_mag', _E.use_mag, 'fuse the magnetometer (9D); false = 6D, heading drifts',
+       read_only=True),
+    # Tunables (live-settable, validated together).
+    _p('gyro_noise_density', _E.gyro_noise_density, 'gyroscope white noise, rad/s/√Hz',
+       1e-6, 1.0),
+    _p('gyro_bias_random_walk', _E.gyro_bias_random_walk, 'gyroscope bias drift, rad/s²/√Hz',
+       1e-9, 1e-1),
+    _p('gyro_bias_init_std', _E.gyro_bias_init_std, 'prior std of each gyro-bias axis, rad/s',
+       1e-6, 1.0),
+    _p('gyro_scale_noise', _E.gyro_scale_noise,
+       'gyro noise proportional to the rate (scale-factor, misalignment errors), √s', 0.0, 1.0),
+    _p('acc_noise_density', _E.acc_noise_density,
+       'accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz', 1e-4, 100.0),
+    _p('acc_norm_tolerance', _E.acc_norm_tolerance,
+       'skip the tilt update when ||acc| - gravity| exceeds this, m/s² (not rigid_body, '
+       'which models the acceleration)', 0.01, 1000.0),
+    _p('acc_gate_chi2', _E.acc_gate_chi2, 'innovation gate of the accelerometer update: χ²(2) '
+       "on the tilt, χ²(3) on rigid_body's specific force; 0 = off",
+       0.0, 1e6),
+    _p('acc_lowpass_tau', _E.acc_lowpass_tau,
+       'time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off',
+       0.0, 30.0),
+    _p('gravity', _E.gravity, 'local gravity magnitude, m/s²', 1.0, 20.0),
+    _p('mag_noise_density', _E.mag_noise_density,
+       'magnetometer noise incl. small disturbances, T/√Hz', 1e-10, 1e-3),
+    _p('mag_norm_tolerance', _E.mag_norm_tolerance,
+       'skip the heading update when ||mag|/reference - 1| exceeds this (fraction)', 1e-3, 10.0),
+    _p('mag_dip_tolerance', _E.mag_dip_tolerance,
+       'skip the heading update when the dip differs from the reference by more, rad',
+       1e-3, math.pi),
+    _p('mag_heading_gate', _E.mag_heading_gate,
+       'largest heading innovation fused (or 3σ of the heading if larger), rad; 0 = off',
+       0.0, math.pi),
+    _p('mag_gate_timeout', _E.mag_gate_timeout,
+       'after this long without a fused heading the gate opens, s', 0.0, 3600.0),
+    _p('mag_disturbance_hold', _E.mag_disturbance_hold,
+       'time after a norm or dip rejection during which the field is not fused, s', 0.0, 600.0),
+    _p('mag_reference_norm', _E.mag_reference_norm,
+       'Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning', 0.0, 1e-3),
+    _p('mag_reference_dip', -100.0,
+       'magnetic dip (inclination), rad, positive down; -100 = learn while aligning',
+       -100.0, math.pi / 2),
+    _p('mag_reference_time', _E.mag_reference_time,
+       'time of magnetometer samples averaged to learn the reference, s', 0.01, 600.0),
+    _p('rest_gyro_threshold', _E.rest_gyro_threshold, 'rest detection: max gyro rate, rad/s',
+       1e-4, 1.0),
+    _p('rest_acc_threshold', _E.rest_acc_threshold,
+       'rest detection: max acc deviation from its low-pass, m/s²', 1e-3, 10.0),
+    _p('rest_min_duration', _E.rest_min_duration, 'rest detection: time below thresholds, s',
+       0.0, 60.0),
+    _p('rest_filter_tau', _E.rest_filter_tau, 'rest detection: low-pass time constant, s',
+       1e-3, 10.0),
+    _p('rest_bias_noise_density', _E.rest_bias_noise_density,
+       'gyro noise assumed when reading off the bias at rest, rad/s/√Hz', 1e-6, 1.0),
+    _p('init_tilt_std', _E.init_tilt_std, 'prior std of roll and pitch, rad', 1e-4, math.pi),
+    _p('init_heading_std', _E.init_heading_std, 'prior std of heading, rad', 1e-4, 2 * math.pi),
+    _p('aligned_tilt_std', _E.aligned_tilt_std, 'publish once the tilt std is below, rad',
+       1e-4, math.pi),
+    _p('aligned_heading_std', _E.aligned_heading_std,
+       '9D: ... and the heading std is below, rad', 1e-4, 2 * math.pi),
+    _p('max_dt', _E.max_dt, 'a gap between IMU samples longer than this re-aligns, s',
+       1e-3, 60.0),
+    # orientation_rate and rigid_body only (ignored by the orientation model).
+    _p('angular_acc_noise_density', _E.angular_acc_noise_density,
+       'orientation_rate, rigid_body: white angular acceleration driving the rate, '
+       'rad/s²/√Hz', 1e-3, 1e4),
+    _p('rest_rate_std', _E.rest_rate_std,
+       'orientation_rate, rigid_body: std of the zero-rate update at rest, rad/s', 1e-6, 1.0),
+    _p('rest_updates', _E.rest_updates,
+       'orientation_rate, rigid_body: stand-still pseudo-measurements (zero rate; rigid_body '
+       'also zero velocity and acceleration)'),
+    _p('jerk_noise_density', _E.jerk_noise_density,
+       'rigid_body: white jerk driving the linear acceleration, m/s³/√Hz', 1e-4, 1e4),
+    _p('acc_time_constant', _E.acc_time_constant,
+       'rigid_body: the linear acceleration decays toward 0 with this time constant (Singer '
+       'model), s; 0 = random walk (the slides)', 0.0, 3600.0),
+    _p('velocity_time_constant', _E.velocity_time_constant,
+       'rigid_body: with acc_time_constant > 0, the velocity is stationary with this time '
+       'constant (the motion stays bounded, which keeps the tilt observable without '
+       'stand-stills), s; 0 = a free velocity, for dead reckoning between stand-stills '
+       '(config/rigid_body_navigation.yaml)', 0.0, 3600.0),
+    _p('acc_bias_random_walk', _E.acc_bias_random_walk,
+       'rigid_body: accelerometer bias drift, m/s³/√Hz', 1e-9, 1.0),
+    _p('acc_bias_init_std', _E.acc_bias_init_std,
+       'rigid_body: prior std of each accelerometer-bias axis, m/s²', 1e-6, 10.0),
+    _p('rest_velocity_std', _E.rest_velocity_std,
+       'rigid_body: std of the zero-velocity update at rest, m/s (and of zero acceleration, '
+       'm/s²)', 1e-6, 10.0),
+    # Calibration (written by `calibrate`): corrected = matrix @ (raw - offset), row-major.
+    _p('gyro_bias_init', list(_E.gyro_bias_init), 'initial gyro bias estimate, rad/s (x, y, z)',
+       -1.0, 1.0),
+    _p('acc_offset', list(_E.acc_offset), 'accelerometer offset, m/s² (x, y, z)', -20.0, 20.0),
+    _p('acc_matrix', list(_E.acc_matrix),
+       'accelerometer scale/misalignment correction, 3×3 row-major', -10.0, 10.0),
+    _p('mag_hard_iron', list(_E.mag_hard_iron), 'magnetometer hard-iron offset, T (x, y, z)',
+       -1e-3, 1e-3),
+    _p('mag_soft_iron', list(_E.mag_soft_iron),
+       'magnetometer soft-iron correction, 3×3 row-major', -10.0, 10.0),
+    # issue 15: the online hard iron (core/calibration.py BodyIronTest).
+    _p('mag_hard_iron_online', _E.mag_hard_iron_online,
+       'apply an online hard-iron offset where windowed sphere fits evidence a body-fixed '
+       'field change (magnet attached to the sensor)'),
+    _p('mag_iron_window', _E.mag_iron_window,
+       'online hard iron: length of each sphere-fit window, s', 1.0, 600.0),
+    _p('mag_iron_min_offset', _E.mag_iron_min_offset,
+       'online hard iron: smallest offset applied, T (the distortion of the sensor itself is '
+       'smaller)', 1e-7, 1e-3),
+)
+BY_NAME = {p.name: p for p in SCHEMA}
+EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}
+
+
+@dataclass(frozen=True)
+class SearchRange:
+    """Where ``tune`` searches one tunable: ``[low, high]`` (log-uniform if ``log``) or choices.
+
+    ``models`` are the models that read it; ``needs_mag`` marks magnetometer settings (9D).
+    """
+
+    low: float = 0.0
+    high: float = 0.0
+    log: bool = False
+    models: tuple[str, ...] = MODELS
+    needs_mag: bool = False
+    choices: tuple[Any, ...] | None = None
+
+
+_RATE_RB = ('orientation_rate', 'rigid_body')
+_RB = ('rigid_body',)
+SEARCH_SPACE: dict[str, SearchRange] = {
+    'gyro_noise_density': SearchRange(1e-4, 1e-1, True),
+    'gyro_bias_random_walk': SearchRange(1e-7, 1e-2, True),
+    'gyro_bias_init_std': SearchRange(1e-4, 1e-1, True),
+    'gyro_scale_noise': SearchRange(0.0, 0.05),
+    'acc_noise_density': SearchRange(1e-3, 10.0, True),
+    'acc_norm_tolerance': SearchRange(0.5, 1000.0, True),
+    'acc_gate_chi2': SearchRange(0.0, 50.0),
+    'acc_lowpass_tau': SearchRange(0.0, 5.0),
+    'gravity': SearchRange(9.76, 9.84),
+    'mag_noise_density': SearchRange(1e-8, 1e-4, True, needs_mag=True),
+    'mag_norm_tolerance': SearchRange(0.01, 1.0, True, needs_mag=True),
+    'mag_dip_tolerance': SearchRange(0.01, 1.0, True, needs_mag=True),
+    'mag_heading_gate': SearchRange(0.0, math.pi, needs_mag=True),
+    'mag_gate_timeout': SearchRange(0.0, 60.0, needs_mag=True),
+    'mag_disturbance_hold': SearchRange(0.0, 10.0, needs_mag=True),
+    'mag_reference_time': SearchRange(0.1, 10.0, True, needs_mag=True),
+    'mag_iron_window': SearchRange(2.0, 60.0, True, needs_mag=True),
+    'mag_iron_min_offset': SearchRange(1e-6, 2e-5, True, needs_mag=True),
+    'rest_gyro_threshold': SearchRange(1e-3, 0.2, True),
+    'rest_acc_threshold': SearchRange(0.01, 2.0, True),
+    'rest_min_duration': SearchRange(0.0, 5.0),
+    'rest_filter_tau': SearchRange(0.01, 2.0, True),
+    'rest_bias_noise_density': SearchRange(1e-4, 1e-1, True),
+    'init_tilt_std': SearchRange(0.01, 1.0, True),
+    'init_heading_std': SearchRange(0.01, math.pi, True),
+    'angular_acc_noise_density': SearchRange(0.1, 1000.0, True, _RATE_RB),
+    'rest_rate_std': SearchRange(1e-4, 0.1, True, _RATE_RB),
+    'rest_updates': SearchRange(models=_RATE_RB, choices=(True, False)),
+    'jerk_noise_density': SearchRange(0.1, 1000.0, True, _RB),
+    'acc_time_constant': SearchRange(0.01, 10.0, True, _RB),
+    'velocity_time_constant': SearchRange(0.1, 100.0, True, _RB),
+    'acc_bias_random_walk': SearchRange(1e-6, 1e-2, True, _RB),
+    'acc_bias_init_std': SearchRange(1e-3, 1.0, True, _RB),
+    'rest_velocity_std': SearchRange(1e-4, 0.1, True, _RB),
+}
+"""The search space of ``tune``: every tunable except those in :data:`NOT_SEARCHED`."""
+
+NOT_SEARCHED: dict[str, str] = {
+    'mag_reference_norm': 'a property of the site, learned while aligning',
+    'mag_reference_dip': 'a property of the site, learned while aligning',
+    'aligned_tilt_std': 'decides which samples are published, hence scored',
+    'aligned_heading_std': 'decides which samples are published, hence scored',
+    'max_dt': 'gap handling of the driver, not accuracy',
+    'gyro_bias_init': 'calibration (calibrate)', 'acc_offset': 'calibration (calibrate)',
+    'acc_matrix': 'calibration (calibrate)', 'mag_hard_iron': 'calibration (calibrate)',
+    'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
+}
+"""Tunables ``tune`` leaves alone, and why."""
