@@ -3,7 +3,8 @@
     .venv/bin/python bench/fuzz.py [--messages 1000000] [--seed 1]
 
 The node (an rclpy node in this process, its own private domain) gets a still-ish 9D stream in
-which about half the messages are bad: random bytes, NaN / ±inf / huge / denormal field values,
+which about half the messages are bad: random bytes, NaN / ±inf / huge / denormal field values
+(on a fresh stamp, so they reach the filter; a denormal is valid and fused by both),
 random stamps (far back, far ahead, zero, slightly back, duplicated), random frame ids, "not
 provided" covariances, µT fields. Each message is published and taken by the node before the
 next (so the order is known). Checked: the node never raises; every IMU message is answered on
@@ -28,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.ros import cdr  # noqa: E402
-from orientation_estimator.ros.pipeline import Pipeline  # noqa: E402
+from orientation_estimator.ros.pipeline import ACC_LIMIT, GYRO_LIMIT, Pipeline  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000
 DT = 10_000_000                                   # 100 Hz
@@ -36,11 +37,19 @@ FRAME = 'imu_link'
 PREFIX = 10
 Q0, OCOV = (1.0, 0.0, 0.0, 0.0), (-1.0,) + (0.0,) * 8
 IMU_REJECTS = ('malformed', 'zero_stamp', 'no_angular_velocity', 'non_finite',
-               'unexpected_frame', 'duplicate_stamp', 'out_of_order', 'time_outlier',
-               'restart_held', 'not_aligned_no_acc', 'rejected_by_filter')
+               'implausible_value', 'unexpected_frame', 'duplicate_stamp', 'out_of_order',
+               'time_outlier', 'restart_held', 'not_aligned_no_acc', 'rejected_by_filter',
+               'internal_error')
 """Pipeline counts of IMU messages that get no answer."""
 
-_WEIRD = (math.nan, math.inf, -math.inf, 1e300, -1e300, 5e-324, -5e-324, 1e-310)
+_WEIRD = (math.nan, math.inf, -math.inf, 1e300, -1e300, 1e6, -1e5, 5e-324, -5e-324, 1e-310)
+
+
+def _fused(g: list[float], a: list[float]) -> bool:
+    """Return whether the pipeline fuses an IMU sample (NaN/inf acceleration: gyro only)."""
+    if not all(math.isfinite(x) for x in g) or math.hypot(*g) > GYRO_LIMIT:
+        return False
+    return not (all(math.isfinite(x) for x in a) and math.hypot(*a) > ACC_LIMIT)
 
 
 def imu(ns: int, gyr, acc, frame: str = FRAME, gyr_cov0: float = 0.0) -> bytes:
@@ -70,9 +79,13 @@ def stream(n: int, seed: int) -> Iterator[tuple[str, bytes, bool]]:
             elif kind == 1:                          # a non-finite rate, a fresh stamp
                 g[int(rng.integers(3))] = _WEIRD[int(rng.integers(3))]
                 yield 'imu', imu(ns, g, a), False
-            elif kind == 2:                          # any weird value, the last stamp
+            elif kind == 2:                          # any weird value, a fresh stamp
                 (g if rng.random() < 0.5 else a)[int(rng.integers(3))] = w
-                yield 'imu', imu(last, g, a), False
+                fresh = (last + ns) // 2             # between the last and the next sample
+                ok = _fused(g, a) and last < fresh
+                yield 'imu', imu(fresh, g, a), ok    # (a tiny value is valid: fused)
+                if ok:
+                    last = fresh
             elif kind == 3:                          # a random stamp, off the timeline
                 off = int(rng.integers(2 * 10**9, 10**17)) * (1 if rng.random() < 0.5 else -1)
                 yield 'imu', imu(max(1, last + off), g, a), False

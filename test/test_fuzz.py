@@ -22,6 +22,7 @@ def test_fuzz_10k(isolated_ros):
     out = fuzz.run(10_000, seed=7)
     assert out['state_equal']
     assert out['imu_answered'] > 1000 and out['imu_rejected'] > 1000
-    for key in ('malformed', 'non_finite', 'time_outlier', 'unexpected_frame', 'mag_units',
+    for key in ('malformed', 'non_finite', 'implausible_value', 'time_outlier',
+                'unexpected_frame', 'mag_units',
                 'mag_time_outlier', 'mag_unexpected_frame', 'no_angular_velocity'):
         assert out['counts'].get(key, 0) > 0, (key, out['counts'])

@@ -196,6 +196,8 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
         nan = math.nan
         bad = [
             ('imu', imu_raw(t_bad, 'imu_link', [nan, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(t_bad, 'imu_link', [1e300, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(t_bad, 'imu_link', [0.0, 1e6, 0.0], [0.0, 0.0, 9.81])),
             ('imu', imu_raw(t_bad, 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81],
                             gyr_cov0=-1.0)),
             ('imu', imu_raw(t_bad, 'other_frame', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])),
@@ -214,7 +216,8 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
         assert h.node.pipeline.ekf.state.q == ref.ekf.state.q
         assert h.node.pipeline.ekf.state.P == ref.ekf.state.P
         c = h.node.pipeline.counts
-        for key in ('non_finite', 'no_angular_velocity', 'unexpected_frame', 'zero_stamp',
+        for key in ('non_finite', 'implausible_value', 'no_angular_velocity',
+                    'unexpected_frame', 'zero_stamp',
                     'out_of_order', 'mag_units', 'mag_zero', 'mag_non_finite', 'malformed'):
             assert c[key] >= 1, (key, dict(c))
         # Zero acceleration and acceleration "not provided" are gyro-only steps, not drops.
@@ -235,6 +238,25 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
         for raw in h.out:
             _, q, _ = cdr.decode_imu_orientation(raw)
             assert all(math.isfinite(x) for x in q)
+    finally:
+        h.close()
+
+
+def test_an_exception_in_a_callback_is_counted_and_the_node_keeps_running(tmp_path):
+    h = Harness(params_args(tmp_path, '    use_mag: false\n'))
+    try:
+        pl = h.node.pipeline
+        on_imu = pl.on_imu
+
+        def broken(raw):                               # a bug hit by one message
+            if pl.imu_in == 100:
+                pl.imu_in += 1
+                raise ZeroDivisionError('injected')
+            return on_imu(raw)
+        pl.on_imu = broken
+        h.send([x for x in good_stream(200) if x[0] == 'imu'])
+        assert pl.counts['internal_error'] == 1 and pl.imu_in == 200
+        assert h.wait(lambda: len(h.out) == 199, 5), len(h.out)
     finally:
         h.close()
 

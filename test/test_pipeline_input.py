@@ -92,3 +92,23 @@ def test_two_unrelated_stray_stamps_in_a_row_are_both_dropped():
         p.on_imu(raw)
     assert p.counts['time_outlier'] == 2 and not p.held
     assert state(p) == state(ref)
+
+
+@pytest.mark.parametrize('gyr, acc', [
+    ([1e300, 0.0, 0.0], [0.0, 0.0, 9.81]),            # overflowed the rest detector
+    ([0.0, -1e6, 0.0], [0.0, 0.0, 9.81]),             # was fused: q wrecked
+    ([0.001, 0.0, 0.0], [0.0, 0.0, -1e300]),
+    ([0.001, 0.0, 0.0], [1e5, 0.0, 9.81]),
+])
+def test_an_implausible_value_on_a_fresh_stamp_is_dropped(gyr, acc):
+    good = still(400)
+    ref = Pipeline({'use_mag': False})
+    for raw in good:
+        ref.on_imu(raw)
+    p = Pipeline({'use_mag': False})
+    for k, raw in enumerate(good):
+        if k == 300:                                   # between samples 299 and 300
+            assert p.on_imu(imu_raw(T0 + 2_995_000_000, 'imu_link', gyr, acc)) is None
+        p.on_imu(raw)
+    assert p.counts['implausible_value'] == 1
+    assert state(p) == state(ref)

@@ -16,7 +16,7 @@ import signal
 import sys
 import time
 from collections import deque
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -175,7 +175,33 @@ class OrientationEstimatorNode(Node):
 
     # -- callbacks -----------------------------------------------------------------------------
 
+    def _guarded(self, what: str, work: Callable[..., None], *args: Any) -> None:
+        """Run one callback's work; an unexpected exception is counted, warned and dropped.
+
+        A callback that raises would leave the executor and end the process: one bad message
+        must never stop the node (``internal_error`` in the diagnostics).
+        """
+        try:
+            work(*args)
+        except Exception as exc:                     # noqa: B902 (any bug: keep running)
+            pl = self.pipeline
+            pl.counts['internal_error'] += 1
+            pl.warn('internal_error', f'internal error in the {what} callback, message '
+                    f'dropped: {type(exc).__name__}: {exc}')
+
     def _on_imu(self, raw: bytes) -> None:
+        self._guarded('IMU', self._imu, raw)
+
+    def _on_mag(self, raw: bytes) -> None:
+        self._guarded('magnetometer', self._mag, raw)
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        self._guarded('clock jump', self._clock_jump, jump)
+
+    def _publish_diagnostics(self) -> None:
+        self._guarded('diagnostics timer', self._diagnostics)
+
+    def _imu(self, raw: bytes) -> None:
         self.diag.imu_received(self.get_clock().now().nanoseconds)
         out = self.pipeline.on_imu(raw)
         if out is None:
@@ -189,11 +215,11 @@ class OrientationEstimatorNode(Node):
         if self._tf is not None:
             self._broadcast_tf()
 
-    def _on_mag(self, raw: bytes) -> None:
+    def _mag(self, raw: bytes) -> None:
         self.diag.mag_received(self.get_clock().now().nanoseconds)
         self.pipeline.on_mag(raw)
 
-    def _on_clock_jump(self, jump: TimeJump) -> None:
+    def _clock_jump(self, jump: TimeJump) -> None:
         self.pipeline.on_time_jump(f'ROS clock jumped back by '
                                    f'{-jump.delta.nanoseconds * 1e-9:.3f} s (use_sim_time)')
 
@@ -250,7 +276,7 @@ class OrientationEstimatorNode(Node):
                      for k, v in vals.items()]
         return st
 
-    def _publish_diagnostics(self) -> None:
+    def _diagnostics(self) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [self.diagnostic_status()]

@@ -1,8 +1,9 @@
 """The message-level processing shared by the node and ``replay`` (no rclpy needed).
 
 :class:`Pipeline` takes serialised ``sensor_msgs/Imu`` and ``sensor_msgs/MagneticField`` bytes,
-checks them (stamps, frame ids, units, NaN, "not provided" covariances), runs the EKF, and
-returns the serialised ``sensor_msgs/Imu`` and ``nav_msgs/Odometry`` to publish. The node
+checks them (stamps, frame ids, units, NaN, implausible magnitudes, "not provided"
+covariances), runs the EKF, and returns the serialised ``sensor_msgs/Imu`` and
+``nav_msgs/Odometry`` to publish. The node
 publishes those bytes; ``replay`` writes them into a bag. Everything rejected is counted by
 reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
 """
@@ -28,6 +29,16 @@ BACKWARDS_RESET_NS = 1_000_000_000
 
 RESTART_CONFIRM = 5
 """Consecutive messages on a new timeline that confirm a restart (a looped bag) or a pause."""
+
+GYRO_LIMIT = 70.0
+"""Largest plausible angular rate norm, rad/s: twice a 2000 °/s full scale (4000 °/s parts fit).
+
+Above it the message is corrupt (a driver bug, a bit flip) and is dropped as
+``implausible_value``: fused, 1e6 rad/s would wreck q, and 1e300 overflows the rest detector.
+"""
+
+ACC_LIMIT = 24.0 * 9.80665
+"""Largest plausible specific force norm, m/s²: a 16 g full scale × 1.5 (dropped above it)."""
 
 MAG_NORM_RANGE = (1e-7, 1e-3)
 """Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
@@ -185,6 +196,14 @@ class Pipeline:
             return None
         if not cdr.is_finite(*m.gyr):
             self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
+            return None
+        w_norm = math.hypot(*m.gyr)                  # hypot: no overflow for 1e300
+        acc = m.acc
+        a_norm = (math.hypot(*acc) if m.acc_cov[0] != -1.0 and cdr.is_finite(*acc) else 0.0)
+        if w_norm > GYRO_LIMIT or a_norm > ACC_LIMIT:
+            self._reject('implausible_value', f'IMU message dropped: |angular velocity| '
+                         f'{w_norm:.3g} rad/s, |linear acceleration| {a_norm:.3g} m/s² '
+                         f'(limits {GYRO_LIMIT:g} rad/s, {ACC_LIMIT:.4g} m/s²)')
             return None
         last = self.last_imu_ns
         if last is None:
