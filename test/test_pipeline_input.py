@@ -20,7 +20,7 @@ def state(p):
     return (list(s.q), list(s.P), list(s.b), p.last_imu_ns, p.epoch_ns)
 
 
-@pytest.mark.parametrize('offset_s', [-1.2, -3600.0, +2.0, +1e6])
+@pytest.mark.parametrize('offset_s', [-1.2, -3600.0, +0.05, +0.2, +0.45, +2.0, +1e6])
 def test_one_stray_stamp_leaves_the_state_bit_identical(offset_s):
     good = still(400)
     ref = Pipeline({'use_mag': False})

@@ -27,6 +27,15 @@ WARN_PERIOD = 5.0
 BACKWARDS_RESET_NS = 1_000_000_000
 """A stamp this much older than the last one leaves the timeline (smaller steps back: dropped)."""
 
+FORWARD_PERIODS = 5
+"""A step ahead longer than this many learned sample periods leaves the timeline (held)."""
+
+FORWARD_MIN_NS = 20_000_000
+"""... but a step ahead up to this long never does (timestamp jitter of fast IMUs)."""
+
+PERIOD_GAIN = 0.05
+"""Gain of the running mean of the sample period (steps up to ``max_dt`` between fused samples)."""
+
 RESTART_CONFIRM = 5
 """Consecutive messages on a new timeline that confirm a restart (a looped bag) or a pause."""
 
@@ -129,6 +138,8 @@ class Pipeline:
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.last_estimate: Estimate | None = None     # of the last published sample
         self.held: list[cdr.ImuIn] = []
+        self.period_ns: float | None = None            # learned from the fused stamps
+        self._forward_ns = self._max_dt_ns
 
     def reset(self, reason: str) -> None:
         """Reset and re-align (the node's reset service, a looped bag)."""
@@ -161,6 +172,13 @@ class Pipeline:
         self.ekf.set_params(new)
         self.values = merged
         self._max_dt_ns = int(merged['max_dt'] * 1e9)
+        self._forward_ns = self._forward_limit()
+
+    def _forward_limit(self) -> int:
+        """Return the longest step ahead that stays on the timeline, ns."""
+        if self.period_ns is None:
+            return self._max_dt_ns
+        return min(self._max_dt_ns, max(FORWARD_MIN_NS, int(FORWARD_PERIODS * self.period_ns)))
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -177,8 +195,9 @@ class Pipeline:
     def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
         """Process one decoded IMU message (see :meth:`on_imu`).
 
-        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or more than
-        ``max_dt`` ahead) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
+        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or ahead by
+        more than ``FORWARD_PERIODS`` learned sample periods, at least ``FORWARD_MIN_NS``, at
+        most ``max_dt``) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
         new timeline, the source restarted (a looped bag) or paused, and the held messages are
         fused (after a reset when time went back); if a message on the old timeline comes
         first, the held ones were outliers and are dropped, the state untouched.
@@ -208,7 +227,7 @@ class Pipeline:
         last = self.last_imu_ns
         if last is None:
             return self._fuse(m)
-        if last < ns <= last + self._max_dt_ns:
+        if last < ns <= last + self._forward_ns:
             if self.held:
                 self._drop_held('time_outlier')
             return self._fuse(m)
@@ -286,6 +305,11 @@ class Pipeline:
             return None
         if f.counters[Reject.GAP] != gaps:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
+        prev = self.last_imu_ns
+        if prev is not None and 0 < ns - prev <= self._max_dt_ns:
+            dt, T = ns - prev, self.period_ns
+            self.period_ns = float(dt) if T is None else T + PERIOD_GAIN * (dt - T)
+            self._forward_ns = self._forward_limit()
         self.last_imu_ns = ns
         if self.frame_id is None:
             self.frame_id = m.frame_id               # the frame of the first fused message
