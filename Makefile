@@ -10,10 +10,15 @@ PYTEST_ARGS ?=
 # Exact versions of everything requirements.txt pulls in: figures and bit-for-bit claims stay
 # reproducible. Regenerate after changing requirements.txt with `make constraints`.
 CONSTRAINTS := constraints.txt
+# tf2_msgs (for the /tf test, and publish_tf without tf2_ros) is not on PyPI: the wheel in
+# ../shared/ros2-cli (or $ROS2_CLI_DIR) is installed offline when that directory has it.
+ROS2_CLI_DIR ?= ../shared/ros2-cli
+TF2_MSGS_WHEEL := $(wildcard $(ROS2_CLI_DIR)/wheels/ros_tf2_msgs-*.whl)
+TF2_STAMP := $(if $(TF2_MSGS_WHEEL),$(VENV)/.installed-tf2_msgs)
 
 .PHONY: venv test demo bench lint clean constraints
 
-venv: $(STAMP)
+venv: $(STAMP) $(TF2_STAMP)
 
 $(STAMP): requirements.txt $(CONSTRAINTS) setup.py setup.cfg package.xml
 	@rm -f $(STAMP)
@@ -24,11 +29,18 @@ $(STAMP): requirements.txt $(CONSTRAINTS) setup.py setup.cfg package.xml
 	@for f in $(VENV)/lib/orientation_estimator/*; do ln -sf ../lib/orientation_estimator/$$(basename $$f) $(VENV)/bin/; done
 	@touch $(STAMP)
 
+# (a wheel for another Python version does not install: a warning; the /tf test then skips,
+# or fails under CI=true)
+$(VENV)/.installed-tf2_msgs: $(STAMP) $(TF2_MSGS_WHEEL)
+	$(PY) -m pip install --disable-pip-version-check -q --no-index --no-deps $(TF2_MSGS_WHEEL) \
+	  || echo 'warning: $(TF2_MSGS_WHEEL) did not install into $(VENV)'
+	@touch $@
+
 $(BENCH_STAMP): $(STAMP) bench/requirements.txt
 	$(PY) -m pip install --disable-pip-version-check -q -r bench/requirements.txt
 	@touch $(BENCH_STAMP)
 
-test: $(STAMP)
+test: $(STAMP) $(TF2_STAMP)
 	$(PY) -m pytest test $(PYTEST_ARGS)
 
 demo: $(STAMP)

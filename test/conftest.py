@@ -13,6 +13,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 BROAD = Path(os.environ.get('BROAD_DIR', REPO.parent / 'shared' / 'broad'))
+ROS2_CLI_DIR = Path(os.environ.get('ROS2_CLI_DIR', REPO.parent / 'shared' / 'ros2-cli'))
+
+
+def in_ci() -> bool:
+    """Return whether the tests run under ``CI=true`` (skips of installed parts fail)."""
+    return os.environ.get('CI', '').lower() in ('1', 'true', 'yes')
 
 
 def import_rclpy():
@@ -24,11 +30,28 @@ def import_rclpy():
     try:
         import rclpy
     except ImportError as exc:
-        if os.environ.get('CI', '').lower() in ('1', 'true', 'yes'):
+        if in_ci():
             raise RuntimeError(f'CI=true but rclpy is not importable: {exc}') from exc
         pytest.skip(f'rclpy is not importable ({exc}); the ROS tests are skipped',
                     allow_module_level=True)
     return rclpy
+
+
+def import_tf2_msgs():
+    """Return ``tf2_msgs.msg``, or skip without it (``make venv`` installs its wheel).
+
+    Under ``CI=true`` with ``ROS2_CLI_DIR`` present a missing tf2_msgs fails instead: the
+    wheel is there, so the /tf test must run.
+    """
+    try:
+        import tf2_msgs.msg
+    except ImportError as exc:
+        where = ROS2_CLI_DIR / 'wheels'
+        if in_ci() and where.is_dir():
+            pytest.fail(f'CI=true and {where} exists but tf2_msgs is not importable ({exc}); '
+                        'run make venv')
+        pytest.skip(f'tf2_msgs not installed ({exc}); make venv installs it from {where}')
+    return tf2_msgs.msg
 
 
 @pytest.fixture(scope='module')

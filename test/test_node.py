@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 import pytest
 
 from bagtools import imu_raw, mag_raw
-from conftest import import_rclpy, install_env, ros2_run_path
+from conftest import import_rclpy, import_tf2_msgs, install_env, ros2_run_path
 from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
 from orientation_estimator.eval.live import play, read_raw, start_node
@@ -386,8 +386,7 @@ def test_use_sim_time_drives_the_diagnostics_from_clock(tmp_path):
 @pytest.mark.parametrize('reverse', [False, True])
 def test_tf_is_broadcast_on_slash_tf_once_aligned(tmp_path, reverse):
     """A real /tf subscriber: one transform per aligned estimate, none before alignment."""
-    pytest.importorskip('tf2_msgs', reason='tf2_msgs not installed (../shared/ros2-cli has it)')
-    from tf2_msgs.msg import TFMessage
+    TFMessage = import_tf2_msgs().TFMessage
     # publish_tf is left at its default (true, as in imu_filter_madgwick)
     h = Harness(params_args(tmp_path, f'    reverse_tf: {str(reverse).lower()}\n'))
     tfs = []
