@@ -283,13 +283,16 @@ def test_sim_clock_jumping_back_resets(tmp_path):
     try:
         pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
         h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
-        for sec in (1000, 1001, 1002, 900):                 # the bag looped: 102 s back
+        # 0.5 s back (a /clock publisher's jitter, below BACKWARDS_RESET_NS): no reset; then
+        # the bag looped: 102 s back, a reset.
+        for ns, resets in ((1000 * 10**9, 0), (1002 * 10**9, 0), (1001_500_000_000, 0),
+                           (900 * 10**9, 1)):
             c = Clock()
-            c.clock.sec = sec
+            c.clock.sec, c.clock.nanosec = divmod(ns, 10**9)
             pub_clock.publish(c)
-            h.wait(lambda: h.node.get_clock().now().nanoseconds == sec * 10**9, 2)
-        assert h.node.get_clock().now().nanoseconds == 900 * 10**9
-        assert h.node.pipeline.counts['resets'] == 1
+            h.wait(lambda: h.node.get_clock().now().nanoseconds == ns, 2)
+            assert h.node.get_clock().now().nanoseconds == ns
+            assert h.node.pipeline.counts['resets'] == resets, ns
     finally:
         h.close()
 

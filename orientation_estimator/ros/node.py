@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 from .diagnostics import Diagnostics
 from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
                      file_entries, resolve, ros_params_files, validate)
-from .pipeline import Pipeline
+from .pipeline import BACKWARDS_RESET_NS, Pipeline
 from .tf import make_broadcaster, transform
 
 QUEUE_DEPTH = 200
@@ -105,9 +105,11 @@ class OrientationEstimatorNode(Node):
         self._imu_topic = self.sub_imu.topic_name
         self._latency_ns: deque[int] = deque(maxlen=100_000)
         self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
-        # Under use_sim_time a looped bag turns the ROS clock back: reset at once.
+        # Under use_sim_time a looped bag turns the ROS clock back: reset at once (a smaller
+        # step back, /clock jitter, does not: the same threshold as the stamps).
         self._jump_handle = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+            JumpThreshold(min_forward=None,
+                          min_backward=Duration(nanoseconds=-BACKWARDS_RESET_NS),
                           on_clock_change=False), post_callback=self._on_clock_jump)
         if v['publish_tf']:
             self._setup_tf()
