@@ -7,10 +7,12 @@ from orientation_estimator.ros.pipeline import Pipeline
 T0 = 1_700_000_000_000_000_000
 
 
-def feed(p, d, k0, n, clock_dt=10_000_000):
+def feed(p, d, k0, n, clock_dt=10_000_000, clock_t0=None):
+    """Feed samples ``k0 …`` at 100 Hz; the node clock reads ``clock_t0`` (default k0 × dt) first."""
+    t0 = k0 * clock_dt if clock_t0 is None else clock_t0
     for k in range(k0, k0 + n):
         p.on_imu(imu_raw(T0 + k * 10_000_000, 'imu', [0.0] * 3, [0.0, 0.0, 9.81]))
-        d.imu_received(k * clock_dt)
+        d.imu_received(t0 + (k - k0) * clock_dt)
 
 
 def test_expected_rate_parameter_warns_below_half_of_it():
@@ -29,6 +31,7 @@ def test_stale_then_back_to_ok():
     feed(p, d, 0, 300)
     assert d.report(3_000_000_000).level == OK
     assert d.report(6_000_000_000).level == ERROR          # 3 s without IMU on this clock
-    feed(p, d, 300, 100, clock_dt=10_000_000)
-    d.last_imu_ns = 6_900_000_000
+    feed(p, d, 300, 100, clock_t0=6_000_000_000)         # back after 3 s
+    assert d.last_imu_ns == 6_990_000_000
     assert d.report(7_000_000_000).level == OK
+
