@@ -35,3 +35,14 @@ def test_stale_then_back_to_ok():
     assert d.last_imu_ns == 6_990_000_000
     assert d.report(7_000_000_000).level == OK
 
+
+def test_no_magnetometer_is_timed_from_the_first_imu_message():
+    """Under use_sim_time the node starts at clock 0, the bag's first message reads 100 s."""
+    p = Pipeline({})                                    # 9D, no magnetometer messages
+    d = Diagnostics(p, 0, mag_timeout=5.0)
+    feed(p, d, 0, 300, clock_t0=100_000_000_000)
+    r = d.report(103_000_000_000)
+    assert '9D' not in r.message, r                     # 3 s of data only
+    feed(p, d, 300, 400, clock_t0=103_000_000_000)
+    r = d.report(107_000_000_000)
+    assert r.level == WARN and r.message.startswith('9D'), r

@@ -50,6 +50,7 @@ class Diagnostics:
         self.mag_timeout = mag_timeout
         self.mag_topic = mag_topic
         self.start_ns = start_ns
+        self.first_imu_ns: int | None = None        # node clock at the first IMU message
         self.last_imu_ns: int | None = None         # node clock at the last IMU message
         self.last_mag_ns: int | None = None
         self._prev = (start_ns, 0, 0, Counter(pipeline.counts))
@@ -58,6 +59,8 @@ class Diagnostics:
 
     def imu_received(self, now_ns: int) -> None:
         """Note an IMU message at ``now_ns`` (node clock)."""
+        if self.first_imu_ns is None:
+            self.first_imu_ns = now_ns
         self.last_imu_ns = now_ns
 
     def mag_received(self, now_ns: int) -> None:
@@ -65,10 +68,14 @@ class Diagnostics:
         self.last_mag_ns = now_ns
 
     def no_mag_for(self, now_ns: int) -> float | None:
-        """Return how long 9D has had no magnetometer message, s, if over ``mag_timeout``."""
-        if not self.pl.values['use_mag'] or self.last_imu_ns is None:
+        """Return how long 9D has had no magnetometer message, s, if over ``mag_timeout``.
+
+        Timed from the first IMU message, not from the start: under ``use_sim_time`` the
+        clock reads 0 until the bag's first /clock message.
+        """
+        if not self.pl.values['use_mag'] or self.first_imu_ns is None:
             return None
-        since = (now_ns - (self.last_mag_ns or self.start_ns)) * 1e-9
+        since = (now_ns - (self.last_mag_ns or self.first_imu_ns)) * 1e-9
         return since if since > self.mag_timeout else None
 
     def report(self, now_ns: int) -> Report:
