@@ -124,3 +124,17 @@ def test_layered_files_later_wins(tmp_path):
     a.write_text('/**:\n  ros__parameters:\n    model: rigid_body\n    max_dt: 2.0\n')
     b.write_text('/**:\n  ros__parameters:\n    max_dt: 0.25\n')
     assert load_params_files([a, b]) == {'model': 'rigid_body', 'max_dt': 0.25}
+
+
+def test_a_wildcard_key_in_two_files_warns_once(tmp_path):
+    """As the node, which sees rcl's one merged value: one warning per key, not per file."""
+    a, b = tmp_path / 'a.yaml', tmp_path / 'b.yaml'
+    a.write_text('/**:\n  ros__parameters:\n    other_nodes_key: 1\n    max_dt: 2.0\n'
+                 '    constant_dt: 0.01\n')
+    b.write_text('/**:\n  ros__parameters:\n    other_nodes_key: 2\n    max_dt: 0.25\n'
+                 '    constant_dt: 0.02\n')
+    warnings = []
+    assert load_params_files([a, b], warn=warnings.append) == {'max_dt': 0.25}
+    assert len(warnings) == 2, warnings
+    assert sum('other_nodes_key' in w for w in warnings) == 1
+    assert sum('constant_dt' in w and '0.02' in w for w in warnings) == 1

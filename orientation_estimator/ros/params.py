@@ -361,13 +361,18 @@ def resolve(entries: Iterable[tuple[str, Any, bool]], warn: Warn | None = None,
     accepted with a warning (:data:`MADGWICK`); an unknown key stops start-up when it was
     addressed to this node by name (``by_name``) and is warned about and ignored when it only
     came from a wildcard section such as ``/**`` (a bringup file shared by several nodes).
+    A name given several times (sections, files) is checked once, with its last value, as rcl
+    gives the node; it is ``by_name`` when any of its entries is.
     """
     warn = warn or _log_warning
     pre = f'{where}: ' if where else ''
+    merged: dict[str, tuple[Any, bool]] = {}
+    for name, value, by_name in entries:
+        merged[name] = (value, by_name or merged.get(name, (None, False))[1])
     values: dict[str, Any] = {}
     bias: dict[str, Any] = {}
     unknown: list[str] = []
-    for name, value, by_name in entries:
+    for name, (value, by_name) in merged.items():
         if _passthrough(name):
             continue
         try:
