@@ -8,7 +8,7 @@ T0 = 1_700_000_000_000_000_000
 
 
 def feed(p, d, k0, n, clock_dt=10_000_000, clock_t0=None):
-    """Feed samples ``k0 …`` at 100 Hz; the node clock reads ``clock_t0`` (default k0 × dt) first."""
+    """Feed samples k0 … at 100 Hz; the node clock reads ``clock_t0`` (default k0 × dt) first."""
     t0 = k0 * clock_dt if clock_t0 is None else clock_t0
     for k in range(k0, k0 + n):
         p.on_imu(imu_raw(T0 + k * 10_000_000, 'imu', [0.0] * 3, [0.0, 0.0, 9.81]))
