@@ -8,7 +8,8 @@ which about half the messages are bad: random bytes, NaN / ±inf / huge / denorm
 random stamps (far back, far ahead, zero, slightly back, duplicated), random frame ids, "not
 provided" covariances, µT fields. Each message is published and taken by the node before the
 next (so the order is known). Checked: the node never raises; every IMU message is answered on
-``imu/data`` or counted as rejected; the final filter state equals, bit for bit, a
+``imu/data`` or counted as rejected; the final state (model, front end, time base:
+:meth:`~orientation_estimator.ros.pipeline.Pipeline.snapshot`) equals, bit for bit, a
 :class:`~orientation_estimator.ros.pipeline.Pipeline` fed the valid samples alone.
 ``test/test_fuzz.py`` runs 10⁴ messages of the same.
 """
@@ -29,7 +30,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orientation_estimator.ros import cdr  # noqa: E402
-from orientation_estimator.ros.pipeline import ACC_LIMIT, GYRO_LIMIT, Pipeline  # noqa: E402
+from orientation_estimator.ros.pipeline import (ACC_LIMIT, GYRO_LIMIT, Pipeline,  # noqa: E402
+                                                bit_equal)
 
 T0 = 1_700_000_000_000_000_000
 DT = 10_000_000                                   # 100 Hz
@@ -206,8 +208,7 @@ def run(n: int, seed: int, progress: bool = False) -> dict:
         assert pl.imu_in == sent['imu'] and pl.mag_in == sent['mag'], out
         assert live.answers == pl.imu_out, out
         assert sent['imu'] == live.answers + rejected + len(pl.held), out
-        s, r = pl.ekf.state, ref.ekf.state
-        out['state_equal'] = (s.q == r.q and s.P == r.P and s.b == r.b
+        out['state_equal'] = (bit_equal(pl.snapshot(), ref.snapshot())
                               and pl.imu_out == ref.imu_out and pl.mag_used == ref.mag_used)
         assert out['state_equal'], out
         return out

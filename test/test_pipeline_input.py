@@ -4,7 +4,7 @@ import pytest
 
 from bagtools import imu_raw
 from orientation_estimator.ros import cdr
-from orientation_estimator.ros.pipeline import RESTART_CONFIRM, Pipeline
+from orientation_estimator.ros.pipeline import RESTART_CONFIRM, Pipeline, bit_equal
 
 T0 = 1_700_000_000_000_000_000
 
@@ -15,9 +15,20 @@ def still(n, t0=T0, rate=100.0):
                     [0.0, 0.0, 9.81]) for k in range(n)]
 
 
-def state(p):
-    s = p.ekf.state
-    return (list(s.q), list(s.P), list(s.b), p.last_imu_ns, p.epoch_ns)
+def same(p, q):
+    """Whether two pipelines are in the same state, to the bit (model, front end, time)."""
+    return bit_equal(p.snapshot(), q.snapshot())
+
+
+def test_bit_equal_sees_every_field():
+    a, b = Pipeline({'use_mag': False}), Pipeline({'use_mag': False})
+    for raw in still(50):
+        a.on_imu(raw)
+        b.on_imu(raw)
+    assert same(a, b)
+    b.ekf.front.state.rest_time += 1e-12               # not q, P nor b
+    assert not same(a, b)
+    assert bit_equal(float('nan'), float('nan')) and not bit_equal(0.0, -0.0)
 
 
 @pytest.mark.parametrize('offset_s', [-1.2, -3600.0, +0.05, +0.2, +0.45, +2.0, +1e6])
@@ -34,7 +45,7 @@ def test_one_stray_stamp_leaves_the_state_bit_identical(offset_s):
                             [0.0, 0.0, 9.81])
             assert p.on_imu(stray) is None
         outs.append(p.on_imu(raw))
-    assert state(p) == state(ref)
+    assert same(p, ref)
     assert p.counts['time_outlier'] == 1 and p.counts['resets'] == 0
     assert all(o is not None for o in outs[300:])
     for o in outs[300:]:
@@ -54,7 +65,7 @@ def test_a_looped_source_resets_once_confirmed():
     ref = [fresh.on_imu(raw) for raw in loop]
     # After the reset the filter is exactly a fresh one on the loop's messages.
     assert outs[RESTART_CONFIRM - 1:] == ref[RESTART_CONFIRM - 1:]
-    assert state(p) == state(fresh)
+    assert same(p, fresh)
 
 
 def test_a_pause_longer_than_max_dt_is_a_gap_once_confirmed():
@@ -91,7 +102,7 @@ def test_two_unrelated_stray_stamps_in_a_row_are_both_dropped():
                 p.on_imu(imu_raw(T0 + int(3e9 + off), 'imu_link', [0.0] * 3, [0.0, 0.0, 9.81]))
         p.on_imu(raw)
     assert p.counts['time_outlier'] == 2 and not p.held
-    assert state(p) == state(ref)
+    assert same(p, ref)
 
 
 @pytest.mark.parametrize('gyr, acc', [
@@ -111,4 +122,4 @@ def test_an_implausible_value_on_a_fresh_stamp_is_dropped(gyr, acc):
             assert p.on_imu(imu_raw(T0 + 2_995_000_000, 'imu_link', gyr, acc)) is None
         p.on_imu(raw)
     assert p.counts['implausible_value'] == 1
-    assert state(p) == state(ref)
+    assert same(p, ref)

@@ -10,7 +10,9 @@ reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import struct
 import time
 from collections import Counter
 from typing import Any, Callable, Mapping
@@ -88,6 +90,28 @@ def world_rotation(values: Mapping[str, Any]
     return rotation.mul(q_ax, q_yaw), C
 
 
+def bit_equal(a: Any, b: Any) -> bool:
+    """Return whether two states are equal to the bit, recursively (NaN equals NaN).
+
+    Dataclasses field by field, sequences, dicts and numpy arrays element by element, floats
+    by their IEEE bytes (so ``-0.0 != 0.0``).
+    """
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, float):
+        return struct.pack('<d', a) == struct.pack('<d', b)
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(bit_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(bit_equal(a[k], b[k]) for k in a)
+    if dataclasses.is_dataclass(a):
+        return all(bit_equal(getattr(a, f.name), getattr(b, f.name))
+                   for f in dataclasses.fields(a))
+    return bool(a == b)
+
+
 def _rotate_cov(C: tuple[tuple[float, ...], ...], c00: float, c01: float, c02: float,
                 c11: float, c12: float, c22: float) -> tuple[float, ...]:
     """Return the upper triangle (00, 01, 02, 11, 12, 22) of ``C P Cᵀ``, P symmetric."""
@@ -140,6 +164,19 @@ class Pipeline:
         self.held: list[cdr.ImuIn] = []
         self.period_ns: float | None = None            # learned from the fused stamps
         self._forward_ns = self._max_dt_ns
+
+    def snapshot(self) -> dict[str, Any]:
+        """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
+
+        The filter's model and front-end state, its estimate and health, the time base, the
+        frame, the pending magnetometer samples; not the counts, totals or held messages.
+        """
+        model, front = self.ekf.get_state()
+        return {'model': model, 'front': front, 'estimate': self.ekf.estimate(),
+                'health': self.ekf.health(), 'epoch_ns': self.epoch_ns,
+                'last_imu_ns': self.last_imu_ns, 'last_mag_ns': self.last_mag_ns,
+                'period_ns': self.period_ns, 'frame_id': self.frame_id,
+                'mag_pending': list(self.mag_pending), 'last_pose': self.last_pose}
 
     def reset(self, reason: str) -> None:
         """Reset and re-align (the node's reset service, a looped bag)."""
