@@ -46,3 +46,20 @@ def test_no_magnetometer_is_timed_from_the_first_imu_message():
     feed(p, d, 300, 400, clock_t0=103_000_000_000)
     r = d.report(107_000_000_000)
     assert r.level == WARN and r.message.startswith('9D'), r
+
+
+def test_the_node_notes_inputs_at_its_ticks():
+    """No clock reading per message: the tick after messages arrived dates them."""
+    p = Pipeline({'use_mag': False})
+    d = Diagnostics(p, 0)
+    d.note_inputs(500_000_000)
+    assert d.report(500_000_000).message == 'no IMU messages received yet'
+    feed_raw = [imu_raw(T0 + k * 10_000_000, 'imu', [0.0] * 3, [0.0, 0.0, 9.81])
+                for k in range(100)]
+    for raw in feed_raw:
+        p.on_imu(raw)
+    d.note_inputs(1_000_000_000)
+    assert d.last_imu_ns == d.first_imu_ns == 1_000_000_000
+    d.note_inputs(3_000_000_000)                        # nothing new since
+    r = d.report(3_000_000_000)
+    assert r.level == ERROR and r.message == 'no IMU messages for 2.0 s', r

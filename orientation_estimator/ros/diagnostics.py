@@ -53,6 +53,7 @@ class Diagnostics:
         self.first_imu_ns: int | None = None        # node clock at the first IMU message
         self.last_imu_ns: int | None = None         # node clock at the last IMU message
         self.last_mag_ns: int | None = None
+        self._seen = (pipeline.imu_in, pipeline.mag_in)
         self._prev = (start_ns, 0, 0, Counter(pipeline.counts))
         self._stamps = (0, None)                    # (imu_out, last stamp) at the window start
         self._learned_rate = 0.0
@@ -66,6 +67,18 @@ class Diagnostics:
     def mag_received(self, now_ns: int) -> None:
         """Note a magnetometer message at ``now_ns`` (node clock)."""
         self.last_mag_ns = now_ns
+
+    def note_inputs(self, now_ns: int) -> None:
+        """Note the messages the pipeline took since the last call as received at ``now_ns``.
+
+        The node calls this at its diagnostics ticks instead of reading the clock for every
+        message: the stale and no-magnetometer checks then have the tick's resolution.
+        """
+        if self.pl.imu_in != self._seen[0]:
+            self.imu_received(now_ns)
+        if self.pl.mag_in != self._seen[1]:
+            self.mag_received(now_ns)
+        self._seen = (self.pl.imu_in, self.pl.mag_in)
 
     def no_mag_for(self, now_ns: int) -> float | None:
         """Return how long 9D has had no magnetometer message, s, if over ``mag_timeout``.

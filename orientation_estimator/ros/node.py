@@ -22,6 +22,7 @@ import numpy as np
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
@@ -204,7 +205,6 @@ class OrientationEstimatorNode(Node):
         self._guarded('diagnostics timer', self._diagnostics)
 
     def _imu(self, raw: bytes) -> None:
-        self.diag.imu_received(self.get_clock().now().nanoseconds)
         out = self.pipeline.on_imu(raw)
         if out is None:
             return
@@ -218,7 +218,6 @@ class OrientationEstimatorNode(Node):
             self._broadcast_tf()
 
     def _mag(self, raw: bytes) -> None:
-        self.diag.mag_received(self.get_clock().now().nanoseconds)
         self.pipeline.on_mag(raw)
 
     def _clock_jump(self, jump: TimeJump) -> None:
@@ -236,6 +235,7 @@ class OrientationEstimatorNode(Node):
 
     def _setup_tf(self) -> None:
         self._tf = make_broadcaster(self)
+        self._tf_msg = TransformStamped()            # filled in for every broadcast
         if self._tf is None:
             self.get_logger().warning('publish_tf is true but neither tf2_ros nor tf2_msgs is '
                                       'importable; no TF will be broadcast')
@@ -248,7 +248,7 @@ class OrientationEstimatorNode(Node):
         position, q = pl.last_pose                   # as published (world_frame axes)
         self._tf(transform(pl.last_imu_ns or 0, v['fixed_frame'],
                            v['child_frame'] or (pl.frame_id or ''), position, q,
-                           v['reverse_tf']))
+                           v['reverse_tf'], out=self._tf_msg))
 
     # -- diagnostics ---------------------------------------------------------------------------
 
@@ -256,6 +256,7 @@ class OrientationEstimatorNode(Node):
         """Return the current diagnostic status (also published on /diagnostics)."""
         pl = self.pipeline
         now = self.get_clock().now().nanoseconds
+        self.diag.note_inputs(now)                   # (no clock reading per message)
         rep = self.diag.report(now)
         if rep.message.startswith('9D'):
             pl.warn('no_mag', rep.message)

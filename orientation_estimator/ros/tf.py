@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
@@ -36,13 +37,14 @@ def make_broadcaster(node: Node) -> Callable[[Any], None] | None:
 
 
 def transform(stamp_ns: int, parent: str, child: str, p_pc: tuple[float, ...],
-              q_pc: tuple[float, ...], reverse: bool = False) -> Any:
+              q_pc: tuple[float, ...], reverse: bool = False,
+              out: TransformStamped | None = None) -> TransformStamped:
     r"""Return the ``TransformStamped`` of the pose ``(p_pc, q_pc)`` of ``child`` in ``parent``.
 
     ``q_pc`` is ``[w, x, y, z]``; with ``reverse`` the transform is the inverse, from ``child``
     to ``parent``: :math:`q^{-1}`, :math:`-R(q)^\top p` (imu_filter_madgwick's ``reverse_tf``).
+    ``out`` is filled in and returned instead of a new message (the node keeps one).
     """
-    from geometry_msgs.msg import TransformStamped
     w, x, y, z = q_pc
     px, py, pz = p_pc
     if reverse:
@@ -56,7 +58,7 @@ def transform(stamp_ns: int, parent: str, child: str, p_pc: tuple[float, ...],
                + (1 - 2 * (x * x + y * y)) * pz)
         px, py, pz = tx, ty, tz
         x, y, z = -x, -y, -z
-    t = TransformStamped()
+    t = TransformStamped() if out is None else out
     t.header.stamp.sec, t.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
     t.header.frame_id = parent
     t.child_frame_id = child
