@@ -221,9 +221,10 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
                     'out_of_order', 'mag_units', 'mag_zero', 'mag_non_finite', 'malformed'):
             assert c[key] >= 1, (key, dict(c))
         # Zero acceleration and acceleration "not provided" are gyro-only steps, not drops.
-        h.send([('imu', imu_raw(1_700_000_006_100_000_000, 'imu_link', [0.0, 0.0, 0.0],
+        # (Next on the timeline: 0.11 s after the last sample would be held, > 5 periods.)
+        h.send([('imu', imu_raw(1_700_000_006_000_000_000, 'imu_link', [0.0, 0.0, 0.0],
                                 [0.0, 0.0, 0.0])),
-                ('imu', imu_raw(1_700_000_006_110_000_000, 'imu_link', [0.0, 0.0, 0.0],
+                ('imu', imu_raw(1_700_000_006_010_000_000, 'imu_link', [0.0, 0.0, 0.0],
                                 [0.0, 0.0, 9.81], acc_cov0=-1.0))])
         assert h.wait(lambda: len(h.out) >= 602, 5)
         assert c['zero_acc'] == 1 and c['no_linear_acceleration'] == 1
