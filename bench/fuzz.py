@@ -29,6 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from orientation_estimator.eval.live import spin_until  # noqa: E402
 from orientation_estimator.ros import cdr  # noqa: E402
 from orientation_estimator.ros.pipeline import (ACC_LIMIT, GYRO_LIMIT, Pipeline,  # noqa: E402
                                                 bit_equal)
@@ -157,12 +158,7 @@ class LiveNode:
         self.answers += 1
 
     def wait(self, cond, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while not cond():
-            self.ex.spin_once(timeout_sec=0.01)
-            if time.monotonic() > end:
-                return False
-        return True
+        return spin_until(self.ex, cond, timeout)
 
     def send(self, topic: str, raw: bytes) -> None:
         pl = self.node.pipeline

@@ -19,7 +19,7 @@ from bagtools import imu_raw, mag_raw
 from conftest import import_rclpy, import_tf2_msgs, install_env, ros2_run_path
 from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
-from orientation_estimator.eval.live import play, read_raw, start_node
+from orientation_estimator.eval.live import play, read_raw, spin_until, start_node
 from orientation_estimator.ros.params import (load_params_file, ros_params_files,
                                               shipped_params_file)
 from orientation_estimator.ros.pipeline import Pipeline
@@ -100,12 +100,7 @@ class Harness:
                   and self.peer.count_subscribers('/imu/data_raw') > 0, 10)
 
     def wait(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            self.ex.spin_once(timeout_sec=0.01)
-            if time.monotonic() > end:
-                return False
-        return True
+        return spin_until(self.ex, cond, timeout)
 
     def send(self, items):
         """Publish (topic, raw) pairs one at a time, letting the node take each."""

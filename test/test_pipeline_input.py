@@ -90,17 +90,25 @@ def test_a_magnetometer_in_a_foreign_frame_is_dropped():
     assert q.on_mag(mag_raw(T0 + 5_000_000, 'mag_link', [0.0, 19e-6, -44e-6]))
 
 
-def test_two_unrelated_stray_stamps_in_a_row_are_both_dropped():
-    good = still(400)
+def with_extra(inject, n=400, at=300):
+    """Return ``(p, ref)``: ``n`` still samples, ``inject(p)`` called before sample ``at``."""
+    good = still(n)
     ref = Pipeline({'use_mag': False})
     for raw in good:
         ref.on_imu(raw)
     p = Pipeline({'use_mag': False})
     for k, raw in enumerate(good):
-        if k == 300:                                   # far back, then far ahead
-            for off in (-50e9, +7e9):
-                p.on_imu(imu_raw(T0 + int(3e9 + off), 'imu_link', [0.0] * 3, [0.0, 0.0, 9.81]))
+        if k == at:
+            inject(p)
         p.on_imu(raw)
+    return p, ref
+
+
+def test_two_unrelated_stray_stamps_in_a_row_are_both_dropped():
+    def far_back_then_far_ahead(p):
+        for off in (-50e9, +7e9):
+            p.on_imu(imu_raw(T0 + int(3e9 + off), 'imu_link', [0.0] * 3, [0.0, 0.0, 9.81]))
+    p, ref = with_extra(far_back_then_far_ahead)
     assert p.counts['time_outlier'] == 2 and not p.held
     assert same(p, ref)
 
@@ -112,14 +120,8 @@ def test_two_unrelated_stray_stamps_in_a_row_are_both_dropped():
     ([0.001, 0.0, 0.0], [1e5, 0.0, 9.81]),
 ])
 def test_an_implausible_value_on_a_fresh_stamp_is_dropped(gyr, acc):
-    good = still(400)
-    ref = Pipeline({'use_mag': False})
-    for raw in good:
-        ref.on_imu(raw)
-    p = Pipeline({'use_mag': False})
-    for k, raw in enumerate(good):
-        if k == 300:                                   # between samples 299 and 300
-            assert p.on_imu(imu_raw(T0 + 2_995_000_000, 'imu_link', gyr, acc)) is None
-        p.on_imu(raw)
+    def between_299_and_300(p):
+        assert p.on_imu(imu_raw(T0 + 2_995_000_000, 'imu_link', gyr, acc)) is None
+    p, ref = with_extra(between_299_and_300)
     assert p.counts['implausible_value'] == 1
     assert same(p, ref)

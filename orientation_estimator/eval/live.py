@@ -14,7 +14,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 from ..tools.bagio import BagError, bag_path
 
@@ -31,6 +31,17 @@ class LiveResult:
     odom_out: int = 0
     latency_ns: list[int] = field(default_factory=list)
     wall_s: float = 0.0
+
+
+def spin_until(executor: Any, cond: Callable[[], bool], timeout: float,
+               step: float = 0.01) -> bool:
+    """Spin ``executor`` until ``cond()`` holds; return False after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while not cond():
+        executor.spin_once(timeout_sec=step)
+        if time.monotonic() > end:
+            return False
+    return True
 
 
 def read_raw(path: str | Path, topics: Sequence[str] = (IMU_TOPIC, MAG_TOPIC)
@@ -117,12 +128,10 @@ def play(messages: Sequence[tuple[str, bytes]], window: int | None = 50,
 
         node.create_subscription(Imu, ns + '/imu/data', on_imu, qos, raw=True)
         node.create_subscription(Odometry, ns + '/odometry/imu', on_odom, qos, raw=True)
-        t_end = time.monotonic() + discovery_timeout
-        while (pub_imu.get_subscription_count() == 0
-               or node.count_publishers(ns + '/imu/data') == 0):
-            ex.spin_once(timeout_sec=0.05)
-            if time.monotonic() > t_end:
-                raise TimeoutError('the node did not appear on the ROS graph')
+        if not spin_until(ex, lambda: (pub_imu.get_subscription_count() > 0
+                                       and node.count_publishers(ns + '/imu/data') > 0),
+                          discovery_timeout, 0.05):
+            raise TimeoutError('the node did not appear on the ROS graph')
         time.sleep(0.3)
         ex.spin_once(timeout_sec=0.05)
         t0 = time.perf_counter()
@@ -130,12 +139,10 @@ def play(messages: Sequence[tuple[str, bytes]], window: int | None = 50,
         next_t = time.perf_counter()
         for topic, raw in messages:
             if topic == IMU_TOPIC:
-                if window is not None:
-                    deadline = time.monotonic() + timeout
-                    while res.imu_sent - min(len(res.imu_out), res.odom_out) >= window:
-                        ex.spin_once(timeout_sec=0.01)
-                        if time.monotonic() > deadline:
-                            raise TimeoutError('the node stopped answering')
+                if window is not None and not spin_until(
+                        ex, lambda: res.imu_sent - min(len(res.imu_out), res.odom_out) < window,
+                        timeout):
+                    raise TimeoutError('the node stopped answering')
                 if period:
                     while time.perf_counter() < next_t:
                         ex.spin_once(timeout_sec=0.0)
