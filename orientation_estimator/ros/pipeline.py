@@ -22,6 +22,7 @@ import numpy as np
 from . import cdr
 from ..core import Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
+from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
@@ -60,35 +61,6 @@ MAX_PENDING_MAG = 64
 UNKNOWN_VARIANCE = 1e6
 """Variance published for quantities the model does not estimate (position, velocity)."""
 
-_WORLD_AXES = {
-    'ned': ((0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0),
-            ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0))),
-    'nwu': ((math.sqrt(0.5), 0.0, 0.0, -math.sqrt(0.5)),
-            ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))),
-}
-"""world_frame → (quaternion, matrix) rotating ENU world vectors into its axes."""
-
-
-def world_rotation(values: Mapping[str, Any]
-                   ) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...]] | None:
-    r"""Return ``(q, C)`` rotating ENU world vectors into the published world, or None (ENU).
-
-    The published world is ENU turned about z by ``yaw_offset - declination`` (true north, as
-    imu_filter_madgwick), then re-axed to ``world_frame``: :math:`q_{ow} = q_{axes} \otimes
-    q_z(\psi)`, ``C`` its matrix.
-    """
-    yaw = values['yaw_offset'] - values['declination']
-    axes = values['world_frame']
-    if yaw == 0.0 and axes == 'enu':
-        return None
-    c, s = math.cos(yaw), math.sin(yaw)
-    q_yaw = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-    R_yaw = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
-    q_ax, C_ax = _WORLD_AXES.get(axes, ((1.0, 0.0, 0.0, 0.0), tuple(map(tuple, np.eye(3)))))
-    C = tuple(tuple(sum(C_ax[i][k] * R_yaw[k][j] for k in range(3)) for j in range(3))
-              for i in range(3))
-    return rotation.mul(q_ax, q_yaw), C
-
 
 def bit_equal(a: Any, b: Any) -> bool:
     """Return whether two states are equal to the bit, recursively (NaN equals NaN).
@@ -110,15 +82,6 @@ def bit_equal(a: Any, b: Any) -> bool:
         return all(bit_equal(getattr(a, f.name), getattr(b, f.name))
                    for f in dataclasses.fields(a))
     return bool(a == b)
-
-
-def _rotate_cov(C: tuple[tuple[float, ...], ...], c00: float, c01: float, c02: float,
-                c11: float, c12: float, c22: float) -> tuple[float, ...]:
-    """Return the upper triangle (00, 01, 02, 11, 12, 22) of ``C P Cᵀ``, P symmetric."""
-    P = ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))
-    M = [[sum(C[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-    r = [[sum(M[i][k] * C[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
-    return r[0][0], r[0][1], r[0][2], r[1][1], r[1][2], r[2][2]
 
 
 class Pipeline:
@@ -450,8 +413,8 @@ class Pipeline:
                 # Covariance in NED axes: x↔y swapped, z negated (exactly).
                 c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
             else:
-                c00, c01, c02, c11, c12, c22 = _rotate_cov(self._world[1], c00, c01, c02,
-                                                           c11, c12, c22)
+                c00, c01, c02, c11, c12, c22 = rotate_cov(self._world[1], c00, c01, c02,
+                                                          c11, c12, c22)
         if e.status == Status.RUNNING:
             ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
         else:
