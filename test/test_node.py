@@ -16,10 +16,10 @@ from scipy.spatial.transform import Rotation
 import pytest
 
 from bagtools import imu_raw, mag_raw
-from conftest import import_rclpy, install_env, ros2_run_path
+from conftest import import_rclpy, import_tf2_msgs, install_env, ros2_run_path
 from orientation_estimator.ros import cdr
 from orientation_estimator.tools.demo import SAMPLE
-from orientation_estimator.eval.live import play, read_raw, start_node
+from orientation_estimator.eval.live import play, read_raw, spin_until, start_node
 from orientation_estimator.ros.params import (load_params_file, ros_params_files,
                                               shipped_params_file)
 from orientation_estimator.ros.pipeline import Pipeline
@@ -100,12 +100,7 @@ class Harness:
                   and self.peer.count_subscribers('/imu/data_raw') > 0, 10)
 
     def wait(self, cond, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            self.ex.spin_once(timeout_sec=0.01)
-            if time.monotonic() > end:
-                return False
-        return True
+        return spin_until(self.ex, cond, timeout)
 
     def send(self, items):
         """Publish (topic, raw) pairs one at a time, letting the node take each."""
@@ -196,6 +191,8 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
         nan = math.nan
         bad = [
             ('imu', imu_raw(t_bad, 'imu_link', [nan, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(t_bad, 'imu_link', [1e300, 0.0, 0.0], [0.0, 0.0, 9.81])),
+            ('imu', imu_raw(t_bad, 'imu_link', [0.0, 1e6, 0.0], [0.0, 0.0, 9.81])),
             ('imu', imu_raw(t_bad, 'imu_link', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81],
                             gyr_cov0=-1.0)),
             ('imu', imu_raw(t_bad, 'other_frame', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81])),
@@ -214,13 +211,15 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
         assert h.node.pipeline.ekf.state.q == ref.ekf.state.q
         assert h.node.pipeline.ekf.state.P == ref.ekf.state.P
         c = h.node.pipeline.counts
-        for key in ('non_finite', 'no_angular_velocity', 'unexpected_frame', 'zero_stamp',
+        for key in ('non_finite', 'implausible_value', 'no_angular_velocity',
+                    'unexpected_frame', 'zero_stamp',
                     'out_of_order', 'mag_units', 'mag_zero', 'mag_non_finite', 'malformed'):
             assert c[key] >= 1, (key, dict(c))
         # Zero acceleration and acceleration "not provided" are gyro-only steps, not drops.
-        h.send([('imu', imu_raw(1_700_000_006_100_000_000, 'imu_link', [0.0, 0.0, 0.0],
+        # (Next on the timeline: 0.11 s after the last sample would be held, > 5 periods.)
+        h.send([('imu', imu_raw(1_700_000_006_000_000_000, 'imu_link', [0.0, 0.0, 0.0],
                                 [0.0, 0.0, 0.0])),
-                ('imu', imu_raw(1_700_000_006_110_000_000, 'imu_link', [0.0, 0.0, 0.0],
+                ('imu', imu_raw(1_700_000_006_010_000_000, 'imu_link', [0.0, 0.0, 0.0],
                                 [0.0, 0.0, 9.81], acc_cov0=-1.0))])
         assert h.wait(lambda: len(h.out) >= 602, 5)
         assert c['zero_acc'] == 1 and c['no_linear_acceleration'] == 1
@@ -235,6 +234,25 @@ def test_bad_input_is_counted_and_never_corrupts_the_state(tmp_path):
         for raw in h.out:
             _, q, _ = cdr.decode_imu_orientation(raw)
             assert all(math.isfinite(x) for x in q)
+    finally:
+        h.close()
+
+
+def test_an_exception_in_a_callback_is_counted_and_the_node_keeps_running(tmp_path):
+    h = Harness(params_args(tmp_path, '    use_mag: false\n'))
+    try:
+        pl = h.node.pipeline
+        on_imu = pl.on_imu
+
+        def broken(raw):                               # a bug hit by one message
+            if pl.imu_in == 100:
+                pl.imu_in += 1
+                raise ZeroDivisionError('injected')
+            return on_imu(raw)
+        pl.on_imu = broken
+        h.send([x for x in good_stream(200) if x[0] == 'imu'])
+        assert pl.counts['internal_error'] == 1 and pl.imu_in == 200
+        assert h.wait(lambda: len(h.out) == 199, 5), len(h.out)
     finally:
         h.close()
 
@@ -261,13 +279,16 @@ def test_sim_clock_jumping_back_resets(tmp_path):
     try:
         pub_clock = h.peer.create_publisher(Clock, '/clock', 10)
         h.wait(lambda: pub_clock.get_subscription_count() > 0, 5)
-        for sec in (1000, 1001, 1002, 900):                 # the bag looped: 102 s back
+        # 0.5 s back (a /clock publisher's jitter, below BACKWARDS_RESET_NS): no reset; then
+        # the bag looped: 102 s back, a reset.
+        for ns, resets in ((1000 * 10**9, 0), (1002 * 10**9, 0), (1001_500_000_000, 0),
+                           (900 * 10**9, 1)):
             c = Clock()
-            c.clock.sec = sec
+            c.clock.sec, c.clock.nanosec = divmod(ns, 10**9)
             pub_clock.publish(c)
-            h.wait(lambda: h.node.get_clock().now().nanoseconds == sec * 10**9, 2)
-        assert h.node.get_clock().now().nanoseconds == 900 * 10**9
-        assert h.node.pipeline.counts['resets'] == 1
+            h.wait(lambda: h.node.get_clock().now().nanoseconds == ns, 2)
+            assert h.node.get_clock().now().nanoseconds == ns
+            assert h.node.pipeline.counts['resets'] == resets, ns
     finally:
         h.close()
 
@@ -364,8 +385,7 @@ def test_use_sim_time_drives_the_diagnostics_from_clock(tmp_path):
 @pytest.mark.parametrize('reverse', [False, True])
 def test_tf_is_broadcast_on_slash_tf_once_aligned(tmp_path, reverse):
     """A real /tf subscriber: one transform per aligned estimate, none before alignment."""
-    pytest.importorskip('tf2_msgs', reason='tf2_msgs not installed (../shared/ros2-cli has it)')
-    from tf2_msgs.msg import TFMessage
+    TFMessage = import_tf2_msgs().TFMessage
     # publish_tf is left at its default (true, as in imu_filter_madgwick)
     h = Harness(params_args(tmp_path, f'    reverse_tf: {str(reverse).lower()}\n'))
     tfs = []

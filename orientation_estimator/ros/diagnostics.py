@@ -50,25 +50,45 @@ class Diagnostics:
         self.mag_timeout = mag_timeout
         self.mag_topic = mag_topic
         self.start_ns = start_ns
+        self.first_imu_ns: int | None = None        # node clock at the first IMU message
         self.last_imu_ns: int | None = None         # node clock at the last IMU message
         self.last_mag_ns: int | None = None
+        self._seen = (pipeline.imu_in, pipeline.mag_in)
         self._prev = (start_ns, 0, 0, Counter(pipeline.counts))
         self._stamps = (0, None)                    # (imu_out, last stamp) at the window start
         self._learned_rate = 0.0
 
     def imu_received(self, now_ns: int) -> None:
         """Note an IMU message at ``now_ns`` (node clock)."""
+        if self.first_imu_ns is None:
+            self.first_imu_ns = now_ns
         self.last_imu_ns = now_ns
 
     def mag_received(self, now_ns: int) -> None:
         """Note a magnetometer message at ``now_ns`` (node clock)."""
         self.last_mag_ns = now_ns
 
+    def note_inputs(self, now_ns: int) -> None:
+        """Note the messages the pipeline took since the last call as received at ``now_ns``.
+
+        The node calls this at its diagnostics ticks instead of reading the clock for every
+        message: the stale and no-magnetometer checks then have the tick's resolution.
+        """
+        if self.pl.imu_in != self._seen[0]:
+            self.imu_received(now_ns)
+        if self.pl.mag_in != self._seen[1]:
+            self.mag_received(now_ns)
+        self._seen = (self.pl.imu_in, self.pl.mag_in)
+
     def no_mag_for(self, now_ns: int) -> float | None:
-        """Return how long 9D has had no magnetometer message, s, if over ``mag_timeout``."""
-        if not self.pl.values['use_mag'] or self.last_imu_ns is None:
+        """Return how long 9D has had no magnetometer message, s, if over ``mag_timeout``.
+
+        Timed from the first IMU message, not from the start: under ``use_sim_time`` the
+        clock reads 0 until the bag's first /clock message.
+        """
+        if not self.pl.values['use_mag'] or self.first_imu_ns is None:
             return None
-        since = (now_ns - (self.last_mag_ns or self.start_ns)) * 1e-9
+        since = (now_ns - (self.last_mag_ns or self.first_imu_ns)) * 1e-9
         return since if since > self.mag_timeout else None
 
     def report(self, now_ns: int) -> Report:

@@ -16,12 +16,13 @@ import signal
 import sys
 import time
 from collections import deque
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
@@ -37,7 +38,7 @@ from std_srvs.srv import Trigger
 from .diagnostics import Diagnostics
 from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
                      file_entries, resolve, ros_params_files, validate)
-from .pipeline import Pipeline
+from .pipeline import BACKWARDS_RESET_NS, Pipeline
 from .tf import make_broadcaster, transform
 
 QUEUE_DEPTH = 200
@@ -105,9 +106,11 @@ class OrientationEstimatorNode(Node):
         self._imu_topic = self.sub_imu.topic_name
         self._latency_ns: deque[int] = deque(maxlen=100_000)
         self.timer = self.create_timer(v['diagnostics_period'], self._publish_diagnostics)
-        # Under use_sim_time a looped bag turns the ROS clock back: reset at once.
+        # Under use_sim_time a looped bag turns the ROS clock back: reset at once (a smaller
+        # step back, /clock jitter, does not: the same threshold as the stamps).
         self._jump_handle = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+            JumpThreshold(min_forward=None,
+                          min_backward=Duration(nanoseconds=-BACKWARDS_RESET_NS),
                           on_clock_change=False), post_callback=self._on_clock_jump)
         if v['publish_tf']:
             self._setup_tf()
@@ -175,8 +178,33 @@ class OrientationEstimatorNode(Node):
 
     # -- callbacks -----------------------------------------------------------------------------
 
+    def _guarded(self, what: str, work: Callable[..., None], *args: Any) -> None:
+        """Run one callback's work; an unexpected exception is counted, warned and dropped.
+
+        A callback that raises would leave the executor and end the process: one bad message
+        must never stop the node (``internal_error`` in the diagnostics).
+        """
+        try:
+            work(*args)
+        except Exception as exc:                     # noqa: B902 (any bug: keep running)
+            pl = self.pipeline
+            pl.counts['internal_error'] += 1
+            pl.warn('internal_error', f'internal error in the {what} callback, message '
+                    f'dropped: {type(exc).__name__}: {exc}')
+
     def _on_imu(self, raw: bytes) -> None:
-        self.diag.imu_received(self.get_clock().now().nanoseconds)
+        self._guarded('IMU', self._imu, raw)
+
+    def _on_mag(self, raw: bytes) -> None:
+        self._guarded('magnetometer', self._mag, raw)
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        self._guarded('clock jump', self._clock_jump, jump)
+
+    def _publish_diagnostics(self) -> None:
+        self._guarded('diagnostics timer', self._diagnostics)
+
+    def _imu(self, raw: bytes) -> None:
         out = self.pipeline.on_imu(raw)
         if out is None:
             return
@@ -189,11 +217,10 @@ class OrientationEstimatorNode(Node):
         if self._tf is not None:
             self._broadcast_tf()
 
-    def _on_mag(self, raw: bytes) -> None:
-        self.diag.mag_received(self.get_clock().now().nanoseconds)
+    def _mag(self, raw: bytes) -> None:
         self.pipeline.on_mag(raw)
 
-    def _on_clock_jump(self, jump: TimeJump) -> None:
+    def _clock_jump(self, jump: TimeJump) -> None:
         self.pipeline.on_time_jump(f'ROS clock jumped back by '
                                    f'{-jump.delta.nanoseconds * 1e-9:.3f} s (use_sim_time)')
 
@@ -208,6 +235,7 @@ class OrientationEstimatorNode(Node):
 
     def _setup_tf(self) -> None:
         self._tf = make_broadcaster(self)
+        self._tf_msg = TransformStamped()            # filled in for every broadcast
         if self._tf is None:
             self.get_logger().warning('publish_tf is true but neither tf2_ros nor tf2_msgs is '
                                       'importable; no TF will be broadcast')
@@ -220,7 +248,7 @@ class OrientationEstimatorNode(Node):
         position, q = pl.last_pose                   # as published (world_frame axes)
         self._tf(transform(pl.last_imu_ns or 0, v['fixed_frame'],
                            v['child_frame'] or (pl.frame_id or ''), position, q,
-                           v['reverse_tf']))
+                           v['reverse_tf'], out=self._tf_msg))
 
     # -- diagnostics ---------------------------------------------------------------------------
 
@@ -228,6 +256,7 @@ class OrientationEstimatorNode(Node):
         """Return the current diagnostic status (also published on /diagnostics)."""
         pl = self.pipeline
         now = self.get_clock().now().nanoseconds
+        self.diag.note_inputs(now)                   # (no clock reading per message)
         rep = self.diag.report(now)
         if rep.message.startswith('9D'):
             pl.warn('no_mag', rep.message)
@@ -250,7 +279,7 @@ class OrientationEstimatorNode(Node):
                      for k, v in vals.items()]
         return st
 
-    def _publish_diagnostics(self) -> None:
+    def _diagnostics(self) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [self.diagnostic_status()]

@@ -1,15 +1,18 @@
 """The message-level processing shared by the node and ``replay`` (no rclpy needed).
 
 :class:`Pipeline` takes serialised ``sensor_msgs/Imu`` and ``sensor_msgs/MagneticField`` bytes,
-checks them (stamps, frame ids, units, NaN, "not provided" covariances), runs the EKF, and
-returns the serialised ``sensor_msgs/Imu`` and ``nav_msgs/Odometry`` to publish. The node
+checks them (stamps, frame ids, units, NaN, implausible magnitudes, "not provided"
+covariances), runs the EKF, and returns the serialised ``sensor_msgs/Imu`` and
+``nav_msgs/Odometry`` to publish. The node
 publishes those bytes; ``replay`` writes them into a bag. Everything rejected is counted by
 reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import struct
 import time
 from collections import Counter
 from typing import Any, Callable, Mapping
@@ -19,6 +22,7 @@ import numpy as np
 from . import cdr
 from ..core import Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
+from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
@@ -26,8 +30,27 @@ WARN_PERIOD = 5.0
 BACKWARDS_RESET_NS = 1_000_000_000
 """A stamp this much older than the last one leaves the timeline (smaller steps back: dropped)."""
 
+FORWARD_PERIODS = 5
+"""A step ahead longer than this many learned sample periods leaves the timeline (held)."""
+
+FORWARD_MIN_NS = 20_000_000
+"""... but a step ahead up to this long never does (timestamp jitter of fast IMUs)."""
+
+PERIOD_GAIN = 0.05
+"""Gain of the running mean of the sample period (steps up to ``max_dt`` between fused samples)."""
+
 RESTART_CONFIRM = 5
 """Consecutive messages on a new timeline that confirm a restart (a looped bag) or a pause."""
+
+GYRO_LIMIT = 70.0
+"""Largest plausible angular rate norm, rad/s: twice a 2000 °/s full scale (4000 °/s parts fit).
+
+Above it the message is corrupt (a driver bug, a bit flip) and is dropped as
+``implausible_value``: fused, 1e6 rad/s would wreck q, and 1e300 overflows the rest detector.
+"""
+
+ACC_LIMIT = 24.0 * 9.80665
+"""Largest plausible specific force norm, m/s²: a 16 g full scale × 1.5 (dropped above it)."""
 
 MAG_NORM_RANGE = (1e-7, 1e-3)
 """Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
@@ -38,43 +61,27 @@ MAX_PENDING_MAG = 64
 UNKNOWN_VARIANCE = 1e6
 """Variance published for quantities the model does not estimate (position, velocity)."""
 
-_WORLD_AXES = {
-    'ned': ((0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0),
-            ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0))),
-    'nwu': ((math.sqrt(0.5), 0.0, 0.0, -math.sqrt(0.5)),
-            ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))),
-}
-"""world_frame → (quaternion, matrix) rotating ENU world vectors into its axes."""
 
+def bit_equal(a: Any, b: Any) -> bool:
+    """Return whether two states are equal to the bit, recursively (NaN equals NaN).
 
-def world_rotation(values: Mapping[str, Any]
-                   ) -> tuple[tuple[float, ...], tuple[tuple[float, ...], ...]] | None:
-    r"""Return ``(q, C)`` rotating ENU world vectors into the published world, or None (ENU).
-
-    The published world is ENU turned about z by ``yaw_offset - declination`` (true north, as
-    imu_filter_madgwick), then re-axed to ``world_frame``: :math:`q_{ow} = q_{axes} \otimes
-    q_z(\psi)`, ``C`` its matrix.
+    Dataclasses field by field, sequences, dicts and numpy arrays element by element, floats
+    by their IEEE bytes (so ``-0.0 != 0.0``).
     """
-    yaw = values['yaw_offset'] - values['declination']
-    axes = values['world_frame']
-    if yaw == 0.0 and axes == 'enu':
-        return None
-    c, s = math.cos(yaw), math.sin(yaw)
-    q_yaw = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-    R_yaw = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
-    q_ax, C_ax = _WORLD_AXES.get(axes, ((1.0, 0.0, 0.0, 0.0), tuple(map(tuple, np.eye(3)))))
-    C = tuple(tuple(sum(C_ax[i][k] * R_yaw[k][j] for k in range(3)) for j in range(3))
-              for i in range(3))
-    return rotation.mul(q_ax, q_yaw), C
-
-
-def _rotate_cov(C: tuple[tuple[float, ...], ...], c00: float, c01: float, c02: float,
-                c11: float, c12: float, c22: float) -> tuple[float, ...]:
-    """Return the upper triangle (00, 01, 02, 11, 12, 22) of ``C P Cᵀ``, P symmetric."""
-    P = ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))
-    M = [[sum(C[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-    r = [[sum(M[i][k] * C[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
-    return r[0][0], r[0][1], r[0][2], r[1][1], r[1][2], r[2][2]
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, float):
+        return struct.pack('<d', a) == struct.pack('<d', b)
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(bit_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(bit_equal(a[k], b[k]) for k in a)
+    if dataclasses.is_dataclass(a):
+        return all(bit_equal(getattr(a, f.name), getattr(b, f.name))
+                   for f in dataclasses.fields(a))
+    return bool(a == b)
 
 
 class Pipeline:
@@ -118,6 +125,21 @@ class Pipeline:
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.last_estimate: Estimate | None = None     # of the last published sample
         self.held: list[cdr.ImuIn] = []
+        self.period_ns: float | None = None            # learned from the fused stamps
+        self._forward_ns = self._max_dt_ns
+
+    def snapshot(self) -> dict[str, Any]:
+        """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
+
+        The filter's model and front-end state, its estimate and health, the time base, the
+        frame, the pending magnetometer samples; not the counts, totals or held messages.
+        """
+        model, front = self.ekf.get_state()
+        return {'model': model, 'front': front, 'estimate': self.ekf.estimate(),
+                'health': self.ekf.health(), 'epoch_ns': self.epoch_ns,
+                'last_imu_ns': self.last_imu_ns, 'last_mag_ns': self.last_mag_ns,
+                'period_ns': self.period_ns, 'frame_id': self.frame_id,
+                'mag_pending': list(self.mag_pending), 'last_pose': self.last_pose}
 
     def reset(self, reason: str) -> None:
         """Reset and re-align (the node's reset service, a looped bag)."""
@@ -150,6 +172,13 @@ class Pipeline:
         self.ekf.set_params(new)
         self.values = merged
         self._max_dt_ns = int(merged['max_dt'] * 1e9)
+        self._forward_ns = self._forward_limit()
+
+    def _forward_limit(self) -> int:
+        """Return the longest step ahead that stays on the timeline, ns."""
+        if self.period_ns is None:
+            return self._max_dt_ns
+        return min(self._max_dt_ns, max(FORWARD_MIN_NS, int(FORWARD_PERIODS * self.period_ns)))
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -166,8 +195,9 @@ class Pipeline:
     def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
         """Process one decoded IMU message (see :meth:`on_imu`).
 
-        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or more than
-        ``max_dt`` ahead) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
+        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or ahead by
+        more than ``FORWARD_PERIODS`` learned sample periods, at least ``FORWARD_MIN_NS``, at
+        most ``max_dt``) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
         new timeline, the source restarted (a looped bag) or paused, and the held messages are
         fused (after a reset when time went back); if a message on the old timeline comes
         first, the held ones were outliers and are dropped, the state untouched.
@@ -186,10 +216,18 @@ class Pipeline:
         if not cdr.is_finite(*m.gyr):
             self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
             return None
+        w_norm = math.hypot(*m.gyr)                  # hypot: no overflow for 1e300
+        acc = m.acc
+        a_norm = (math.hypot(*acc) if m.acc_cov[0] != -1.0 and cdr.is_finite(*acc) else 0.0)
+        if w_norm > GYRO_LIMIT or a_norm > ACC_LIMIT:
+            self._reject('implausible_value', f'IMU message dropped: |angular velocity| '
+                         f'{w_norm:.3g} rad/s, |linear acceleration| {a_norm:.3g} m/s² '
+                         f'(limits {GYRO_LIMIT:g} rad/s, {ACC_LIMIT:.4g} m/s²)')
+            return None
         last = self.last_imu_ns
         if last is None:
             return self._fuse(m)
-        if last < ns <= last + self._max_dt_ns:
+        if last < ns <= last + self._forward_ns:
             if self.held:
                 self._drop_held('time_outlier')
             return self._fuse(m)
@@ -267,6 +305,11 @@ class Pipeline:
             return None
         if f.counters[Reject.GAP] != gaps:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
+        prev = self.last_imu_ns
+        if prev is not None and 0 < ns - prev <= self._max_dt_ns:
+            dt, T = ns - prev, self.period_ns
+            self.period_ns = float(dt) if T is None else T + PERIOD_GAIN * (dt - T)
+            self._forward_ns = self._forward_limit()
         self.last_imu_ns = ns
         if self.frame_id is None:
             self.frame_id = m.frame_id               # the frame of the first fused message
@@ -370,8 +413,8 @@ class Pipeline:
                 # Covariance in NED axes: x↔y swapped, z negated (exactly).
                 c00, c11, c01, c02, c12 = c11, c00, c01, -c12, -c02
             else:
-                c00, c01, c02, c11, c12, c22 = _rotate_cov(self._world[1], c00, c01, c02,
-                                                           c11, c12, c22)
+                c00, c01, c02, c11, c12, c22 = rotate_cov(self._world[1], c00, c01, c02,
+                                                          c11, c12, c22)
         if e.status == Status.RUNNING:
             ocov = (c00, c01, c02, c01, c11, c12, c02, c12, c22)
         else:
