@@ -12,7 +12,7 @@ from typing import Any
 from numpy.typing import ArrayLike
 
 from ..params import EkfCoefficients, EkfParams
-from ..rotation import rotation_rows, zoh_step
+from ..rotation import from_up, rotation_rows, zoh_step
 
 
 def rotation_noise(p: EkfParams, co: EkfCoefficients, dt: float
@@ -48,3 +48,13 @@ def propagate_attitude(f: Any, t: float, gyr: ArrayLike, acc: ArrayLike | None) 
     w = s.omega
     q = zoh_step(s.q, w[0], w[1], w[2], dt)
     return r, (w[0], w[1], w[2]), q, rotation_rows(*q)
+
+
+def align_attitude_rate(s: Any, gyr: ArrayLike, acc: ArrayLike) -> None:
+    """Set ``s.q`` from the first accelerometer sample and ``s.omega`` from the gyroscope.
+
+    What the two rate-state models' ``align`` share; each then resets its covariance (and
+    ``rigid_body`` its translational states).
+    """
+    s.q = from_up(*acc)
+    s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]

@@ -38,12 +38,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import rate_predict, rate_updates
-from .common import propagate_attitude, rotation_noise
+from .common import align_attitude_rate, propagate_attitude, rotation_noise
 from ..codegen import packed_index
 from ..estimate import Estimate, Reject, Status
 from ..filter import Filter
 from ..params import EkfParams
-from ..rotation import from_up, inject
+from ..rotation import inject
 
 Vec3 = tuple[float, float, float]
 
@@ -111,8 +111,7 @@ class OrientationRateEKF(Filter):
     def align(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """Attitude from the first accelerometer sample, rate from the gyroscope; wide P."""
         s = self.state
-        s.q = from_up(*acc)
-        s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
+        align_attitude_rate(s, gyr, acc)
         s.P = self._initial_full()
 
     def realign(self, t: float, gyr: Vec3, acc: Vec3) -> None:

@@ -38,12 +38,12 @@ from numpy.typing import ArrayLike
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.linalg.lapack import dposv as _dposv
 
-from .common import propagate_attitude, rotation_noise
+from .common import align_attitude_rate, propagate_attitude, rotation_noise
 from ..estimate import Estimate, Health, Reject, Status
 from ..filter import Filter
 from ..kinematics.discretize import van_loan
 from ..params import EkfParams
-from ..rotation import from_up, inject
+from ..rotation import inject
 
 Vec3 = tuple[float, float, float]
 
@@ -193,8 +193,7 @@ class RigidBodyEKF(Filter):
     def align(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """Attitude from the first accelerometer sample, rate from the gyroscope; wide P."""
         s = self.state
-        s.q = from_up(*acc)
-        s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
+        align_attitude_rate(s, gyr, acc)
         s.x = [0.0] * 12
         s.P = self._initial_full()
 
