@@ -8,10 +8,11 @@ CDR bytes, loopback, a private domain), so both see the same messages under the 
 * the floor: a minimal rclpy relay (raw subscription → raw publish of every IMU and
   magnetometer message, SingleThreadedExecutor);
 * a candidate: ``OrientationEstimatorNode`` (the shipped parameters with ``publish_tf:=false``,
-  as the relay publishes no TF) with the SingleThreadedExecutor or rclpy's EventsExecutor
-  (``rclpy.experimental``); the node with the shipped ``publish_tf: true`` (TF's own cost: the
-  difference to the first; TF needs tf2_msgs installed); or the same relay with the
-  EventsExecutor (does that executor lower the floor itself?).
+  as the relay publishes no TF) on the shipped ``executor: events`` (rclpy's EventsExecutor,
+  ``rclpy.experimental``, spun as the node's ``main`` spins it) or on ``executor:=single``
+  (the SingleThreadedExecutor); the node with the shipped ``publish_tf: true`` (TF's own cost:
+  the difference to the first; TF needs tf2_msgs installed); or the same relay on the
+  EventsExecutor (what that executor saves by itself).
 
 CPU is user + system time of each process from /proc over the window (after a warm-up),
 divided by the IMU messages it received in the window (each process counts them; the share of
@@ -41,18 +42,12 @@ from orientation_estimator.ros.params import shipped_params_file  # noqa: E402
 from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 
 HERE = Path(__file__).resolve()
-CANDIDATES = (('node', 'single'), ('node', 'events'), ('node+tf', 'single'),
+CANDIDATES = (('node', 'events'), ('node', 'single'), ('node+tf', 'events'),
               ('relay', 'events'))
-"""``node``: the shipped parameters with ``publish_tf:=false`` (the relay publishes no TF);
-``node+tf``: the shipped parameters as they are (``publish_tf: true``), TF's cost beside it."""
-
-
-def _executor(kind: str):
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor()
+"""``node``: the shipped parameters with ``publish_tf:=false`` (the relay publishes no TF) on
+the shipped ``executor: events`` or on ``single``; ``node+tf``: the shipped parameters as they
+are (``publish_tf: true``), TF's cost beside it; ``relay`` on the EventsExecutor: does that
+executor lower the floor itself?"""
 
 
 def serve(what: str, executor: str, profile: str | None, counter: str | None = None) -> int:
@@ -68,7 +63,10 @@ def serve(what: str, executor: str, profile: str | None, counter: str | None = N
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import Imu, MagneticField
 
-    args = ['--ros-args', '--params-file', str(shipped_params_file())]
+    from orientation_estimator.ros.node import make_executor
+
+    args = ['--ros-args', '--params-file', str(shipped_params_file()), '-p',
+            f'executor:={executor}']
     if what == 'node':
         args += ['-p', 'publish_tf:=false']
     s = qos_profile_sensor_data                     # the node's input QoS, its queue depth
@@ -97,7 +95,8 @@ def serve(what: str, executor: str, profile: str | None, counter: str | None = N
             inner(raw)
 
         sub.callback = counted
-    ex = _executor(executor)
+    # The EventsExecutor as the node's main() spins it (orientation_estimator.ros.node.spin).
+    ex = make_executor(executor, node.context)
     ex.add_node(node)
     prof = None
     if profile:
@@ -105,7 +104,11 @@ def serve(what: str, executor: str, profile: str | None, counter: str | None = N
         prof = cProfile.Profile()
         prof.enable()
     try:
-        ex.spin()
+        if executor == 'single':
+            ex.spin()
+        else:
+            while node.context.ok():
+                ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -253,7 +256,7 @@ def profile(env: dict, rate: float, seconds: float) -> None:
     with tempfile.TemporaryDirectory() as d:
         out = str(Path(d) / 'node.prof')
         pub = Publisher(env, rate)
-        proc = _start('node', 'single', env, out)
+        proc = _start('node', 'events', env, out)
         try:
             pub.wait_for(1)
             pub.run(seconds)

@@ -77,6 +77,9 @@
     # period of /diagnostics, s [read-only]
     #   default 1.0, range [0.05, 60]
     diagnostics_period: 1.0
+    # rclpy executor of the node's process: events (rclpy.experimental.EventsExecutor, about half the CPU) or single (SingleThreadedExecutor, if the experimental one misbehaves) [read-only]
+    #   default events, one of events | single
+    executor: events
     # hardware_id of the diagnostics; empty = expected_frame_id, else the IMU frame_id (the IMU topic until the first message) [read-only]
     #   default ''
     hardware_id: ''

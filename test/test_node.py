@@ -29,14 +29,13 @@ rclpy = import_rclpy()
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu, MagneticField  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from orientation_estimator.ros.node import (QUEUE_DEPTH, OrientationEstimatorNode,  # noqa: E402
-                                            StartupError)
+                                            StartupError, make_executor)
 
 pytestmark = pytest.mark.ros
 
@@ -46,13 +45,13 @@ def _isolated(isolated_ros):
     """Every test here runs in the module's own ROS domain (see conftest.isolated_ros)."""
 
 
-def run_live(install, bag, timeout=60):
+def run_live(install, bag, timeout=60, extra=()):
     """Start the installed node the way `ros2 run` does, play ``bag`` into it, stop it."""
     env = install_env(install)
     exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
     params = install / 'share/orientation_estimator/config/orientation_estimator.yaml'
     msgs = read_raw(bag)
-    proc = start_node(exe, params, env)
+    proc = start_node(exe, params, env, extra)
     try:
         live = play(msgs, window=50, timeout=timeout)
     finally:
@@ -62,8 +61,13 @@ def run_live(install, bag, timeout=60):
     return msgs, live, params, out
 
 
-def test_live_node_equals_offline_replay(colcon_install):
-    msgs, live, params, out = run_live(colcon_install, SAMPLE)
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_live_node_equals_offline_replay(colcon_install, executor):
+    # The `executor` parameter: both executors answer every message, as replay does, and stop
+    # cleanly on SIGINT (run_live asserts exit code 0).
+    msgs, live, params, out = run_live(colcon_install, SAMPLE,
+                                       extra=['-p', f'executor:={executor}'])
+    assert f'spinning on the {executor} executor' in out, out
     n = sum(1 for t, _ in msgs if t == '/imu/data_raw')
     assert live.imu_sent == n and len(live.imu_out) == n and live.odom_out == n, out
     offline = replay_bag(SAMPLE, load_params_file(params))
@@ -86,7 +90,8 @@ class Harness:
         self.node = OrientationEstimatorNode(params_files=ros_params_files(args or []),
                                              context=self.ctx)
         self.peer = rclpy.create_node('peer', context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
+        # The executor the node's process uses (the `executor` parameter: events by default).
+        self.ex = make_executor(self.node.pipeline.values['executor'], self.ctx)
         self.ex.add_node(self.node)
         self.ex.add_node(self.peer)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

@@ -41,7 +41,7 @@ def _read_header(buf: bytes) -> tuple[int, int, str, int]:
     return sec, nsec, frame, end - 4
 
 
-@dataclass
+@dataclass(slots=True)
 class ImuIn:
     """The fields of an incoming ``sensor_msgs/Imu`` that the estimator uses."""
 
@@ -53,7 +53,7 @@ class ImuIn:
     acc_cov: tuple[float, ...]
 
 
-@dataclass
+@dataclass(slots=True)
 class MagIn:
     """The fields of an incoming ``sensor_msgs/MagneticField``."""
 
@@ -154,6 +154,12 @@ def encode_odometry(stamp_ns: int, frame_id: str, child_frame_id: str,
 def is_finite(*values: float) -> bool:
     """Return whether every value is finite."""
     return all(math.isfinite(v) for v in values)
+
+
+def is_finite3(v: tuple[float, float, float]) -> bool:
+    """Return whether the three values of ``v`` are finite (:func:`is_finite` on the hot path)."""
+    isf = math.isfinite
+    return isf(v[0]) and isf(v[1]) and isf(v[2])
 
 
 Orientation = tuple[float, float, float, float]

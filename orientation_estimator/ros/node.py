@@ -28,7 +28,8 @@ from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, Paramet
                                 SetParametersResult)
 from rclpy.clock import JumpThreshold, TimeJump
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -205,11 +206,16 @@ class OrientationEstimatorNode(Node):
         self._guarded('diagnostics timer', self._diagnostics)
 
     def _imu(self, raw: bytes) -> None:
-        out = self.pipeline.on_imu(raw)
+        pl = self.pipeline
+        # Odometry only while someone subscribes to it (asking costs 0.7 µs, less than encoding
+        # and publishing it): the estimate and /tf are the same either way.
+        pl.want_odometry = self.pub_odom.get_subscription_count() > 0
+        out = pl.on_imu(raw)
         if out is None:
             return
         self.pub_imu.publish(out[0])
-        self.pub_odom.publish(out[1])
+        if out[1] is not None:
+            self.pub_odom.publish(out[1])
         # Input stamp to publish, where the stamps are wall-clock times (live drivers).
         lat = time.time_ns() - (self.pipeline.last_imu_ns or 0)
         if 0 <= lat < 1_000_000_000:
@@ -286,6 +292,32 @@ class OrientationEstimatorNode(Node):
         self.pub_diag.publish(arr)
 
 
+def make_executor(kind: str, context: Context) -> Executor:
+    """Return the ``executor`` parameter's executor: ``events`` or ``single``.
+
+    ``events`` is rclpy's EventsExecutor (``rclpy.experimental``, C++): on it the node costs
+    about half the CPU per message it costs on the SingleThreadedExecutor
+    (``bench/node_cpu.py``). In rclpy 7.1.6 its ``spin()`` delivers no callback and ignores
+    SIGINT, while ``spin_once`` with a timeout does both: spin it with :func:`spin`.
+    """
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(node: Node, kind: str) -> None:
+    """Spin ``node`` on a :func:`make_executor` of ``kind`` until its context shuts down."""
+    executor = make_executor(kind, node.context)
+    executor.add_node(node)
+    node.get_logger().info(f'spinning on the {kind} executor ({type(executor).__name__})')
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until Ctrl-C or shutdown; exit code 1 when the parameters are unusable."""
     rclpy.init(args=args)
@@ -294,9 +326,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = OrientationEstimatorNode(
             params_files=ros_params_files(sys.argv if args is None else args))
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        spin(node, node.pipeline.values['executor'])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:

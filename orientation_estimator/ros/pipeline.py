@@ -20,8 +20,10 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import cdr
+from .cdr import is_finite3
 from ..core import Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
+from .odometry import OdometryFields
 from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
@@ -58,9 +60,6 @@ MAG_NORM_RANGE = (1e-7, 1e-3)
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
 
-UNKNOWN_VARIANCE = 1e6
-"""Variance published for quantities the model does not estimate (position, velocity)."""
-
 
 def bit_equal(a: Any, b: Any) -> bool:
     """Return whether two states are equal to the bit, recursively (NaN equals NaN).
@@ -92,16 +91,15 @@ class Pipeline:
         self.values = {**defaults(), **validate(values or {})}
         self.ekf = make_filter(ekf_params(self.values))
         self.model = self.values['model']
-        self._twist_map = np.eye(6)
         self._world = world_rotation(self.values)
         self._ned_axes_only = (self.values['world_frame'] == 'ned'
                                and self.values['yaw_offset'] == self.values['declination'])
-        if self._world is not None:
-            C = np.array(self._world[1])
-            self._world_C = C
-            self._world_T6 = np.kron(np.eye(2), C)           # the pose error [δp, δθ]
+        self._odometry = OdometryFields(self._world)
         self._max_dt_ns = int(self.values['max_dt'] * 1e9)
         self._warn_cb = warn
+        # False: skip the odometry (its bytes are None); the node clears it while nobody
+        # subscribes to the odometry topic. The filter and the /tf pose are the same either way.
+        self.want_odometry = True
         self._warned: dict[str, float] = {}
         self.counts: Counter[str] = Counter()
         # Totals since start (a reset keeps them).
@@ -182,8 +180,11 @@ class Pipeline:
 
     # -- inputs --------------------------------------------------------------------------------
 
-    def on_imu(self, raw: bytes) -> tuple[bytes, bytes] | None:
-        """Process one serialised ``sensor_msgs/Imu``; return ``(imu, odometry)`` bytes or None."""
+    def on_imu(self, raw: bytes) -> tuple[bytes, bytes | None] | None:
+        """Process one serialised ``sensor_msgs/Imu``; return ``(imu, odometry)`` bytes or None.
+
+        ``odometry`` is None while :attr:`want_odometry` is false.
+        """
         self.imu_in += 1
         try:
             m = cdr.decode_imu(raw)
@@ -192,7 +193,7 @@ class Pipeline:
             return None
         return self.on_imu_msg(m)
 
-    def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
+    def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes | None] | None:
         """Process one decoded IMU message (see :meth:`on_imu`).
 
         A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or ahead by
@@ -213,12 +214,12 @@ class Pipeline:
             self._reject('no_angular_velocity', 'IMU message without angular velocity '
                          '(angular_velocity_covariance[0] = -1) dropped')
             return None
-        if not cdr.is_finite(*m.gyr):
+        if not is_finite3(m.gyr):
             self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
             return None
         w_norm = math.hypot(*m.gyr)                  # hypot: no overflow for 1e300
         acc = m.acc
-        a_norm = (math.hypot(*acc) if m.acc_cov[0] != -1.0 and cdr.is_finite(*acc) else 0.0)
+        a_norm = (math.hypot(*acc) if m.acc_cov[0] != -1.0 and is_finite3(acc) else 0.0)
         if w_norm > GYRO_LIMIT or a_norm > ACC_LIMIT:
             self._reject('implausible_value', f'IMU message dropped: |angular velocity| '
                          f'{w_norm:.3g} rad/s, |linear acceleration| {a_norm:.3g} m/s² '
@@ -258,7 +259,7 @@ class Pipeline:
                   f'{self.held[0].stamp_ns * 1e-9:.3f} s, last {last:.3f} s)')
         self.held = []
 
-    def _fuse_held(self, held: list[cdr.ImuIn]) -> tuple[bytes, bytes] | None:
+    def _fuse_held(self, held: list[cdr.ImuIn]) -> tuple[bytes, bytes | None] | None:
         """Fuse the messages held while confirming a new timeline; return the last output.
 
         The earlier ones are fused but not published (counted as ``restart_held``).
@@ -277,7 +278,7 @@ class Pipeline:
         if held:
             self._fuse_held(held)
 
-    def _fuse(self, m: cdr.ImuIn) -> tuple[bytes, bytes] | None:
+    def _fuse(self, m: cdr.ImuIn) -> tuple[bytes, bytes | None] | None:
         """Run the filter on one IMU message whose frame, stamp and rate are checked."""
         ns = m.stamp_ns
         gyr, acc = m.gyr, m.acc
@@ -285,7 +286,7 @@ class Pipeline:
         if m.acc_cov[0] == -1.0:
             self.counts['no_linear_acceleration'] += 1
             use_acc = False
-        elif not cdr.is_finite(*acc):
+        elif not is_finite3(acc):
             self._reject('non_finite_acc', 'NaN/inf linear acceleration: gyro-only step')
             use_acc = False
         elif acc[0] == 0.0 and acc[1] == 0.0 and acc[2] == 0.0:
@@ -334,7 +335,7 @@ class Pipeline:
         if not self.values['use_mag']:
             return False
         mx, my, mz = m.mag
-        if not cdr.is_finite(mx, my, mz):
+        if not is_finite3(m.mag):
             self._reject('mag_non_finite', 'magnetometer message with NaN/inf dropped')
             return False
         n = math.sqrt(mx * mx + my * my + mz * mz)
@@ -402,7 +403,7 @@ class Pipeline:
 
     # -- outputs -------------------------------------------------------------------------------
 
-    def _encode(self, m: cdr.ImuIn) -> tuple[bytes, bytes]:
+    def _encode(self, m: cdr.ImuIn) -> tuple[bytes, bytes | None]:
         self.last_estimate = e = self.ekf.estimate()
         v = self.values
         c00, c01, c02, c11, c12, c22 = e.attitude_cov
@@ -422,47 +423,15 @@ class Pipeline:
         w = e.rate
         gcov = e.rate_cov
         imu = cdr.encode_imu(m.stamp_ns, m.frame_id, q, ocov, w, gcov, m.acc, m.acc_cov)
-        if e.position is not None:
-            position, pose_cov, velocity, twist_cov = self._navigation(e)
-        else:
-            u = UNKNOWN_VARIANCE
-            position = velocity = (0.0, 0.0, 0.0)
-            pose_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
-                        0.0, u, 0.0, 0.0, 0.0, 0.0,
-                        0.0, 0.0, u, 0.0, 0.0, 0.0,
-                        0.0, 0.0, 0.0, c00, c01, c02,
-                        0.0, 0.0, 0.0, c01, c11, c12,
-                        0.0, 0.0, 0.0, c02, c12, c22)
-            twist_cov = (u, 0.0, 0.0, 0.0, 0.0, 0.0,
-                         0.0, u, 0.0, 0.0, 0.0, 0.0,
-                         0.0, 0.0, u, 0.0, 0.0, 0.0,
-                         0.0, 0.0, 0.0, gcov[0], gcov[1], gcov[2],
-                         0.0, 0.0, 0.0, gcov[3], gcov[4], gcov[5],
-                         0.0, 0.0, 0.0, gcov[6], gcov[7], gcov[8])
+        if not self.want_odometry:
+            self.last_pose = (self._odometry.position(e), q)
+            return imu, None
+        position, pose_cov, velocity, twist_cov = self._odometry.fields(e, (c00, c01, c02, c11,
+                                                                            c12, c22))
         self.last_pose = (position, q)
         odom = cdr.encode_odometry(m.stamp_ns, v['fixed_frame'], v['child_frame'] or m.frame_id,
                                    position, q, pose_cov, velocity, w, twist_cov)
         return imu, odom
-
-    def _navigation(self, e: Estimate) -> tuple[tuple[float, ...], ...]:
-        """Return the position, pose covariance, body velocity and twist covariance of ``e``.
-
-        REP-105 / nav_msgs: the pose (position and orientation) is in ``fixed_frame`` (world
-        axes, NED if configured), the twist in the child (IMU) frame: ``v_b = R_wbᵀ v_w``.
-        Covariances are the filter's, rotated alike, cross terms included.
-        """
-        R = rotation.quat_to_matrix(e.q)                       # body → ENU
-        Pp = e.pose_cov                                        # [δp, δθ]
-        p_w = np.array(e.position)
-        if self._world is not None:
-            Pp = self._world_T6 @ Pp @ self._world_T6.T
-            p_w = self._world_C @ p_w
-        B = self._twist_map                                    # [δv_w, δω] → [δv_b, δω]
-        B[:3, :3] = R.T
-        Pt = B @ e.twist_cov @ B.T
-        v_b = R.T @ np.array(e.velocity)
-        return (tuple(p_w.tolist()), tuple(Pp.ravel().tolist()), tuple(v_b.tolist()),
-                tuple(Pt.ravel().tolist()))
 
     # -- diagnostics ---------------------------------------------------------------------------
 

@@ -70,6 +70,10 @@ SCHEMA: tuple[Param, ...] = (
        'tree where the IMU frame already has a parent (as imu_filter_madgwick)',
        read_only=True),
     _p('diagnostics_period', 1.0, 'period of /diagnostics, s', 0.05, 60.0, read_only=True),
+    _p('executor', 'events', "rclpy executor of the node's process: events "
+       '(rclpy.experimental.EventsExecutor, about half the CPU) or single '
+       '(SingleThreadedExecutor, if the experimental one misbehaves)',
+       choices=('events', 'single'), read_only=True),
     _p('hardware_id', '', 'hardware_id of the diagnostics; empty = expected_frame_id, else the '
        'IMU frame_id (the IMU topic until the first message)', read_only=True),
     _p('expected_imu_rate', 0.0, 'IMU rate the diagnostics expect, Hz (WARN below half of it); '
