@@ -6,12 +6,15 @@ On one bag (default BROAD trial 01), in one run, best of ``--repeat``:
 
 * the floor: a plain rosbags read + write copy of the bag's input topics (raw bytes, MCAP out);
 * ``replay`` as users run it (bag in, bag out, metrics), and ``replay`` without an output bag;
+* ``replay`` one message at a time (``fast=False``: the node's per-message path, no runs and
+  no reading process);
 * the split: read (iterate the input messages), decode (the CDR decoders), filter
   (:func:`run_batch` on the decoded arrays: the same update calls), pipeline (the node's
-  per-message path: checks, filter, encode), write (the encoded output into an MCAP bag with
-  :class:`~orientation_estimator.tools.bagio.BagWriter`, as ``replay`` writes it; beside it
-  rosbags' own ``Writer.write``), compression (rosbags' writer with zstd chunks, the input
-  bags' setting, over its uncompressed write).
+  per-message path: checks, filter, encode), the same in runs
+  (:mod:`orientation_estimator.ros.batch`, as ``replay`` feeds them), write (the encoded output
+  into an MCAP bag with :class:`~orientation_estimator.tools.bagio.BagWriter`, as ``replay``
+  writes it; beside it rosbags' own ``Writer.write``), compression (rosbags' writer with zstd
+  chunks, the input bags' setting, over its uncompressed write).
 
 Times are wall-clock on a machine shared with other work: compare the ratios printed in one
 run, not figures across runs.
@@ -123,6 +126,19 @@ def run_pipeline(values, msgs) -> list[tuple[int, bytes, bytes]]:
     return out
 
 
+def run_batch_path(values, msgs) -> None:
+    """Feed the IMU and magnetometer messages in runs, as ``replay`` does (the batch path)."""
+    from orientation_estimator.ros.batch import IMU, MAG, run_chunk
+    from orientation_estimator.tools.playback import CHUNK
+
+    pipe = Pipeline(values)
+    sensor = [(IMU if m[0] == TOPICS[0] else MAG, m[3]) for m in msgs if m[0] != TOPICS[2]]
+    for s in range(0, len(sensor), CHUNK):
+        run = sensor[s:s + CHUNK]
+        if run_chunk(pipe, [k for k, _ in run], [r for _, r in run]) is None:
+            raise RuntimeError('a run fell back to the per-message path')
+
+
 def write_out(encoded, out: Path) -> None:
     """Write the encoded output into an MCAP bag with :class:`BagWriter`, as ``replay`` does."""
     w = BagWriter(out, [('/imu/data', 'sensor_msgs/msg/Imu'),
@@ -177,12 +193,14 @@ def main(argv: list[str] | None = None) -> int:
         t_floor, n_msgs = best_of(lambda: copy_bag(bag, fresh()), rep)
         t_replay, res = best_of(lambda: replay_bag(bag, values, fresh()), rep)
         t_noout, _ = best_of(lambda: replay_bag(bag, values), rep)
+        t_slow, _ = best_of(lambda: replay_bag(bag, values, fresh(), fast=False), rep)
         t_read, msgs = best_of(lambda: read_all(bag), rep)
         t_dec, (imu, mag, _) = best_of(lambda: decode_all(msgs), rep)
         sensor = [m for m in msgs if m[0] != TOPICS[2]]
         t_dec_in, _ = best_of(lambda: decode_all(sensor), rep)
         t_filt, _ = best_of(lambda: run_filter(values, imu, mag), rep)
         t_pipe, enc = best_of(lambda: run_pipeline(values, msgs), rep)
+        t_batch, _ = best_of(lambda: run_batch_path(values, msgs), rep)
         t_write, _ = best_of(lambda: write_out(enc, fresh()), rep)
         t_write_rb, _ = best_of(lambda: write_out_rosbags(enc, fresh()), rep)
         t_zstd, _ = best_of(lambda: write_out_rosbags(enc, fresh(), True), rep)
@@ -196,10 +214,12 @@ def main(argv: list[str] | None = None) -> int:
         ('floor with zstd chunks', t_floor_z),
         ('replay, bag in, bag out (as users run it)', t_replay),
         ('replay without an output bag', t_noout),
+        ('replay one message at a time (fast=False: no runs, no prefetch)', t_slow),
         ('  read (iterate the input messages)', t_read),
         ('  decode (CDR decoders, all topics)', t_dec),
         ('  filter (run_batch on the arrays)', t_filt),
-        ('  pipeline (decode + checks + filter + encode)', t_pipe),
+        ('  pipeline (decode + checks + filter + encode), per message', t_pipe),
+        ('  the same in runs (ros.batch.run_chunk, as replay)', t_batch),
         ('  encode + checks (pipeline - filter - IMU/mag decode)', t_pipe - t_filt - t_dec_in),
         ('  write the output (BagWriter, as replay; MCAP, uncompressed)', t_write),
         ('    the same with rosbags Writer.write (its floor)', t_write_rb),

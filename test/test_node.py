@@ -327,6 +327,30 @@ def test_reset_service_and_burst(tmp_path):
         h.close()
 
 
+def test_odometry_is_published_only_while_subscribed(tmp_path):
+    from nav_msgs.msg import Odometry
+    h = Harness(params_args(tmp_path, '    use_mag: false\n'))
+    try:
+        stream = [x for x in good_stream(400, rate=200.0) if x[0] == 'imu']
+        ref = Pipeline(h.node.pipeline.values)
+        expected = [ref.on_imu(raw) for _, raw in stream]
+        h.send(stream[:200])                            # nobody subscribes to the odometry
+        odom = []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        h.peer.create_subscription(Odometry, '/odometry/imu', odom.append, qos, raw=True)
+        assert h.wait(lambda: h.node.pub_odom.get_subscription_count() > 0, 5)
+        assert odom == []
+        h.send(stream[200:])
+        h.wait(lambda: len(odom) >= 200, 5)
+        # Not encoded while unsubscribed, yet the Imu output and the state are the same, and
+        # from the subscription on every message has its odometry, byte for byte.
+        assert [bytes(m) for m in h.out] == [e[0] for e in expected]
+        assert [bytes(m) for m in odom] == [e[1] for e in expected[200:]]
+        assert h.node.pipeline.ekf.estimate() == ref.ekf.estimate()
+    finally:
+        h.close()
+
+
 @pytest.mark.broad
 @pytest.mark.slow
 def test_whole_broad_trial_live(colcon_install, broad_dir):

@@ -15,6 +15,7 @@ import math
 import struct
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 _HEADER = struct.Struct('<4siII')       # encapsulation, sec, nanosec, frame_id length
 _ENCAPSULATION = b'\x00\x01\x00\x00'    # CDR_LE
@@ -203,3 +204,74 @@ def decode_orientation(buf: bytes, msgtype: str) -> tuple[int, Orientation]:
         raise CdrError(f'{msgtype} too short: {len(buf)} bytes')
     x, y, z, w = _QUAT.unpack_from(buf, off)
     return sec * 1_000_000_000 + nsec, (w, x, y, z)
+
+
+# -- many messages at once (replay's batch path: the same bytes as the functions above) ----------
+
+def decode_batch(raws: list[bytes], body: struct.Struct) -> tuple[str, Any, Any] | None:
+    """Decode messages of one layout at once: ``(frame_id, stamps ns (N,), floats (N, k))``.
+
+    ``body`` is :data:`_IMU_BODY` or :data:`_MAG_BODY`. Returns None unless every message has
+    the length, encapsulation and frame_id of the first with nothing after the body (then
+    decode them one by one, as :func:`decode_imu` / :func:`decode_mag` do).
+    """
+    import numpy as np
+
+    if not raws:
+        return None
+    first = raws[0]
+    size = len(first)
+    if size < 16 or first[0:2] != b'\x00\x01' or any(len(r) != size for r in raws):
+        return None
+    n = int.from_bytes(first[12:16], 'little')
+    end = 16 + n
+    off = 4 + _align(end - 4, 8)
+    if n == 0 or off + body.size != size:
+        return None
+    a = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), size)
+    if not ((a[:, :4] == a[0, :4]).all() and (a[:, 12:off] == a[0, 12:off]).all()):
+        return None
+    sec = np.ascontiguousarray(a[:, 4:8]).view('<i4').ravel().astype(np.int64)
+    nsec = np.ascontiguousarray(a[:, 8:12]).view('<u4').ravel().astype(np.int64)
+    floats = np.ascontiguousarray(a[:, off:]).view('<f8')
+    return (first[16:end - 1].decode('utf-8', errors='replace'), sec * 1_000_000_000 + nsec,
+            floats)
+
+
+IMU_BODY, MAG_BODY = _IMU_BODY, _MAG_BODY
+
+
+def _records(head: bytes, stamps_ns: Any, body: Any) -> list[bytes]:
+    """Return ``head[:4] + sec + nsec + head[12:] + body row`` for every row, as bytes each."""
+    import numpy as np
+
+    n = len(stamps_ns)
+    h = len(head)
+    rec = np.empty((n, h + 8 * body.shape[1]), dtype=np.uint8)
+    rec[:, :h] = np.frombuffer(head, dtype=np.uint8)
+    sec, nsec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+    rec[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(n, 4)
+    rec[:, 8:12] = nsec.astype('<u4').view(np.uint8).reshape(n, 4)
+    rec[:, h:] = np.ascontiguousarray(body, dtype='<f8').view(np.uint8)
+    buf = rec.tobytes()
+    w = rec.shape[1]
+    return [buf[i:i + w] for i in range(0, n * w, w)]
+
+
+def encode_imu_batch(stamps_ns: Any, frame_id: str, body: Any) -> list[bytes]:
+    """Return :func:`encode_imu` of every row: ``body`` is (N, 37) in the message's order.
+
+    (x, y, z, w, orientation covariance 9, rate 3, its covariance 9, acceleration 3, its
+    covariance 9.)
+    """
+    head, _ = _imu_layout(frame_id)
+    return _records(head, stamps_ns, body)
+
+
+def encode_odometry_batch(stamps_ns: Any, frame_id: str, child_frame_id: str,
+                          body: Any) -> list[bytes]:
+    """Return :func:`encode_odometry` of every row: ``body`` is (N, 85) in the message's order.
+
+    (position 3, x y z w, pose covariance 36, linear 3, angular 3, twist covariance 36.)
+    """
+    return _records(_odom_head(frame_id, child_frame_id), stamps_ns, body)

@@ -21,16 +21,20 @@ import numpy as np
 
 from numpy.typing import NDArray
 
-from .bagio import (IMU_TYPE, BagError, BagWriter, bag_path, find_sidecar, input_connections,
-                    iter_messages, open_bag)
+from .bagio import (GROUND_TRUTH, IMU_TYPE, OTHER, BagError, BagWriter,
+                    ForkedBagWriter, Run, bag_path, can_fork, find_sidecar, input_connections,
+                    open_bag, prefetch_runs, runs)
 from ..eval import groundtruth
-from ..ros import cdr
 from ..ros.params import load_params_files, parse_override, shipped_params_file
+from ..ros.batch import IMU, MAG, run_chunk
 from ..ros.pipeline import Pipeline
 
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
 GT_POSITION_TOPIC = '/ground_truth/odometry'
 """Ground-truth odometry (as ``simulate`` writes it): scores rigid_body's position."""
+
+CHUNK = 4096
+"""IMU and magnetometer messages in one run (:mod:`orientation_estimator.ros.batch`)."""
 
 
 def absolute_topic(name: str) -> str:
@@ -87,15 +91,60 @@ class _Progress:
             sys.stderr.write('\n')
 
 
+def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: bool) -> None:
+    """Give the IMU and magnetometer messages of ``run`` to ``pipe``; keep and write outputs."""
+    out = run_chunk(pipe, run.kinds, run.raws) if fast and run.kinds else None
+    items: list[tuple[int, int, bytes]] = []
+    if out is not None:
+        res.stamps_ns.extend(out.stamps_ns)
+        res.q.extend(map(tuple, out.q.tolist()))
+        res.cov_xy.extend(map(tuple, out.attitude_cov[:, [0, 1, 3]].tolist()))
+        res.aligned.extend(out.aligned.tolist())
+        if writer is not None:
+            t_imu = [t for k, t in zip(run.kinds, run.times) if k == IMU]
+            for t_ns, imu_b, odom_b in zip(t_imu, out.imu, out.odometry or ()):
+                items.append((0, t_ns, imu_b))
+                items.append((1, t_ns, odom_b))
+    else:
+        for k, t_ns, raw in zip(run.kinds, run.times, run.raws):
+            if k == MAG:
+                pipe.on_mag(raw)
+                continue
+            out_msgs = pipe.on_imu(raw)
+            if out_msgs is None:
+                continue
+            e = pipe.last_estimate                  # of this message's outputs
+            res.stamps_ns.append(pipe.last_imu_ns)
+            res.q.append(e.q)
+            c = e.attitude_cov
+            res.cov_xy.append((c[0], c[1], c[3]))
+            res.aligned.append(e.aligned)
+            if nav:
+                if e.origin_t == e.t:
+                    res.position_origin = len(res.position)
+                res.position.append(pipe.last_pose[0])
+            if writer is not None:
+                items.append((0, t_ns, out_msgs[0]))
+                items.append((1, t_ns, out_msgs[1]))
+    if items:
+        if isinstance(writer, BagWriter):
+            for index, t_ns, data in items:
+                writer.write(index, t_ns, data)
+        else:
+            writer.write_many(items)
+
+
 def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                output: str | Path | None = None, progress: bool = False,
                warn=None, ground_truth: str | None = None, align: str = 'auto',
-               mounting: bool = False) -> ReplayResult:
+               mounting: bool = False, fast: bool = True) -> ReplayResult:
     """Run the pipeline over a bag; write an MCAP output bag when ``output`` is given.
 
     ``ground_truth`` names the ground-truth topic (then it must be there; default: the
     ``ground_truth_topic`` parameter, scored when present); ``align`` and ``mounting`` as in
-    :func:`orientation_estimator.eval.groundtruth.score`.
+    :func:`orientation_estimator.eval.groundtruth.score`. ``fast=False`` feeds every message
+    one at a time (the node's path) instead of in runs (:mod:`orientation_estimator.ros.batch`,
+    the same outputs).
     """
     p = bag_path(path)
     pipe = Pipeline(values or {}, warn=warn)
@@ -119,53 +168,45 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
                              and c.msgtype == ODOM_TYPE), None)
         wanted = [c for c in (c_imu, c_mag, gt_conn, pos_conn) if c is not None]
         total = sum(c.msgcount for c in wanted)
+        forked = fast and can_fork()
+        kinds = {c_imu.id: IMU}
+        if c_mag is not None:
+            kinds[c_mag.id] = MAG
+        if gt_conn is not None:
+            kinds[gt_conn.id] = GROUND_TRUTH
+        if pos_conn is not None:
+            kinds[pos_conn.id] = OTHER
+        gt_type = gt_conn.msgtype if gt_conn is not None else None
+        # The reading process first: forking after the writer's queue has a feeder thread
+        # would fork a threaded process.
+        bag_runs = (prefetch_runs(p, kinds, gt_type, CHUNK) if forked
+                    else runs(reader, wanted, kinds, gt_type, CHUNK, str(p)))
         if output is not None:
             out = Path(output)
             if out.exists():
                 raise BagError(f'output {out} exists; remove it or choose another --output')
-            writer = BagWriter(out, [(absolute_topic(v['output_imu_topic']), IMU_TYPE),
-                                     (absolute_topic(v['odometry_topic']), ODOM_TYPE)])
+            topics = [(absolute_topic(v['output_imu_topic']), IMU_TYPE),
+                      (absolute_topic(v['odometry_topic']), ODOM_TYPE)]
+            writer = ForkedBagWriter(out, topics) if forked else BagWriter(out, topics)
         bar = _Progress(total, progress)
         done = 0
-        imu_id = c_imu.id
-        gt_id = gt_conn.id if gt_conn is not None else -1
-        pos_id = pos_conn.id if pos_conn is not None else -1
         nav = v['model'] == 'rigid_body'
-        for conn, t_ns, raw in iter_messages(reader, wanted):
-            done += 1
-            if conn.id == imu_id:
-                out_msgs = pipe.on_imu(raw)
-                if out_msgs is not None:
-                    e = pipe.last_estimate                  # of this message's outputs
-                    res.stamps_ns.append(pipe.last_imu_ns)
-                    res.q.append(e.q)
-                    c = e.attitude_cov
-                    res.cov_xy.append((c[0], c[1], c[3]))
-                    res.aligned.append(e.aligned)
-                    if nav:
-                        if e.origin_t == e.t:
-                            res.position_origin = len(res.position)
-                        res.position.append(pipe.last_pose[0])
-                    if writer is not None:
-                        writer.write(0, t_ns, out_msgs[0])
-                        writer.write(1, t_ns, out_msgs[1])
-            elif conn.id == gt_id:
-                try:
-                    ns, q = cdr.decode_orientation(raw, gt_conn.msgtype)
-                except cdr.CdrError as exc:
-                    raise BagError(f'{p}: ground truth on {gt_conn.topic}: {exc}') from exc
+        pipe.want_odometry = writer is not None
+        for run in bag_runs:
+            done += run.count
+            # Each run of IMU and magnetometer messages at once where ros.batch can (the same
+            # bytes and state), else one message at a time.
+            _feed(pipe, run, res, writer, fast, nav)
+            for ns, q in run.gt:
                 res.gt_ns.append(ns)
                 res.gt_q.append(q)
-            elif conn.id == pos_id:
-                msg = reader.deserialize(raw, conn.msgtype)
+            for _, _, raw in run.other:                    # /ground_truth/odometry
+                msg = reader.deserialize(raw, ODOM_TYPE)
                 st = msg.header.stamp
                 res.gt_pos_ns.append(st.sec * 1_000_000_000 + st.nanosec)
                 pp = msg.pose.pose.position
                 res.gt_pos.append((pp.x, pp.y, pp.z))
-            else:
-                pipe.on_mag(raw)
-            if done % 2000 == 0:
-                bar.update(done)
+            bar.update(done)
         bar.update(total)
         bar.close()
         res.bag_duration_s = reader.duration * 1e-9

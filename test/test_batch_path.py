@@ -1,0 +1,256 @@
+"""replay's batch path (ros.batch) and its reading and writing processes equal the node's path.
+
+The node feeds the pipeline one message at a time; replay hands it runs of messages
+(:func:`run_chunk`) and falls back to one at a time for a run in which any check would fire.
+Whatever the input, both give the same bytes, state, counts and totals.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bagtools import TS, imu_raw, mag_raw, write_sim_bag
+from orientation_estimator.ros import cdr
+from orientation_estimator.ros.batch import IMU, MAG, run_chunk
+from orientation_estimator.ros.pipeline import Pipeline, bit_equal
+from orientation_estimator.tools.bagio import open_bag, iter_messages
+from orientation_estimator.tools.demo import SAMPLE
+from orientation_estimator.tools.playback import replay_bag
+from orientation_estimator.tools.sim import SimConfig, simulate
+
+T0 = 1_700_000_000_000_000_000
+
+
+def sim_stream(seconds=6.0, rate=200.0, mag_every=2, seed=3):
+    """Return ``[(kind, raw)]``: a simulated IMU with a magnetometer at rate / mag_every."""
+    rec = simulate(SimConfig(duration=seconds, rate=rate, seed=seed))
+    out = []
+    for k, t in enumerate(rec.t):
+        ns = T0 + int(round(t * 1e9))
+        out.append((IMU, imu_raw(ns, 'imu_link', rec.gyr[k], rec.acc[k])))
+        if k % mag_every == 0:
+            out.append((MAG, mag_raw(ns, 'imu_link', rec.mag[k])))
+    return out
+
+
+def one_at_a_time(values, stream):
+    p = Pipeline(values)
+    outs = []
+    for kind, raw in stream:
+        if kind == MAG:
+            p.on_mag(raw)
+        else:
+            o = p.on_imu(raw)
+            if o is not None:
+                outs.append(o)
+    return p, outs
+
+
+def in_runs(values, stream, size):
+    """Feed ``stream`` as replay does; return the pipeline, outputs and runs taken at once."""
+    p = Pipeline(values)
+    outs, batched = [], 0
+    for s in range(0, len(stream), size):
+        run = stream[s:s + size]
+        got = run_chunk(p, [k for k, _ in run], [r for _, r in run])
+        if got is not None:
+            batched += 1
+            outs.extend(zip(got.imu, got.odometry))
+            continue
+        for kind, raw in run:
+            if kind == MAG:
+                p.on_mag(raw)
+            else:
+                o = p.on_imu(raw)
+                if o is not None:
+                    outs.append(o)
+    return p, outs, batched
+
+
+def assert_same(a, b):
+    assert bit_equal(a.snapshot(), b.snapshot())
+    assert a.counts == b.counts
+    assert (a.imu_in, a.imu_out, a.mag_in, a.mag_used) == (b.imu_in, b.imu_out, b.mag_in,
+                                                           b.mag_used)
+    assert bit_equal(a.summary(), b.summary())
+
+
+@pytest.mark.parametrize('values', [{}, {'use_mag': False}, {'model': 'orientation_rate'},
+                                    {'expected_frame_id': 'imu_link'}])
+def test_clean_runs_are_taken_at_once_with_the_same_bytes(values):
+    stream = sim_stream()
+    ref, ref_out = one_at_a_time(values, stream)
+    p, out, batched = in_runs(values, stream, 500)
+    assert batched == -(-len(stream) // 500)           # every run at once
+    assert [tuple(o) for o in out] == [tuple(o) for o in ref_out] and len(out) > 1000
+    assert_same(ref, p)
+
+
+def _disturbed():
+    """Return a stream with, in different runs, what each check of the per-message path drops."""
+    s = sim_stream(seconds=12.0)
+    imu_at = [i for i, (k, _) in enumerate(s) if k == IMU]
+
+    def stamp(i):
+        return cdr.decode_imu(s[i][1]).stamp_ns
+    bad = {
+        imu_at[300]: (IMU, imu_raw(stamp(imu_at[300]), 'imu_link', [float('nan'), 0, 0],
+                                   [0, 0, 9.81])),
+        imu_at[700]: (IMU, imu_raw(stamp(imu_at[700]), 'imu_link', [0, 0, 0], [0, 0, 0])),
+        imu_at[1100]: (IMU, imu_raw(stamp(imu_at[1100]) - 10**9, 'imu_link', [0, 0, 0],
+                                    [0, 0, 9.81])),          # a stray stamp 1 s back
+        imu_at[1500]: (IMU, imu_raw(stamp(imu_at[1500]), 'other_frame', [0, 0, 0],
+                                    [0, 0, 9.81])),
+        imu_at[1900]: (IMU, imu_raw(stamp(imu_at[1900]), 'imu_link', [0, 0, 0],
+                                    [0, 0, 9.81], acc_cov0=-1.0)),
+    }
+    out = [bad.get(i, x) for i, x in enumerate(s)]
+    mag_at = [i for i, (k, _) in enumerate(out) if k == MAG]
+    out[mag_at[650]] = (MAG, mag_raw(T0 + 3 * 10**9, 'imu_link', [40.0, 0.0, -30.0]))  # µT
+    late = mag_at[1000]
+    out.insert(late + 1, out.pop(late))       # one magnetometer message after the next IMU
+    # A pause of 2 s (a gap: re-align) in the middle of a run.
+    k = imu_at[2200]
+    shifted = []
+    for kind, raw in out[k:]:
+        m = cdr.decode_imu(raw) if kind == IMU else cdr.decode_mag(raw)
+        ns = m.stamp_ns + 2 * 10**9
+        shifted.append((kind, imu_raw(ns, m.frame_id, m.gyr, m.acc) if kind == IMU
+                        else mag_raw(ns, m.frame_id, m.mag)))
+    return out[:k] + shifted
+
+
+@pytest.mark.parametrize('size', [64, 500, 4096])
+def test_runs_where_a_check_fires_go_one_at_a_time_and_change_nothing(size):
+    stream = _disturbed()
+    ref, ref_out = one_at_a_time({}, stream)
+    p, out, batched = in_runs({}, stream, size)
+    n_runs = -(-len(stream) // size)
+    assert [tuple(o) for o in out] == [tuple(o) for o in ref_out]
+    assert_same(ref, p)
+    for key in ('non_finite', 'zero_acc', 'out_of_order', 'unexpected_frame',
+                'no_linear_acceleration', 'mag_units', 'mag_late', 'gap'):
+        assert ref.counts[key] >= 1, key               # every check did fire
+    if size < 4096:
+        assert 0 < batched < n_runs
+
+
+def test_a_run_given_up_midway_leaves_the_pipeline_untouched():
+    stream = sim_stream()
+    p = Pipeline({})
+    head = stream[:400]
+    assert run_chunk(p, [k for k, _ in head], [r for _, r in head]) is not None
+    before = p.snapshot()
+    counts = (dict(p.counts), p.imu_in, p.imu_out, p.mag_in, p.mag_used)
+    # A jump of 1 s ahead at the 150th message: found by the loop, after 149 were fused.
+    tail = stream[400:800]
+    m = cdr.decode_imu(tail[150][1]) if tail[150][0] == IMU else cdr.decode_imu(tail[151][1])
+    i = 150 if tail[150][0] == IMU else 151
+    tail[i] = (IMU, imu_raw(m.stamp_ns + 10**9, 'imu_link', m.gyr, m.acc))
+    assert run_chunk(p, [k for k, _ in tail], [r for _, r in tail]) is None
+    assert bit_equal(p.snapshot(), before)
+    assert (dict(p.counts), p.imu_in, p.imu_out, p.mag_in, p.mag_used) == counts
+
+
+def test_batch_encoders_and_decoder_equal_the_single_ones():
+    rng = np.random.default_rng(7)
+    rows, raws = [], []
+    for k in range(40):
+        ns = T0 + 123_456_789 + k * 3_500_000
+        v = rng.normal(size=37)
+        raws.append(cdr.encode_imu(ns, 'imu_link', (v[3], v[0], v[1], v[2]), tuple(v[4:13]),
+                                   tuple(v[13:16]), tuple(v[16:25]), tuple(v[25:28]),
+                                   tuple(v[28:37])))
+        rows.append(v)
+    frame, stamps, body = cdr.decode_batch(raws, cdr.IMU_BODY)
+    assert frame == 'imu_link' and np.array_equal(body, np.array(rows))
+    assert stamps.tolist() == [cdr.decode_imu(r).stamp_ns for r in raws]
+    assert cdr.encode_imu_batch(stamps.tolist(), frame, body) == raws
+    odom = rng.normal(size=(3, 85))
+    assert cdr.encode_odometry_batch(stamps[:3].tolist(), 'odom', 'imu_link', odom) == [
+        cdr.encode_odometry(int(t), 'odom', 'imu_link', tuple(o[0:3]), (o[6], o[3], o[4], o[5]),
+                            tuple(o[7:43]), tuple(o[43:46]), tuple(o[46:49]), tuple(o[49:85]))
+        for t, o in zip(stamps[:3].tolist(), odom)]
+    assert cdr.decode_batch(raws[:3] + [raws[3] + b'\x00'], cdr.IMU_BODY) is None
+    other = cdr.encode_imu(T0, 'imu', (1, 0, 0, 0), (0,) * 9, (0,) * 3, (0,) * 9, (0,) * 3,
+                           (0,) * 9)
+    assert cdr.decode_batch(raws[:3] + [other], cdr.IMU_BODY) is None      # another frame
+
+
+def _bag_messages(path):
+    r = open_bag(path)
+    try:
+        return [(c.topic, t, bytes(raw)) for c, t, raw in iter_messages(r, r.connections)]
+    finally:
+        r.close()
+
+
+RUN_REPLAY = """
+import hashlib, json, sys
+from orientation_estimator.tools.bagio import can_fork
+from orientation_estimator.tools.playback import replay_bag
+res = replay_bag(sys.argv[1], {}, sys.argv[2], fast=sys.argv[3] == 'fast')
+print(json.dumps({'can_fork': can_fork(), 'q': hashlib.sha256(repr(res.q).encode()).hexdigest(),
+                  'metrics': res.metrics, 'summary': res.summary}))
+"""
+
+
+def test_replay_with_reading_and_writing_processes_equals_one_message_at_a_time(tmp_path):
+    # A fresh interpreter, where replay forks its reader and writer (no rclpy threads here).
+    import json
+    got = {}
+    for mode in ('fast', 'slow'):
+        out = tmp_path / mode
+        r = subprocess.run([sys.executable, '-c', RUN_REPLAY, str(SAMPLE), str(out), mode],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        got[mode] = json.loads(r.stdout.splitlines()[-1]), _bag_messages(out)
+    import os
+    if (os.cpu_count() or 1) > 1:
+        assert got['fast'][0]['can_fork']
+    assert got['fast'][0] == got['slow'][0]
+    assert got['fast'][1] == got['slow'][1] and len(got['fast'][1]) > 10000
+
+
+def test_in_process_replay_equals_one_message_at_a_time(tmp_path):
+    a = replay_bag(SAMPLE, {}, tmp_path / 'a')
+    b = replay_bag(SAMPLE, {}, tmp_path / 'b', fast=False)
+    for k in ('stamps_ns', 'q', 'cov_xy', 'aligned', 'gt_ns', 'gt_q', 'metrics', 'summary'):
+        assert bit_equal(getattr(a, k), getattr(b, k)), k
+    assert _bag_messages(tmp_path / 'a') == _bag_messages(tmp_path / 'b')
+
+
+def test_a_broken_ground_truth_is_reported_by_the_reading_process(tmp_path):
+    from rosbags.rosbag2 import Reader, Writer
+    src = write_sim_bag(tmp_path / 'sim', SimConfig(duration=3.0))
+    bad = tmp_path / 'bad'
+    with Reader(src) as r, Writer(bad, version=9) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=TS)
+                 for c in r.connections}
+        for k, (c, t, raw) in enumerate(r.messages()):
+            if c.topic == '/ground_truth/orientation' and k > 300:
+                raw = raw[:10]                           # truncated
+            w.write(conns[c.id], t, raw)
+    code = ('import sys\nfrom orientation_estimator.tools.playback import replay_bag\n'
+            'from orientation_estimator.tools.bagio import BagError\n'
+            'try:\n    replay_bag(sys.argv[1], {}, fast=sys.argv[2] == "fast")\n'
+            'except BagError as e:\n    print("BagError:", e)\n')
+    for mode in ('fast', 'slow'):
+        r = subprocess.run([sys.executable, '-c', code, str(bad), mode], capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert 'BagError:' in r.stdout and 'ground truth on /ground_truth/orientation' in r.stdout
+        assert str(bad) in r.stdout
+
+
+def test_no_bag_means_no_fork_is_left_behind(tmp_path):
+    # The reading process ends with the replay (also when it fails): no child survives it.
+    import multiprocessing
+    with pytest.raises(Exception):
+        replay_bag(tmp_path / 'missing', {})
+    replay_bag(SAMPLE, {})
+    assert multiprocessing.active_children() == []
+    assert Path(SAMPLE).exists()
