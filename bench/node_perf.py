@@ -32,8 +32,8 @@ from orientation_estimator.ros.params import shipped_params_file  # noqa: E402
 from orientation_estimator.tools.sim import SimConfig, simulate  # noqa: E402
 
 
-def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: str | None = None
-             ) -> dict:
+def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: str | None = None,
+             executor: str = 'events') -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
@@ -42,7 +42,8 @@ def run_rate(rate: float, seconds: float, mag_every: int, env: dict, profile: st
     from sensor_msgs.msg import Imu, MagneticField
 
     cmd = [str(venv_executable('orientation_estimator_node')), '--ros-args', '--params-file',
-           str(shipped_params_file()), '-p', 'diagnostics_period:=0.5']
+           str(shipped_params_file()), '-p', 'diagnostics_period:=0.5', '-p',
+           f'executor:={executor}']
     if profile:
         cmd = [sys.executable, '-m', 'cProfile', '-o', profile, '-m',
                'orientation_estimator.ros.node'] + cmd[1:]
@@ -124,16 +125,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=10.0)
     ap.add_argument('--profile', action='store_true')
+    ap.add_argument('--executor', choices=('events', 'single'), default='events',
+                    help='the node\'s executor parameter (default: the shipped events)')
     a = ap.parse_args()
     results = []
     with tempfile.TemporaryDirectory() as home:
         env = ros_env(180 + os.getpid() % 50, home)
         for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_HOME'):
             os.environ[k] = env[k]
-        r = run_rate(1000.0, a.seconds, 10, env)
+        r = run_rate(1000.0, a.seconds, 10, env, executor=a.executor)
         results.append(r)
         lat = r['latency']
-        print(f'1 kHz IMU + 100 Hz magnetometer, {a.seconds:.0f} s: sent {r["sent"]}, node '
+        print(f'executor {a.executor}: 1 kHz IMU + 100 Hz magnetometer, {a.seconds:.0f} s: sent {r["sent"]}, node '
               f'received {r["node_received"]} and published {r["node_published"]} (dropped '
               f'{r["dropped"]}); input stamp → publish '
               f'p50 {lat.get("latency_p50_ms", "?")} ms, p99 {lat.get("latency_p99_ms", "?")} '
@@ -143,7 +146,7 @@ def main() -> int:
               flush=True)
         best = 1000.0
         for rate in (2000.0, 3000.0, 4000.0, 6000.0):
-            r = run_rate(rate, 3.0, 10, env)
+            r = run_rate(rate, 3.0, 10, env, executor=a.executor)
             results.append(r)
             ok = r['dropped'] == 0
             print(f'{rate:.0f} Hz IMU: sent {r["sent"]}, published {r["node_published"]}, '
@@ -156,7 +159,8 @@ def main() -> int:
         print(f'highest IMU rate sustained without drops: {best:.0f} Hz')
         if a.profile:
             with tempfile.NamedTemporaryFile(suffix='.prof') as f:
-                run_rate(1000.0, min(a.seconds, 5.0), 10, env, profile=f.name)
+                run_rate(1000.0, min(a.seconds, 5.0), 10, env, profile=f.name,
+                         executor=a.executor)
                 print('\nwhere the node spends its time at 1 kHz (cProfile, top 15 by own time):')
                 st = pstats.Stats(f.name)
                 st.sort_stats('tottime').print_stats(15)
