@@ -126,7 +126,7 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=10.0)
     ap.add_argument('--profile', action='store_true')
     ap.add_argument('--executor', choices=('events', 'single'), default='events',
-                    help='the node\'s executor parameter (default: the shipped events)')
+                    help="the node's executor parameter (default: the shipped events)")
     a = ap.parse_args()
     results = []
     with tempfile.TemporaryDirectory() as home:
@@ -136,7 +136,8 @@ def main() -> int:
         r = run_rate(1000.0, a.seconds, 10, env, executor=a.executor)
         results.append(r)
         lat = r['latency']
-        print(f'executor {a.executor}: 1 kHz IMU + 100 Hz magnetometer, {a.seconds:.0f} s: sent {r["sent"]}, node '
+        print(f'executor {a.executor}: 1 kHz IMU + 100 Hz magnetometer, {a.seconds:.0f} s: '
+              f'sent {r["sent"]}, node '
               f'received {r["node_received"]} and published {r["node_published"]} (dropped '
               f'{r["dropped"]}); input stamp → publish '
               f'p50 {lat.get("latency_p50_ms", "?")} ms, p99 {lat.get("latency_p99_ms", "?")} '

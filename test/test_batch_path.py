@@ -254,3 +254,31 @@ def test_no_bag_means_no_fork_is_left_behind(tmp_path):
     replay_bag(SAMPLE, {})
     assert multiprocessing.active_children() == []
     assert Path(SAMPLE).exists()
+
+
+def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):
+    import os
+    import signal
+    import time
+    from orientation_estimator.eval.live import venv_executable
+    out = tmp_path / 'out'
+    bag = write_sim_bag(tmp_path / 'long', SimConfig(duration=120.0, rate=400.0))
+    p = subprocess.Popen([str(venv_executable('replay')), str(bag), '--output', str(out),
+                          '--no-progress'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+    kids = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(kids) < 2 and p.poll() is None:
+        kids = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True,
+                              text=True).stdout.split()
+        time.sleep(0.05)
+    if len(kids) < 2:
+        pytest.skip('replay did not fork its reader and writer here (one core?)')
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    text, _ = p.communicate(timeout=60)
+    assert p.returncode == 130, text
+    assert 'interrupted' in text and 'Traceback' not in text, text
+    time.sleep(0.5)
+    assert not [k for k in kids if os.path.exists(f'/proc/{k}')]
+    assert 0 < len(_bag_messages(out))                  # closed: a readable bag

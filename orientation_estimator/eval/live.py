@@ -126,10 +126,15 @@ def play(messages: Sequence[tuple[str, bytes]], window: int | None = 50,
         def on_odom(raw: bytes) -> None:
             res.odom_out += 1
 
-        node.create_subscription(Imu, ns + '/imu/data', on_imu, qos, raw=True)
-        node.create_subscription(Odometry, ns + '/odometry/imu', on_odom, qos, raw=True)
+        sub_imu = node.create_subscription(Imu, ns + '/imu/data', on_imu, qos, raw=True)
+        sub_odom = node.create_subscription(Odometry, ns + '/odometry/imu', on_odom, qos,
+                                            raw=True)
+        # Matched both ways, not only seen on the graph: an output published before the node's
+        # publishers match these subscriptions is lost (volatile), and the node publishes
+        # odometry only once its publisher has a match.
         if not spin_until(ex, lambda: (pub_imu.get_subscription_count() > 0
-                                       and node.count_publishers(ns + '/imu/data') > 0),
+                                       and sub_imu.get_publisher_count() > 0
+                                       and sub_odom.get_publisher_count() > 0),
                           discovery_timeout, 0.05):
             raise TimeoutError('the node did not appear on the ROS graph')
         time.sleep(0.3)

@@ -259,6 +259,7 @@ def _read_into(path: Path, kinds: dict[int, int], gt_type: str | None, size: int
     A queue, not a bare pipe: its feeder thread writes while this loop goes on reading, so the
     child stays ahead of the consumer instead of waiting for it at every pipe-full.
     """
+    _ignore_sigint()
     try:
         reader = open_bag(path)
         try:
@@ -273,6 +274,13 @@ def _read_into(path: Path, kinds: dict[int, int], gt_type: str | None, size: int
     finally:
         queue.close()
         queue.join_thread()
+
+
+def _ignore_sigint() -> None:
+    """In a forked child: leave Ctrl-C to the parent, which ends the children in order."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def can_fork() -> bool:
@@ -330,6 +338,7 @@ def prefetch_runs(path: Path, kinds: dict[int, int], gt_type: str | None, size: 
 
 def _write_from(path: Path, topics: list[tuple[str, str]], queue, result) -> None:
     """Child process of :class:`ForkedBagWriter`: write what arrives, then say how it went."""
+    _ignore_sigint()
     try:
         w = BagWriter(path, topics)
         try:

@@ -305,6 +305,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BagError as exc:
         print(f'replay: {exc}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        out = f'; {args.output} holds the outputs written so far' if args.output else ''
+        print(f'replay: interrupted{out}', file=sys.stderr)
+        return 130
     rate = res.bag_duration_s / res.wall_s if res.wall_s > 0 else float('inf')
     report = {'imu_in': res.imu_in, 'imu_out': res.imu_out, 'mag_in': res.mag_in,
               'mag_used': res.mag_used, 'wall_s': round(res.wall_s, 3),
