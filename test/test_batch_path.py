@@ -7,7 +7,6 @@ Whatever the input, both give the same bytes, state, counts and totals.
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -234,26 +233,68 @@ def test_a_broken_ground_truth_is_reported_by_the_reading_process(tmp_path):
             if c.topic == '/ground_truth/orientation' and k > 300:
                 raw = raw[:10]                           # truncated
             w.write(conns[c.id], t, raw)
-    code = ('import sys\nfrom orientation_estimator.tools.playback import replay_bag\n'
+    code = ('import multiprocessing, sys\n'
+            'from orientation_estimator.tools.playback import replay_bag\n'
             'from orientation_estimator.tools.bagio import BagError\n'
             'try:\n    replay_bag(sys.argv[1], {}, fast=sys.argv[2] == "fast")\n'
-            'except BagError as e:\n    print("BagError:", e)\n')
+            'except BagError as e:\n    print("BagError:", e)\n'
+            'print("children left:", len(multiprocessing.active_children()))\n')
     for mode in ('fast', 'slow'):
         r = subprocess.run([sys.executable, '-c', code, str(bad), mode], capture_output=True,
                            text=True, timeout=120)
         assert r.returncode == 0, r.stderr
         assert 'BagError:' in r.stdout and 'ground truth on /ground_truth/orientation' in r.stdout
-        assert str(bad) in r.stdout
+        assert str(bad) in r.stdout and 'children left: 0' in r.stdout
 
 
-def test_no_bag_means_no_fork_is_left_behind(tmp_path):
-    # The reading process ends with the replay (also when it fails): no child survives it.
-    import multiprocessing
-    with pytest.raises(Exception):
-        replay_bag(tmp_path / 'missing', {})
-    replay_bag(SAMPLE, {})
-    assert multiprocessing.active_children() == []
-    assert Path(SAMPLE).exists()
+def test_a_run_given_up_late_restores_the_online_hard_iron_test_too():
+    # A hard iron appears at 25 s; one duplicated IMU stamp at 54.5 s makes the loop give up on
+    # its run after the iron test has taken window decisions in it: they must be undone too.
+    rec = simulate(SimConfig(duration=80.0, rate=100.0, seed=3,
+                             hard_iron=(15e-6, -10e-6, 12e-6), iron_start=25.0))
+    stream, prev = [], None
+    for k, t in enumerate(rec.t):
+        ns = T0 + int(round(t * 1e9))
+        stream.append((IMU, imu_raw(prev if k == 5450 else ns, 'imu_link', rec.gyr[k],
+                                    rec.acc[k])))
+        if k % 2 == 0:
+            stream.append((MAG, mag_raw(ns, 'imu_link', rec.mag[k])))
+        prev = ns
+    ref, ref_out = one_at_a_time({}, stream)
+    p, out, batched = in_runs({}, stream, 4096)
+    assert ref.counts['duplicate_stamp'] == 1 and 0 < batched < -(-len(stream) // 4096)
+    assert ref.ekf.front.hard_iron.accepted > 0          # the iron test did decide
+    assert [tuple(o) for o in out] == [tuple(o) for o in ref_out]
+    assert_same(ref, p)                                  # the snapshot holds the iron test
+
+
+CHILDREN = """
+import multiprocessing, sys
+from orientation_estimator.tools.bagio import BagError
+from orientation_estimator.tools.playback import replay_bag
+try:
+    replay_bag(sys.argv[1], {}, sys.argv[2] if len(sys.argv) > 2 else None)
+except BagError as e:
+    print('BagError:', e)
+print('children left:', len(multiprocessing.active_children()))
+"""
+
+
+def test_a_writer_that_fails_midway_is_reported_without_a_hang(tmp_path):
+    # The forked writer inherits a BagWriter that fails after 5000 messages (a full disk).
+    code = ('from orientation_estimator.tools import bagio\n'
+            'w0, n = bagio.BagWriter.write, [0]\n'
+            'def full(self, *a):\n'
+            '    n[0] += 1\n'
+            '    if n[0] > 5000:\n'
+            '        raise OSError(28, "No space left on device")\n'
+            '    w0(self, *a)\n'
+            'bagio.BagWriter.write = full\n' + CHILDREN)
+    r = subprocess.run([sys.executable, '-c', code, str(SAMPLE), str(tmp_path / 'out')],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert 'BagError: writing' in r.stdout and 'No space left on device' in r.stdout, r.stdout
+    assert 'children left: 0' in r.stdout
 
 
 def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):

@@ -117,6 +117,17 @@ class Filter(ABC):
         """Replace the state with one from :meth:`get_state` (a copy is taken)."""
         self.state, self.front.state = copy.deepcopy(state)
 
+    def checkpoint(self) -> tuple[Any, Any, Any]:
+        """Return a copy of everything that decides the next outputs, for :meth:`restore`.
+
+        :meth:`get_state` and the online hard-iron test's sums and decisions.
+        """
+        return copy.deepcopy((self.state, self.front.state, self.front.hard_iron))
+
+    def restore(self, checkpoint: tuple[Any, Any, Any]) -> None:
+        """Go back to a :meth:`checkpoint` (a copy is taken)."""
+        self.state, self.front.state, self.front.hard_iron = copy.deepcopy(checkpoint)
+
     # -- array views of the estimate -----------------------------------------------------------
 
     def quaternion(self) -> Array:

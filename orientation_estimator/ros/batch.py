@@ -83,7 +83,10 @@ def run_chunk(pipe: Pipeline, kinds: list[int], raws: list[bytes]) -> ChunkOutpu
 
     Returns their outputs, or None (nothing changed) where they must go one at a time.
     """
-    if pipe.held or pipe.model == 'rigid_body' or pipe._world is not None:
+    if (pipe.held or pipe.model == 'rigid_body' or pipe._world is not None
+            or (pipe.frame_id is None and pipe.epoch_ns is not None)):
+        # (the last: a first IMU message rejected by the filter left the magnetometer's
+        # expected frame unset, which the per-message path checks as such)
         return None
     imu_raw = [r for k, r in zip(kinds, raws) if k == IMU]
     mag_raw = [r for k, r in zip(kinds, raws) if k == MAG]
@@ -104,11 +107,11 @@ def run_chunk(pipe: Pipeline, kinds: list[int], raws: list[bytes]) -> ChunkOutpu
             if not _mag_ok(pipe, frame, dm[0], dm[2]):
                 return None
             mag_ns, mag_v = dm[1].tolist(), dm[2][:, 0:3].tolist()
-    saved = pipe.ekf.get_state()
+    saved = pipe.ekf.checkpoint()
     try:
         out = _run(pipe, kinds, frame, imu_ns_a.tolist(), fi, use_mag, mag_ns, mag_v)
     except _Abort:
-        pipe.ekf.set_state(saved)
+        pipe.ekf.restore(saved)
         return None
     pipe.imu_in += len(imu_raw)
     pipe.mag_in += len(mag_raw)

@@ -10,6 +10,7 @@ reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import struct
@@ -129,11 +130,15 @@ class Pipeline:
     def snapshot(self) -> dict[str, Any]:
         """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
 
-        The filter's model and front-end state, its estimate and health, the time base, the
-        frame, the pending magnetometer samples; not the counts, totals or held messages.
+        The filter's model and front-end state, the online hard-iron test's, its estimate and
+        health, the time base, the frame, the pending magnetometer samples; not the counts,
+        totals or held messages.
         """
         model, front = self.ekf.get_state()
-        return {'model': model, 'front': front, 'estimate': self.ekf.estimate(),
+        iron = self.ekf.front.hard_iron
+        return {'model': model, 'front': front,
+                'hard_iron': None if iron is None else copy.deepcopy(vars(iron)),
+                'estimate': self.ekf.estimate(),
                 'health': self.ekf.health(), 'epoch_ns': self.epoch_ns,
                 'last_imu_ns': self.last_imu_ns, 'last_mag_ns': self.last_mag_ns,
                 'period_ns': self.period_ns, 'frame_id': self.frame_id,

@@ -254,7 +254,7 @@ PREFETCH_AHEAD = 16
 
 def _read_into(path: Path, kinds: dict[int, int], gt_type: str | None, size: int,
                queue) -> None:
-    """Child process of :func:`prefetch_runs`: queue the :func:`runs` of the bag.
+    """Child process of :class:`PrefetchedRuns`: queue the :func:`runs` of the bag.
 
     A queue, not a bare pipe: its feeder thread writes while this loop goes on reading, so the
     child stays ahead of the consumer instead of waiting for it at every pipe-full.
@@ -284,7 +284,7 @@ def _ignore_sigint() -> None:
 
 
 def can_fork() -> bool:
-    """Whether replay may fork a reading (:func:`prefetch_runs`) or writing process here.
+    """Whether replay may fork a reading (:class:`PrefetchedRuns`) or writing process here.
 
     Only where forking is safe and pays: a POSIX fork, more than one core, no other thread in
     this process (a forked child of a threaded process, e.g. one with rclpy's DDS threads, can
@@ -300,40 +300,50 @@ def can_fork() -> bool:
             and not multiprocessing.current_process().daemon)
 
 
-def prefetch_runs(path: Path, kinds: dict[int, int], gt_type: str | None, size: int):
-    """Yield what :func:`runs` yields, read (and the ground truth decoded) by a forked process.
+class PrefetchedRuns:
+    """What :func:`runs` yields, read (and the ground truth decoded) by a forked process.
 
     Reading a bag (file access, decompression, MCAP parsing) then runs on another core beside
-    the caller's work on the messages; the child opens the same bag by itself. Use it only
-    where :func:`can_fork`.
+    the caller's work on the messages; the child opens the same bag by itself. It is forked
+    here, at construction (so before any queue of this process has a feeder thread); iterate
+    once, then :meth:`close` (also on error). Use it only where :func:`can_fork`.
     """
-    import multiprocessing
-    import queue as queue_mod
 
-    ctx = multiprocessing.get_context('fork')
-    queue = ctx.Queue(maxsize=PREFETCH_AHEAD)
-    proc = ctx.Process(target=_read_into, args=(path, kinds, gt_type, size, queue),
-                       daemon=True)
-    proc.start()
-    try:
+    def __init__(self, path: Path, kinds: dict[int, int], gt_type: str | None,
+                 size: int) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context('fork')
+        self.path = path
+        self._queue = ctx.Queue(maxsize=PREFETCH_AHEAD)
+        self._proc = ctx.Process(target=_read_into,
+                                 args=(path, kinds, gt_type, size, self._queue), daemon=True)
+        self._proc.start()
+
+    def __iter__(self):
+        import queue as queue_mod
+
         while True:
             try:
-                run = queue.get(timeout=5.0)
+                run = self._queue.get(timeout=1.0)
             except queue_mod.Empty:
-                if proc.is_alive():
+                if self._proc.is_alive():
                     continue
-                raise BagError(f'{path}: the reading process ended early '
-                               f'(exit code {proc.exitcode})') from None
+                raise BagError(f'{self.path}: the reading process ended early '
+                               f'(exit code {self._proc.exitcode})') from None
             if run is None:
-                break
+                return
             if isinstance(run, str):
-                raise BagError(run if run.startswith(str(path)) else f'{path}: {run}')
+                raise BagError(run if run.startswith(str(self.path)) else f'{self.path}: {run}')
             yield run
-    finally:
-        if proc.is_alive():
-            proc.terminate()
-        proc.join()
-        queue.close()
+
+    def close(self) -> None:
+        """End the reading process (at once if it is still reading)."""
+        if self._proc.is_alive():
+            self._proc.terminate()
+        self._proc.join()
+        self._queue.close()
+        self._queue.cancel_join_thread()
 
 
 def _write_from(path: Path, topics: list[tuple[str, str]], queue, result) -> None:
@@ -375,22 +385,44 @@ class ForkedBagWriter:
                                  daemon=True)
         self._proc.start()
 
-    def write_many(self, items: list[tuple[int, int, bytes]]) -> None:
-        """Queue ``items`` (``(topic index, t ns, data)``) for writing, in this order."""
-        if not self._proc.is_alive():
-            self.close()
-        self._queue.put(items)
+    def write_many(self, items: list[tuple[int, int, bytes]] | None) -> None:
+        """Queue ``items`` (``(topic index, t ns, data)``) for writing, in this order.
+
+        Raises :class:`BagError` (from :meth:`close`) once the writing process has died.
+        """
+        import queue as queue_mod
+
+        while True:
+            if self._proc is None or not self._proc.is_alive():
+                self.close()
+                raise BagError(f'writing {self.path} failed: the writing process ended')
+            try:
+                self._queue.put(items, timeout=1.0)
+                return
+            except queue_mod.Full:
+                continue
 
     def close(self) -> None:
         """Finish the file; raise :class:`BagError` if the writing process failed."""
         if self._proc is None:
             return
-        proc, self._proc = self._proc, None
+        proc = self._proc
         if proc.is_alive():
-            self._queue.put(None)
+            try:
+                self.write_many(None)                  # the end; the child closes the file
+            except BagError:
+                pass
+        self._proc = None
+        proc.join(timeout=60.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join()
         self._queue.close()
-        self._queue.join_thread()
-        proc.join()
+        # A dead child leaves its queue's pipe full: do not wait for the feeder thread then.
+        if proc.exitcode != 0:
+            self._queue.cancel_join_thread()
+        else:
+            self._queue.join_thread()
         try:
             err = self._result.get(timeout=1.0)
         except Exception:                          # noqa: B902 (queue.Empty: it died)

@@ -22,8 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bagio import (GROUND_TRUTH, IMU_TYPE, OTHER, BagError, BagWriter,
-                    ForkedBagWriter, Run, bag_path, can_fork, find_sidecar, input_connections,
-                    open_bag, prefetch_runs, runs)
+                    ForkedBagWriter, PrefetchedRuns, Run, bag_path, can_fork, find_sidecar,
+                    input_connections, open_bag, runs)
 from ..eval import groundtruth
 from ..ros.params import load_params_files, parse_override, shipped_params_file
 from ..ros.batch import IMU, MAG, run_chunk
@@ -152,6 +152,7 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
     reader = open_bag(p)
     res = ReplayResult()
     writer = None
+    prefetched = None
     t0 = time.perf_counter()
     # The loop makes no reference cycles, but its hundreds of thousands of live tuples make the
     # cyclic collector re-scan them again and again (~15 % of the replay): pause it meanwhile.
@@ -177,10 +178,13 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
         if pos_conn is not None:
             kinds[pos_conn.id] = OTHER
         gt_type = gt_conn.msgtype if gt_conn is not None else None
-        # The reading process first: forking after the writer's queue has a feeder thread
-        # would fork a threaded process.
-        bag_runs = (prefetch_runs(p, kinds, gt_type, CHUNK) if forked
-                    else runs(reader, wanted, kinds, gt_type, CHUNK, str(p)))
+        # The reading process is forked first (here), before the writer's: forked later, it
+        # would inherit the writer's queue.
+        if forked:
+            prefetched = PrefetchedRuns(p, kinds, gt_type, CHUNK)
+            bag_runs = iter(prefetched)
+        else:
+            bag_runs = runs(reader, wanted, kinds, gt_type, CHUNK, str(p))
         if output is not None:
             out = Path(output)
             if out.exists():
@@ -213,6 +217,8 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
     finally:
         if gc_was:
             gc.enable()
+        if prefetched is not None:
+            prefetched.close()
         reader.close()
         if writer is not None:
             writer.close()
