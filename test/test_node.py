@@ -156,6 +156,26 @@ def test_bad_params_file_exits_nonzero(colcon_install, tmp_path):
     assert 'acc_noise_densty' in out
 
 
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_sigterm_stops_the_node_cleanly(colcon_install, executor):
+    # launch escalates to SIGTERM; on either executor the node exits 0 and says what it did.
+    env = install_env(colcon_install)
+    exe = ros2_run_path(env, 'orientation_estimator', 'orientation_estimator_node')
+    proc = start_node(exe, None, env, ['-p', f'executor:={executor}'])
+    deadline = time.monotonic() + 30
+    out = ''
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        out += line
+        if 'spinning on the' in line:
+            break
+    proc.send_signal(signal.SIGTERM)
+    rest, _ = proc.communicate(timeout=15)
+    out += rest
+    assert proc.returncode == 0, out
+    assert f'spinning on the {executor} executor' in out and 'estimates out' in out, out
+
+
 def test_live_parameter_changes(tmp_path):
     h = Harness(params_args(tmp_path, '    use_mag: true\n'))
     try:
