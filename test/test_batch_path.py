@@ -167,9 +167,12 @@ def test_batch_encoders_and_decoder_equal_the_single_ones():
     frame, stamps, body = cdr.decode_batch(raws, cdr.IMU_BODY)
     assert frame == 'imu_link' and np.array_equal(body, np.array(rows))
     assert stamps.tolist() == [cdr.decode_imu(r).stamp_ns for r in raws]
-    assert cdr.encode_imu_batch(stamps.tolist(), frame, body) == raws
+    recs = cdr.encode_imu_batch(stamps.tolist(), frame, body)
+    assert list(recs) == raws and len(recs) == 40 and recs[7] == raws[7] and recs[-1] == raws[-1]
+    with pytest.raises(IndexError):
+        recs[40]
     odom = rng.normal(size=(3, 85))
-    assert cdr.encode_odometry_batch(stamps[:3].tolist(), 'odom', 'imu_link', odom) == [
+    assert list(cdr.encode_odometry_batch(stamps[:3].tolist(), 'odom', 'imu_link', odom)) == [
         cdr.encode_odometry(int(t), 'odom', 'imu_link', tuple(o[0:3]), (o[6], o[3], o[4], o[5]),
                             tuple(o[7:43]), tuple(o[43:46]), tuple(o[46:49]), tuple(o[49:85]))
         for t, o in zip(stamps[:3].tolist(), odom)]

@@ -267,10 +267,12 @@ class FrontEnd:
         iron = self.hard_iron
         if iron is not None:
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
-            q0, q1, q2, q3 = model.state.q
-            iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
-                        (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
-                         q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3))
+            # Between its samples (20 per second) inside a window, update() returns at once.
+            if not (t < iron.t_next and t < iron.t0 + iron.window):
+                q0, q1, q2, q3 = model.state.q
+                iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
+                            (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
+                             q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3))
             o = iron.offset
             mx, my, mz = mx - o[0], my - o[1], mz - o[2]
         mn = math.sqrt(mx * mx + my * my + mz * mz)

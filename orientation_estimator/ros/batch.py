@@ -42,8 +42,8 @@ class ChunkOutput:
     """What :func:`run_chunk` gives for each IMU message of the run (all were answered)."""
 
     stamps_ns: list[int]
-    imu: list[bytes]
-    odometry: list[bytes] | None       # None where the pipeline does not want odometry
+    imu: cdr.Records                   # a sequence of bytes, one Imu message each
+    odometry: cdr.Records | None       # None where the pipeline does not want odometry
     q: np.ndarray                      # (N, 4) [w, x, y, z]
     attitude_cov: np.ndarray           # (N, 6)
     aligned: np.ndarray                # (N,) bool

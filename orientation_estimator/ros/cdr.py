@@ -241,8 +241,34 @@ def decode_batch(raws: list[bytes], body: struct.Struct) -> tuple[str, Any, Any]
 IMU_BODY, MAG_BODY = _IMU_BODY, _MAG_BODY
 
 
-def _records(head: bytes, stamps_ns: Any, body: Any) -> list[bytes]:
-    """Return ``head[:4] + sec + nsec + head[12:] + body row`` for every row, as bytes each."""
+class Records:
+    """Serialised messages of one length, back to back in one buffer: a sequence of bytes.
+
+    (One object to keep, pickle or send, where a list would hold a bytes object per message.)
+    """
+
+    __slots__ = ('buf', 'width')
+
+    def __init__(self, buf: bytes, width: int) -> None:
+        self.buf, self.width = buf, width
+
+    def __len__(self) -> int:
+        return len(self.buf) // self.width
+
+    def __getitem__(self, i: int) -> bytes:
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(i)
+        i %= n
+        return self.buf[i * self.width:(i + 1) * self.width]
+
+    def __iter__(self):
+        buf, w = self.buf, self.width
+        return (buf[i:i + w] for i in range(0, len(buf), w))
+
+
+def _records(head: bytes, stamps_ns: Any, body: Any) -> Records:
+    """Return ``head[:4] + sec + nsec + head[12:] + body row`` for every row (:class:`Records`)."""
     import numpy as np
 
     n = len(stamps_ns)
@@ -253,12 +279,10 @@ def _records(head: bytes, stamps_ns: Any, body: Any) -> list[bytes]:
     rec[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(n, 4)
     rec[:, 8:12] = nsec.astype('<u4').view(np.uint8).reshape(n, 4)
     rec[:, h:] = np.ascontiguousarray(body, dtype='<f8').view(np.uint8)
-    buf = rec.tobytes()
-    w = rec.shape[1]
-    return [buf[i:i + w] for i in range(0, n * w, w)]
+    return Records(rec.tobytes(), rec.shape[1])
 
 
-def encode_imu_batch(stamps_ns: Any, frame_id: str, body: Any) -> list[bytes]:
+def encode_imu_batch(stamps_ns: Any, frame_id: str, body: Any) -> Records:
     """Return :func:`encode_imu` of every row: ``body`` is (N, 37) in the message's order.
 
     (x, y, z, w, orientation covariance 9, rate 3, its covariance 9, acceleration 3, its
@@ -269,7 +293,7 @@ def encode_imu_batch(stamps_ns: Any, frame_id: str, body: Any) -> list[bytes]:
 
 
 def encode_odometry_batch(stamps_ns: Any, frame_id: str, child_frame_id: str,
-                          body: Any) -> list[bytes]:
+                          body: Any) -> Records:
     """Return :func:`encode_odometry` of every row: ``body`` is (N, 85) in the message's order.
 
     (position 3, x y z w, pose covariance 36, linear 3, angular 3, twist covariance 36.)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import struct
+from typing import Any
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -356,6 +357,12 @@ def _write_from(path: Path, topics: list[tuple[str, str]], queue, result) -> Non
                 item = queue.get()
                 if item is None:
                     break
+                if isinstance(item, tuple):            # write_runs: times, [(index, records)]
+                    times, streams = item
+                    for k, t in enumerate(times):
+                        for index, records in streams:
+                            w.write(index, t, records[k])
+                    continue
                 for index, t, data in item:
                     w.write(index, t, data)
         finally:
@@ -385,7 +392,7 @@ class ForkedBagWriter:
                                  daemon=True)
         self._proc.start()
 
-    def write_many(self, items: list[tuple[int, int, bytes]] | None) -> None:
+    def write_many(self, items: Any) -> None:
         """Queue ``items`` (``(topic index, t ns, data)``) for writing, in this order.
 
         Raises :class:`BagError` (from :meth:`close`) once the writing process has died.
@@ -401,6 +408,14 @@ class ForkedBagWriter:
                 return
             except queue_mod.Full:
                 continue
+
+    def write_runs(self, times: list[int], streams: list[tuple[int, Any]]) -> None:
+        """Write, for each time ``times[k]``, message ``k`` of every ``(topic index, records)``.
+
+        ``records`` is a sequence of serialised messages (such as :class:`~..ros.cdr.Records`,
+        one buffer: cheaper to send than a list of messages).
+        """
+        self.write_many((times, streams))
 
     def close(self) -> None:
         """Finish the file; raise :class:`BagError` if the writing process failed."""
@@ -458,6 +473,12 @@ class BagWriter:
                       and hasattr(self.writer, 'min_timestamp'))
         self._storage = st
         self._counts = self.writer.counts
+
+    def write_runs(self, times: list[int], streams: list[tuple[int, Any]]) -> None:
+        """Write, for each time ``times[k]``, message ``k`` of every ``(topic index, records)``."""
+        for k, t in enumerate(times):
+            for index, records in streams:
+                self.write(index, t, records[k])
 
     def write(self, index: int, timestamp: int, data: bytes) -> None:
         """Write one serialised message on the ``index``-th topic at ``timestamp`` (ns)."""

@@ -102,9 +102,7 @@ def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: 
         res.aligned.extend(out.aligned.tolist())
         if writer is not None:
             t_imu = [t for k, t in zip(run.kinds, run.times) if k == IMU]
-            for t_ns, imu_b, odom_b in zip(t_imu, out.imu, out.odometry or ()):
-                items.append((0, t_ns, imu_b))
-                items.append((1, t_ns, odom_b))
+            writer.write_runs(t_imu, [(0, out.imu), (1, out.odometry)])
     else:
         for k, t_ns, raw in zip(run.kinds, run.times, run.raws):
             if k == MAG:

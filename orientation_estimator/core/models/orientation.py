@@ -328,16 +328,23 @@ class OrientationEKF(Filter):
         only), yet its uncertainty is counted in ``sv``. With a zero tilt gain the Joseph form
         reduces to the optimal update everywhere but the tilt block, which stays unchanged.
         """
-        s, h, P = self.state, self._h, self.state.P
-        k = [x / sv for x in h]
-        Pn = list(_sym_update(P, k, h))
-        Pn[0], Pn[1], Pn[6] = P[0], P[1], P[6]
-        s.P = tuple(Pn)
-        d2 = k[2] * z
+        s = self.state
+        p = s.P
+        h0, h1, h2, h3, h4, h5 = self._h
+        k0, k1, k2, k3, k4, k5 = h0 / sv, h1 / sv, h2 / sv, h3 / sv, h4 / sv, h5 / sv
+        # P - k hᵀ (as _sym_update), the tilt block (entries 0, 1, 6) kept.
+        s.P = (
+            p[0], p[1], p[2] - k0 * h2, p[3] - k0 * h3, p[4] - k0 * h4,
+            p[5] - k0 * h5, p[6], p[7] - k1 * h2, p[8] - k1 * h3, p[9] - k1 * h4,
+            p[10] - k1 * h5, p[11] - k2 * h2, p[12] - k2 * h3, p[13] - k2 * h4, p[14] - k2 * h5,
+            p[15] - k3 * h3, p[16] - k3 * h4, p[17] - k3 * h5, p[18] - k4 * h4, p[19] - k4 * h5,
+            p[20] - k5 * h5,
+        )
+        d2 = k2 * z
         q0, q1, q2, q3 = s.q
         s.q = list(inject(q0, q1, q2, q3, 0.0, 0.0, d2))
         b = s.b
-        s.b = [b[0] + k[3] * z, b[1] + k[4] * z, b[2] + k[5] * z]
+        s.b = [b[0] + k3 * z, b[1] + k4 * z, b[2] + k5 * z]
         return d2
 
     def _bias_readoff(self, dt: float, gx: float, gy: float, gz: float) -> None:
