@@ -192,7 +192,7 @@ def _bag_messages(path):
 
 RUN_REPLAY = """
 import hashlib, json, sys
-from orientation_estimator.tools.bagio import can_fork
+from orientation_estimator.tools.bagruns import can_fork
 from orientation_estimator.tools.playback import replay_bag
 res = replay_bag(sys.argv[1], {}, sys.argv[2], fast=sys.argv[3] == 'fast')
 print(json.dumps({'can_fork': can_fork(), 'q': hashlib.sha256(repr(res.q).encode()).hexdigest(),

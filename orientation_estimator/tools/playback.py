@@ -21,9 +21,9 @@ import numpy as np
 
 from numpy.typing import NDArray
 
-from .bagio import (GROUND_TRUTH, IMU_TYPE, OTHER, BagError, BagWriter,
-                    ForkedBagWriter, PrefetchedRuns, Run, bag_path, can_fork, find_sidecar,
-                    input_connections, open_bag, runs)
+from .bagio import (IMU_TYPE, BagError, BagWriter, bag_path, find_sidecar, input_connections,
+                    open_bag)
+from .bagruns import GROUND_TRUTH, OTHER, ForkedBagWriter, PrefetchedRuns, Run, can_fork, runs
 from ..eval import groundtruth
 from ..ros.params import load_params_files, parse_override, shipped_params_file
 from ..ros.batch import IMU, MAG, run_chunk
