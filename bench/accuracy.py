@@ -11,14 +11,16 @@ Peers (``pip install -r bench/requirements.txt``): VQF real-time and offline (C+
 Madgwick (gain 0.033, 9D and 6D) and EKF (9D), their outputs turned into body → ENU.
 
     .venv/bin/python bench/accuracy.py --cv [--models orientation] [--peers vqf_realtime]
-        [--cv-keys mag_norm_tolerance,...]
+        [--cv-keys mag_norm_tolerance,...] [--cv-coverage 90,97]
 
 ``--cv``: leave-one-class-out cross-validation (a class: one kind of BROAD motion or
 disturbance, see :func:`trial_class`). Every candidate (the shipped values, and each key of
 :data:`CV_GRID` at half and twice its value) is scored once on every trial; for each class the
-candidate best on the other classes is scored on it. Prints, per model and mode, the shipped
-defaults' in-sample RMSE beside the out-of-fold one, the peers in the same run, and the 6D
-heading drift per minute of movement.
+candidate best on the other classes is scored on it; only the candidates whose published 2σ
+covers 90-97 % of the tilt errors on the other classes (``--cv-coverage``) compete, so that
+accuracy is not bought with an overconfident covariance. Prints, per model and mode, the
+shipped defaults' in-sample RMSE and 2σ coverage beside the out-of-fold ones, the peers in the
+same run, and the 6D heading drift per minute of movement.
 """
 
 from __future__ import annotations
@@ -185,14 +187,31 @@ def _cv_trial(job: tuple[Path, dict[str, dict[str, Any]], tuple[str, ...]]
     return path.name, out
 
 
+def coverage_shortfall(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[str, float]]]],
+                       cand: str, trials: list[str], band: tuple[float, float]) -> float:
+    """Return how far (share) ``cand``'s mean 2σ coverage on ``trials`` lies outside ``band``.
+
+    The worse of the two modes; 0 when both means lie inside ``band = (low, high)``.
+    """
+    out = 0.0
+    for mode in ('9D', '6D'):
+        c = float(np.mean([scores[t][cand][mode]['within_2sigma'] for t in trials]))
+        out = max(out, band[0] - c, c - band[1])
+    return out
+
+
 def cross_validate(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[str, float]]]],
-                   classes: Mapping[str, str], candidates: list[str]
+                   classes: Mapping[str, str], candidates: list[str],
+                   coverage: tuple[float, float] | None = None
                    ) -> tuple[dict[str, str], dict[str, dict[str, float]]]:
     """Leave one class out: pick the candidate best on the others, score it on the one left out.
 
     ``scores[trial][candidate][mode]['total']``; the selection criterion is the mean over the
-    training trials of the 9D and 6D total RMSE (one set of defaults serves both modes).
-    Returns the candidate chosen per class and ``{trial: {mode: total}}`` out of fold.
+    training trials of the 9D and 6D total RMSE (one set of defaults serves both modes). With
+    ``coverage = (low, high)`` only the candidates whose mean 2σ coverage of the tilt error
+    (``'within_2sigma'``) on the training trials lies in that band in both modes compete (if
+    none does, those nearest to it). Returns the candidate chosen per class and
+    ``{trial: {mode: total, mode + ' 2σ': coverage}}`` out of fold.
     """
     def crit(cand: str, trials: list[str]) -> float:
         return float(np.mean([0.5 * (scores[t][cand]['9D']['total']
@@ -202,10 +221,16 @@ def cross_validate(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[str, f
     for cls in sorted(set(classes.values())):
         train = [t for t in scores if classes[t] != cls]
         test = [t for t in scores if classes[t] == cls]
-        best = min(candidates, key=lambda c: crit(c, train))
+        pool = list(candidates)
+        if coverage is not None:
+            miss = {c: coverage_shortfall(scores, c, train, coverage) for c in pool}
+            pool = [c for c in pool if miss[c] <= min(miss.values())]
+        best = min(pool, key=lambda c: crit(c, train))
         chosen[cls] = best
         for t in test:
             oof[t] = {mode: scores[t][best][mode]['total'] for mode in ('9D', '6D')}
+            oof[t].update({f'{mode} 2σ': scores[t][best][mode].get('within_2sigma', np.nan)
+                           for mode in ('9D', '6D')})
     return chosen, oof
 
 
@@ -213,6 +238,10 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
     """Print out-of-fold beside in-sample means, per model and per mode, peers alongside."""
     classes = trial_classes(a.broad)
     grid = {k: v for k, v in CV_GRID.items() if not a.cv_keys or k in a.cv_keys.split(',')}
+    band = None
+    if a.cv_coverage:
+        lo, hi = (float(x) / 100.0 for x in a.cv_coverage.split(','))
+        band = (lo, hi)
     peers = tuple(p for p in a.peers.split(',') if p)
     try:
         for p in peers:
@@ -234,13 +263,19 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
             scores = dict(pool.imap_unordered(_cv_trial, jobs))
         if mi == 0:
             peer_scores = {t: {p: s[p] for p in peers} for t, s in scores.items()}
-        chosen, oof = cross_validate(scores, classes, list(cands))
+        chosen, oof = cross_validate(scores, classes, list(cands), band)
         trials = sorted(scores)
-        insample_best = min(cands, key=lambda c: np.mean(
+        pool = list(cands)
+        if band is not None:
+            miss = {c: coverage_shortfall(scores, c, trials, band) for c in pool}
+            pool = [c for c in pool if miss[c] <= min(miss.values())]
+        insample_best = min(pool, key=lambda c: np.mean(
             [0.5 * (scores[t][c]['9D']['total'] + scores[t][c]['6D']['total'])
              for t in trials]))
         print(f'\n== {model}: leave-one-class-out over {len(set(classes.values()))} classes, '
-              f'{len(cands)} candidates (shipped values and one key changed: {", ".join(grid)})')
+              f'{len(cands)} candidates (shipped values and one key changed: {", ".join(grid)})'
+              + (f'; competing: mean 2σ coverage on the training classes in '
+                 f'{100 * band[0]:g}-{100 * band[1]:g} %' if band else ''))
         print('chosen per left-out class: '
               + ', '.join(f'{c}: {k}' for c, k in chosen.items()))
         print(f'chosen on all trials (in-sample): {insample_best}')
@@ -263,6 +298,10 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
                 mode in peer_scores[t][p] for t in trials) else float('nan') for p in peers]
             print(f'{"mean (in-sample shipped, out-of-fold)":58s}'
                   + ''.join(f'{x:11.3f}' for x in means))
+            print(f'{"tilt error inside 2σ, % (in-sample shipped, out-of-fold)":58s}'
+                  + ''.join(f'{100 * x:11.1f}' for x in (
+                      np.mean([scores[t]['shipped'][mode]['within_2sigma'] for t in trials]),
+                      np.mean([oof[t][f'{mode} 2σ'] for t in trials]))))
             if mode == '6D':
                 dr = [scores[t]['shipped']['6D']['drift_deg_min'] for t in trials]
                 dv = [peer_scores[t]['vqf_realtime']['6D']['drift_deg_min'] for t in trials] \
@@ -275,7 +314,10 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
             'chosen': chosen, 'chosen_in_sample': insample_best,
             'mean': {mode: {'in_sample_shipped': float(np.mean(
                 [scores[t]['shipped'][mode]['total'] for t in trials])),
-                'out_of_fold': float(np.mean([oof[t][mode] for t in trials]))}
+                'out_of_fold': float(np.mean([oof[t][mode] for t in trials])),
+                'in_sample_shipped_2sigma': float(np.mean(
+                    [scores[t]['shipped'][mode]['within_2sigma'] for t in trials])),
+                'out_of_fold_2sigma': float(np.mean([oof[t][f'{mode} 2σ'] for t in trials]))}
                 for mode in ('9D', '6D')},
             'per_trial': {t: {'shipped': scores[t]['shipped'], 'out_of_fold': oof[t]}
                           for t in trials}}
@@ -306,6 +348,11 @@ def main() -> int:
     ap.add_argument('--cv-keys', default='',
                     help=f'comma-separated subset of the searched keys (default all: '
                          f'{", ".join(CV_GRID)})')
+    ap.add_argument('--cv-coverage', default='90,97', metavar='LOW,HIGH',
+                    help='--cv: only candidates whose mean 2σ coverage of the tilt error (%%) '
+                         'on the training classes lies in LOW-HIGH in 9D and 6D compete (the '
+                         'nearest if none does); empty: accuracy alone (default 90,97, the '
+                         "issue's target)")
     ap.add_argument('--processes', type=int, default=2)
     a = ap.parse_args()
     if not Path(a.broad).is_dir():

@@ -91,19 +91,35 @@
     use_mag: true
     # gyroscope white noise, rad/s/√Hz
     #   default 0.004, range [1e-06, 1]
+    #   why: ~35x the sensor's white noise (calibrate --allan on the 17 BROAD rests: 1.1e-4
+    #   rad/s/√Hz, median of 51 axes) on purpose: in motion it also carries what the ZOH step
+    #   leaves out that is not proportional to the rate. 1e-3 / 2e-3 gave 6D 2.158° / 2.167°
+    #   (shipped 2.19°) with 84.7 % / 87.9 % of BROAD tilt errors inside 2σ (target 90-97 %), and
+    #   bench/accuracy.py --cv (×0.5, ×2) does not choose a change
     gyro_noise_density: 0.004
     # gyroscope bias drift, rad/s²/√Hz
     #   default 1.4e-05, range [1e-09, 0.1]
+    #   why: from the Allan bias instability (8.1e-5 rad/s, median of the BROAD rests): the walk
+    #   reaches it in about 30 s (1.4e-5·√30 = 7.7e-5 rad/s)
     gyro_bias_random_walk: 1.4e-05
     # prior std of each gyro-bias axis, rad/s
     #   default 0.01, range [1e-06, 1]
     gyro_bias_init_std: 0.01
     # gyro noise proportional to the rate (scale-factor, misalignment errors), √s
-    #   default 0.0012, range [0, 1]
-    gyro_scale_noise: 0.0012
+    #   default 0.0009, range [0, 1]
+    #   why: the unmodelled scale-factor and misalignment errors as white noise proportional to the
+    #   rate (0.09 % of the rate over 1 s). 0.0012 → 0.0009 with acc_noise_density 0.12 → 0.15: the
+    #   pair chosen by 6 of 9 folds of a leave-one-class-out cross-validation on BROAD among 12
+    #   candidate pairs in which only those covering 90-97 % of the training classes' tilt errors
+    #   with 2σ competed; 0.0006 alone is more accurate in-sample (9D 1.65°, 6D 2.15°) but its 2σ
+    #   covers 86 %
+    gyro_scale_noise: 0.0009
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
-    #   default 0.12, range [0.0001, 100]
-    acc_noise_density: 0.12
+    #   default 0.15, range [0.0001, 100]
+    #   why: the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the
+    #   unmodelled linear acceleration of hand-held motion. 0.15 with gyro_scale_noise 0.0009 (see
+    #   there): the published 2σ keeps covering 92 % of BROAD tilt errors
+    acc_noise_density: 0.15
     # skip the tilt update when ||acc| - gravity| exceeds this, m/s² (not rigid_body, which models the acceleration)
     #   default 100.0, range [0.01, 1000]
     acc_norm_tolerance: 100.0
@@ -157,6 +173,12 @@
     rest_filter_tau: 0.5
     # gyro noise assumed when reading off the bias at rest, rad/s/√Hz
     #   default 0.004, range [1e-06, 1]
+    #   why: ~40x the gyro's white noise, which is the read-off's real noise at detected rests
+    #   (1.06e-4 rad/s/√Hz: 0.05 s means about each rest mean on BROAD), on purpose: it keeps the
+    #   bias uncertain after a rest, standing in for the change of the effective bias in motion
+    #   (scale/misalignment) that has no state; through it the accelerometer corrects the 6D
+    #   heading. 1.1e-4: 6D 2.245°; 1e-3: 2.237° (shipped 2.193°); keeping that correction out (a
+    #   heading-Schmidt tilt update): 2.240°
     rest_bias_noise_density: 0.004
     # prior std of roll and pitch, rad
     #   default 0.5235987755982988, range [0.0001, 3.14159]

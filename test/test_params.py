@@ -20,6 +20,22 @@ def test_shipped_yaml_loads_to_the_defaults():
     assert load_params_file(shipped_params_file()) == {k: v for k, v in defaults().items()}
 
 
+def test_reasons_name_tunables_and_are_rendered():
+    from orientation_estimator.ros.schema import WHY
+    by_name = {p.name: p for p in SCHEMA}
+    lines = render_yaml().splitlines()
+    for name, why in WHY.items():
+        assert name in by_name and not by_name[name].read_only, name
+        end = next(i for i, x in enumerate(lines) if x.startswith(f'    {name}: '))
+        block = []
+        for line in reversed(lines[:end]):
+            if not line.startswith('    #   '):
+                break
+            block.insert(0, line[8:])
+        text = ' '.join(block)
+        assert 'why: ' + ' '.join(why.split()) in text, name
+
+
 def test_schema_covers_every_filter_parameter():
     names = {p.name for p in SCHEMA}
     import dataclasses

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+import textwrap
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -18,7 +19,7 @@ import yaml
 
 from ..core import MODELS, EkfParams  # noqa: F401 (MODELS: re-exported beside the schema)
 from .schema import (BY_NAME, EKF_FIELDS, NOT_SEARCHED, SCHEMA, SEARCH_SPACE,  # noqa: F401
-                     Param, SearchRange)
+                     WHY, Param, SearchRange)
 
 NODE_NAME = 'orientation_estimator'
 
@@ -364,6 +365,8 @@ def render_yaml(values: Mapping[str, Any] | None = None) -> str:
         ro = ' [read-only]' if p.read_only else ''
         lines.append(f'    # {p.description}{ro}')
         lines.append(f'    #   default {_yaml_value(p.default)}{rng}')
+        if p.name in WHY:
+            lines += ['    #   ' + x for x in textwrap.wrap('why: ' + WHY[p.name], 91)]
         lines.append(f'    {p.name}: {_yaml_value(values.get(p.name, p.default))}')
     return '\n'.join(lines) + '\n'
 

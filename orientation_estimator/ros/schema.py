@@ -254,3 +254,34 @@ NOT_SEARCHED: dict[str, str] = {
     'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
 }
 """Tunables ``tune`` leaves alone, and why."""
+
+WHY: dict[str, str] = {
+    'gyro_noise_density':
+        "~35x the sensor's white noise (calibrate --allan on the 17 BROAD rests: 1.1e-4 "
+        'rad/s/√Hz, median of 51 axes) on purpose: in motion it also carries what the ZOH step '
+        'leaves out that is not proportional to the rate. 1e-3 / 2e-3 gave 6D 2.158° / 2.167° '
+        '(shipped 2.19°) with 84.7 % / 87.9 % of BROAD tilt errors inside 2σ (target 90-97 %), '
+        'and bench/accuracy.py --cv (×0.5, ×2) does not choose a change',
+    'gyro_bias_random_walk':
+        'from the Allan bias instability (8.1e-5 rad/s, median of the BROAD rests): the walk '
+        'reaches it in about 30 s (1.4e-5·√30 = 7.7e-5 rad/s)',
+    'gyro_scale_noise':
+        'the unmodelled scale-factor and misalignment errors as white noise proportional to '
+        'the rate (0.09 % of the rate over 1 s). 0.0012 → 0.0009 with acc_noise_density 0.12 → '
+        '0.15: the pair chosen by 6 of 9 folds of a leave-one-class-out cross-validation on '
+        'BROAD among 12 candidate pairs in which only those covering 90-97 % of the training '
+        "classes' tilt errors with 2σ competed; 0.0006 alone is more accurate in-sample (9D "
+        '1.65°, 6D 2.15°) but its 2σ covers 86 %',
+    'acc_noise_density':
+        "the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the "
+        'unmodelled linear acceleration of hand-held motion. 0.15 with gyro_scale_noise 0.0009 '
+        '(see there): the published 2σ keeps covering 92 % of BROAD tilt errors',
+    'rest_bias_noise_density':
+        "~40x the gyro's white noise, which is the read-off's real noise at detected rests "
+        '(1.06e-4 rad/s/√Hz: 0.05 s means about each rest mean on BROAD), on purpose: it keeps '
+        'the bias uncertain after a rest, standing in for the change of the effective bias in '
+        'motion (scale/misalignment) that has no state; through it the accelerometer corrects '
+        'the 6D heading. 1.1e-4: 6D 2.245°; 1e-3: 2.237° (shipped 2.193°); keeping that '
+        'correction out (a heading-Schmidt tilt update): 2.240°',
+}
+"""Why a tunable has its default (measured on BROAD; rendered into the params file)."""
