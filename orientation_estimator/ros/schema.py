@@ -259,9 +259,10 @@ WHY: dict[str, str] = {
     'gyro_noise_density':
         "~35x the sensor's white noise (calibrate --allan on the 17 BROAD rests: 1.1e-4 "
         'rad/s/√Hz, median of 51 axes) on purpose: in motion it also carries what the ZOH step '
-        'leaves out that is not proportional to the rate. 1e-3 / 2e-3 gave 6D 2.158° / 2.167° '
-        '(shipped 2.19°) with 84.7 % / 87.9 % of BROAD tilt errors inside 2σ (target 90-97 %), '
-        'and bench/accuracy.py --cv (×0.5, ×2) does not choose a change',
+        'leaves out that is not proportional to the rate. With the former gyro_scale_noise / '
+        'acc_noise_density (0.0012 / 0.12), 1e-3 and 2e-3 gave 6D 2.158° and 2.167° (2.193° '
+        'with 0.004) but 84.7 % and 87.9 % of BROAD tilt errors inside 2σ (target 90-97 %); '
+        'bench/accuracy.py --cv (×0.5, ×2) does not choose a change',
     'gyro_bias_random_walk':
         'from the Allan bias instability (8.1e-5 rad/s, median of the BROAD rests): the walk '
         'reaches it in about 30 s (1.4e-5·√30 = 7.7e-5 rad/s)',
@@ -271,7 +272,9 @@ WHY: dict[str, str] = {
         '0.15: the pair chosen by 6 of 9 folds of a leave-one-class-out cross-validation on '
         'BROAD among 12 candidate pairs in which only those covering 90-97 % of the training '
         "classes' tilt errors with 2σ competed; 0.0006 alone is more accurate in-sample (9D "
-        '1.65°, 6D 2.15°) but its 2σ covers 86 %',
+        '1.65°, 6D 2.15°) but its 2σ covers 86 %. bench/accuracy.py --cv (the same band) '
+        'around the new pair: out of fold 9D 1.765°, 6D 2.170°; around the former: 1.886°, '
+        '2.193°',
     'acc_noise_density':
         "the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the "
         'unmodelled linear acceleration of hand-held motion. 0.15 with gyro_scale_noise 0.0009 '
