@@ -93,9 +93,8 @@
     #   default 0.004, range [1e-06, 1]
     #   why: ~35x the sensor's white noise (calibrate --allan on the 17 BROAD rests: 1.1e-4
     #   rad/s/√Hz, median of 51 axes) on purpose: in motion it also carries what the ZOH step
-    #   leaves out that is not proportional to the rate. With the former gyro_scale_noise /
-    #   acc_noise_density (0.0012 / 0.12), 1e-3 and 2e-3 gave 6D 2.158° and 2.167° (2.193° with
-    #   0.004) but 84.7 % and 87.9 % of BROAD tilt errors inside 2σ (target 90-97 %);
+    #   leaves out that is not proportional to the rate. 1e-3 and 2e-3 gave 6D 2.158° and 2.167°
+    #   (2.193° with 0.004) but 84.7 % and 87.9 % of BROAD tilt errors inside 2σ (target 90-97 %);
     #   bench/accuracy.py --cv (×0.5, ×2) does not choose a change
     gyro_noise_density: 0.004
     # gyroscope bias drift, rad/s²/√Hz
@@ -107,21 +106,21 @@
     #   default 0.01, range [1e-06, 1]
     gyro_bias_init_std: 0.01
     # gyro noise proportional to the rate (scale-factor, misalignment errors), √s
-    #   default 0.0009, range [0, 1]
+    #   default 0.0012, range [0, 1]
     #   why: the unmodelled scale-factor and misalignment errors as white noise proportional to the
-    #   rate (0.09 % of the rate over 1 s). 0.0012 → 0.0009 with acc_noise_density 0.12 → 0.15: the
-    #   pair chosen by 6 of 9 folds of a leave-one-class-out cross-validation on BROAD among 12
-    #   candidate pairs in which only those covering 90-97 % of the training classes' tilt errors
-    #   with 2σ competed; 0.0006 alone is more accurate in-sample (9D 1.65°, 6D 2.15°) but its 2σ
-    #   covers 86 %. bench/accuracy.py --cv (the same band) around the new pair: out of fold 9D
-    #   1.765°, 6D 2.170°; around the former: 1.886°, 2.193°
-    gyro_scale_noise: 0.0009
+    #   rate (0.12 % of the rate over 1 s). 0.0006 is more accurate on BROAD (9D 1.654°, 6D 2.150°)
+    #   but its 2σ covers 86 % of the tilt errors; 0.0009 with acc_noise_density 0.15 (9D 1.660°,
+    #   6D 2.180°, 92 %; the pair 6 of 9 cross-validation folds chose, out of fold 1.765° / 2.170°
+    #   against 1.886° / 2.193°) costs the simulator (6D 0.27° → 0.31° on the clean classes) and
+    #   fails test_ekf / test_body_iron bounds: not shipped
+    gyro_scale_noise: 0.0012
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
-    #   default 0.15, range [0.0001, 100]
+    #   default 0.12, range [0.0001, 100]
     #   why: the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the
-    #   unmodelled linear acceleration of hand-held motion. 0.15 with gyro_scale_noise 0.0009 (see
-    #   there): the published 2σ keeps covering 92 % of BROAD tilt errors
-    acc_noise_density: 0.15
+    #   unmodelled linear acceleration of hand-held motion, which also sets the published tilt
+    #   covariance (92 % of BROAD tilt errors inside 2σ; 0.18: 96 %). See gyro_scale_noise for the
+    #   pair not shipped
+    acc_noise_density: 0.12
     # skip the tilt update when ||acc| - gravity| exceeds this, m/s² (not rigid_body, which models the acceleration)
     #   default 100.0, range [0.01, 1000]
     acc_norm_tolerance: 100.0

@@ -22,8 +22,8 @@ class EkfParams:
     gyro_noise_density: float = 0.004          # rad/s/√Hz, gyroscope white noise
     gyro_bias_random_walk: float = 1.4e-5      # rad/s²/√Hz, bias drift
     gyro_bias_init_std: float = 0.01           # rad/s, prior std of each bias component
-    gyro_scale_noise: float = 0.0009           # √s, rate-proportional gyro noise (scale errors)
-    acc_noise_density: float = 0.15            # m/s²/√Hz, incl. unmodelled linear acceleration
+    gyro_scale_noise: float = 0.0012           # √s, rate-proportional gyro noise (scale errors)
+    acc_noise_density: float = 0.12            # m/s²/√Hz, incl. unmodelled linear acceleration
     acc_norm_tolerance: float = 100.0          # m/s², reject acc when ||a| - g| exceeds it
     acc_gate_chi2: float = 0.0                 # acc innovation gate (χ²(2); rigid_body χ²(3))
     acc_lowpass_tau: float = 0.5               # s, 2nd-order low-pass of the world-frame tilt
