@@ -5,7 +5,8 @@
 # Limits: total RMSE (deg) over the movement phases with the shipped defaults, as measured
 # when set, plus 0.25 deg per trial; the means must not exceed the mean limits.
 # Set by issue 15 (online hard iron on), bench/accuracy.py --cv in one run with VQF:
-# in-sample 9D 1.714, 6D 2.193; out-of-fold 9D 1.701, 6D 2.166
+# in-sample 9D 1.714, 6D 2.193; out-of-fold 9D 1.701, 6D 2.166; with the 2σ coverage band
+# that --cv now applies by default (acc15): out-of-fold 9D 1.886, 6D 2.193
 # (VQF real-time 2.363, 2.244). Before it: 9D 1.817 (trial 32 1.91, 34 2.78, 36 1.77, 26 1.52).
 mean_total_9d_max: 1.80
 mean_total_6d_max: 2.25
