@@ -366,12 +366,12 @@ def main() -> int:
         v = {**values, 'model': model}
         if model == 'rigid_body' and not a.rigid_defaults:
             v.update(load_params_file(HANDHELD))
-        results[f'oe_{model}'] = evaluate(a.broad, ours(v))
+        results[f'oe_{model}'] = evaluate(a.broad, ours(v), processes=a.processes)
     mine = list(results)
     for name in [p for p in a.peers.split(',') if p]:
         try:
             est, modes = PEERS[name]
-            results[name] = evaluate(a.broad, est, modes)
+            results[name] = evaluate(a.broad, est, modes, processes=a.processes)
         except ImportError as exc:
             print(f'skipping {name}: {exc} (pip install -r bench/requirements.txt)',
                   file=sys.stderr)
