@@ -313,7 +313,14 @@ def spin(node: Node, kind: str) -> None:
     node.get_logger().info(f'spinning on the {kind} executor ({type(executor).__name__})')
     try:
         while node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:                        # noqa: B902
+                # A signal shut the context down between the check and the wait: the
+                # EventsExecutor then raises RCLError ("context is not valid"), not
+                # ExternalShutdownException. That is a clean stop; anything else is not.
+                if node.context.ok():
+                    raise
     finally:
         executor.shutdown()
 
