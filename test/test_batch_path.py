@@ -35,9 +35,8 @@ def sim_stream(seconds=6.0, rate=200.0, mag_every=2, seed=3):
     return out
 
 
-def one_at_a_time(values, stream):
-    p = Pipeline(values)
-    outs = []
+def feed(p, stream, outs):
+    """Give ``stream`` to ``p`` one message at a time (the node's path), outputs into ``outs``."""
     for kind, raw in stream:
         if kind == MAG:
             p.on_mag(raw)
@@ -45,6 +44,12 @@ def one_at_a_time(values, stream):
             o = p.on_imu(raw)
             if o is not None:
                 outs.append(o)
+
+
+def one_at_a_time(values, stream):
+    p = Pipeline(values)
+    outs = []
+    feed(p, stream, outs)
     return p, outs
 
 
@@ -58,14 +63,8 @@ def in_runs(values, stream, size):
         if got is not None:
             batched += 1
             outs.extend(zip(got.imu, got.odometry))
-            continue
-        for kind, raw in run:
-            if kind == MAG:
-                p.on_mag(raw)
-            else:
-                o = p.on_imu(raw)
-                if o is not None:
-                    outs.append(o)
+        else:
+            feed(p, run, outs)
     return p, outs, batched
 
 

@@ -27,8 +27,8 @@ import numpy as np
 from . import cdr
 from ..core import Reject, Status
 from .odometry import UNKNOWN_VARIANCE
-from .pipeline import (ACC_LIMIT, BACKWARDS_RESET_NS, FORWARD_MIN_NS, FORWARD_PERIODS, GYRO_LIMIT,
-                       MAG_NORM_RANGE, MAX_PENDING_MAG, PERIOD_GAIN, Pipeline)
+from .pipeline import (ACC_LIMIT, BACKWARDS_RESET_NS, GYRO_LIMIT, MAG_NORM_RANGE,
+                       MAX_PENDING_MAG, Pipeline, learn_period)
 
 IMU, MAG = 0, 1
 """Kinds of the messages of a run."""
@@ -170,9 +170,7 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         if not update_imu((ns - epoch) * 1e-9, gyr[i], acc[i]) or counters[Reject.GAP] != gaps:
             raise _Abort
         if last is not None and 0 < ns - last <= max_dt:
-            dt = ns - last
-            period = float(dt) if period is None else period + PERIOD_GAIN * (dt - period)
-            fwd = min(max_dt, max(FORWARD_MIN_NS, int(FORWARD_PERIODS * period)))
+            period, fwd = learn_period(period, ns - last, max_dt)
         last = ns
         est.append(estimate())
         i += 1

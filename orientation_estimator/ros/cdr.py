@@ -152,13 +152,8 @@ def encode_odometry(stamp_ns: int, frame_id: str, child_frame_id: str,
                      _TWIST.pack(*linear, *angular, *twist_cov)))
 
 
-def is_finite(*values: float) -> bool:
-    """Return whether every value is finite."""
-    return all(math.isfinite(v) for v in values)
-
-
-def is_finite3(v: tuple[float, float, float]) -> bool:
-    """Return whether the three values of ``v`` are finite (:func:`is_finite` on the hot path)."""
+def is_finite(v: tuple[float, float, float]) -> bool:
+    """Return whether the three values of ``v`` are finite."""
     isf = math.isfinite
     return isf(v[0]) and isf(v[1]) and isf(v[2])
 
@@ -221,12 +216,12 @@ def decode_batch(raws: list[bytes], body: struct.Struct) -> tuple[str, Any, Any]
         return None
     first = raws[0]
     size = len(first)
-    if size < 16 or first[0:2] != b'\x00\x01' or any(len(r) != size for r in raws):
+    try:
+        _, _, frame, pos = _read_header(first)
+    except CdrError:
         return None
-    n = int.from_bytes(first[12:16], 'little')
-    end = 16 + n
-    off = 4 + _align(end - 4, 8)
-    if n == 0 or off + body.size != size:
+    off = 4 + _align(pos, 8)                      # as decode_imu / decode_mag
+    if off + body.size != size or any(len(r) != size for r in raws):
         return None
     a = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), size)
     if not ((a[:, :4] == a[0, :4]).all() and (a[:, 12:off] == a[0, 12:off]).all()):
@@ -234,8 +229,7 @@ def decode_batch(raws: list[bytes], body: struct.Struct) -> tuple[str, Any, Any]
     sec = np.ascontiguousarray(a[:, 4:8]).view('<i4').ravel().astype(np.int64)
     nsec = np.ascontiguousarray(a[:, 8:12]).view('<u4').ravel().astype(np.int64)
     floats = np.ascontiguousarray(a[:, off:]).view('<f8')
-    return (first[16:end - 1].decode('utf-8', errors='replace'), sec * 1_000_000_000 + nsec,
-            floats)
+    return frame, sec * 1_000_000_000 + nsec, floats
 
 
 IMU_BODY, MAG_BODY = _IMU_BODY, _MAG_BODY

@@ -10,7 +10,6 @@ reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import struct
@@ -21,7 +20,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import cdr
-from .cdr import is_finite3
+from .cdr import is_finite
 from ..core import Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
@@ -60,6 +59,19 @@ MAG_NORM_RANGE = (1e-7, 1e-3)
 
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
+
+
+def forward_limit(period_ns: float | None, max_dt_ns: int) -> int:
+    """Return the longest step ahead that stays on the timeline, ns (``period_ns``: learned)."""
+    if period_ns is None:
+        return max_dt_ns
+    return min(max_dt_ns, max(FORWARD_MIN_NS, int(FORWARD_PERIODS * period_ns)))
+
+
+def learn_period(period_ns: float | None, dt_ns: int, max_dt_ns: int) -> tuple[float, int]:
+    """Return the running mean period after a fused step of ``dt_ns``, and its forward limit."""
+    period = float(dt_ns) if period_ns is None else period_ns + PERIOD_GAIN * (dt_ns - period_ns)
+    return period, forward_limit(period, max_dt_ns)
 
 
 def bit_equal(a: Any, b: Any) -> bool:
@@ -134,10 +146,8 @@ class Pipeline:
         health, the time base, the frame, the pending magnetometer samples; not the counts,
         totals or held messages.
         """
-        model, front = self.ekf.get_state()
-        iron = self.ekf.front.hard_iron
-        return {'model': model, 'front': front,
-                'hard_iron': None if iron is None else copy.deepcopy(vars(iron)),
+        model, front, iron = self.ekf.checkpoint()
+        return {'model': model, 'front': front, 'hard_iron': None if iron is None else vars(iron),
                 'estimate': self.ekf.estimate(),
                 'health': self.ekf.health(), 'epoch_ns': self.epoch_ns,
                 'last_imu_ns': self.last_imu_ns, 'last_mag_ns': self.last_mag_ns,
@@ -179,9 +189,7 @@ class Pipeline:
 
     def _forward_limit(self) -> int:
         """Return the longest step ahead that stays on the timeline, ns."""
-        if self.period_ns is None:
-            return self._max_dt_ns
-        return min(self._max_dt_ns, max(FORWARD_MIN_NS, int(FORWARD_PERIODS * self.period_ns)))
+        return forward_limit(self.period_ns, self._max_dt_ns)
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -219,12 +227,12 @@ class Pipeline:
             self._reject('no_angular_velocity', 'IMU message without angular velocity '
                          '(angular_velocity_covariance[0] = -1) dropped')
             return None
-        if not is_finite3(m.gyr):
+        if not is_finite(m.gyr):
             self._reject('non_finite', 'IMU message with NaN/inf angular velocity dropped')
             return None
         w_norm = math.hypot(*m.gyr)                  # hypot: no overflow for 1e300
         acc = m.acc
-        a_norm = (math.hypot(*acc) if m.acc_cov[0] != -1.0 and is_finite3(acc) else 0.0)
+        a_norm = (math.hypot(*acc) if m.acc_cov[0] != -1.0 and is_finite(acc) else 0.0)
         if w_norm > GYRO_LIMIT or a_norm > ACC_LIMIT:
             self._reject('implausible_value', f'IMU message dropped: |angular velocity| '
                          f'{w_norm:.3g} rad/s, |linear acceleration| {a_norm:.3g} m/s² '
@@ -291,7 +299,7 @@ class Pipeline:
         if m.acc_cov[0] == -1.0:
             self.counts['no_linear_acceleration'] += 1
             use_acc = False
-        elif not is_finite3(acc):
+        elif not is_finite(acc):
             self._reject('non_finite_acc', 'NaN/inf linear acceleration: gyro-only step')
             use_acc = False
         elif acc[0] == 0.0 and acc[1] == 0.0 and acc[2] == 0.0:
@@ -313,9 +321,8 @@ class Pipeline:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
         prev = self.last_imu_ns
         if prev is not None and 0 < ns - prev <= self._max_dt_ns:
-            dt, T = ns - prev, self.period_ns
-            self.period_ns = float(dt) if T is None else T + PERIOD_GAIN * (dt - T)
-            self._forward_ns = self._forward_limit()
+            self.period_ns, self._forward_ns = learn_period(self.period_ns, ns - prev,
+                                                            self._max_dt_ns)
         self.last_imu_ns = ns
         if self.frame_id is None:
             self.frame_id = m.frame_id               # the frame of the first fused message
@@ -340,7 +347,7 @@ class Pipeline:
         if not self.values['use_mag']:
             return False
         mx, my, mz = m.mag
-        if not is_finite3(m.mag):
+        if not is_finite(m.mag):
             self._reject('mag_non_finite', 'magnetometer message with NaN/inf dropped')
             return False
         n = math.sqrt(mx * mx + my * my + mz * mz)

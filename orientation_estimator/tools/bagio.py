@@ -238,6 +238,11 @@ class BagWriter:
             for index, records in streams:
                 self.write(index, t, records[k])
 
+    def write_many(self, items: list[tuple[int, int, bytes]]) -> None:
+        """Write ``(topic index, t ns, data)`` items in this order."""
+        for index, t, data in items:
+            self.write(index, t, data)
+
     def write(self, index: int, timestamp: int, data: bytes) -> None:
         """Write one serialised message on the ``index``-th topic at ``timestamp`` (ns)."""
         conn = self.connections[index]

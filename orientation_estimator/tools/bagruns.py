@@ -167,13 +167,9 @@ def _write_from(path: Path, topics: list[tuple[str, str]], queue, result) -> Non
                 if item is None:
                     break
                 if isinstance(item, tuple):            # write_runs: times, [(index, records)]
-                    times, streams = item
-                    for k, t in enumerate(times):
-                        for index, records in streams:
-                            w.write(index, t, records[k])
-                    continue
-                for index, t, data in item:
-                    w.write(index, t, data)
+                    w.write_runs(*item)
+                else:
+                    w.write_many(item)
         finally:
             w.close()
         result.put('')

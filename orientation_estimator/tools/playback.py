@@ -125,11 +125,7 @@ def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: 
                 items.append((0, t_ns, out_msgs[0]))
                 items.append((1, t_ns, out_msgs[1]))
     if items:
-        if isinstance(writer, BagWriter):
-            for index, t_ns, data in items:
-                writer.write(index, t_ns, data)
-        else:
-            writer.write_many(items)
+        writer.write_many(items)
 
 
 def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
