@@ -97,6 +97,32 @@ def test_gyro_bias_recovery_6d_and_bias_std_shrinks():
     assert np.all(np.sqrt(np.diag(f.bias_covariance())) < 2e-3)
 
 
+def test_bias_read_off_uses_the_samples_that_confirmed_the_rest():
+    # Level and still for 4 s, 6D: the vertical bias is seen only by the read-off, so its
+    # variance after the rest says how many seconds were read off. The samples of the
+    # rest_min_duration that confirmed the stand-still count, not only those after it.
+    rate, n, bz = 100.0, 400, 0.02
+    rng = np.random.default_rng(3)
+    t = np.arange(n) / rate
+    gyr = np.array([0.0, 0.0, bz]) + 0.003 * rng.standard_normal((n, 3))
+    acc = np.tile([0.0, 0.0, G], (n, 1)) + 0.03 * rng.standard_normal((n, 3))
+    p = EkfParams(use_mag=False)
+    f = OrientationEKF(p)
+    prior = None
+    for k in range(n):
+        f.update_imu(t[k], gyr[k], acc[k])
+        if prior is None and f.front.state.rest_time > 0.0:
+            prior = f.bias_covariance()[2, 2]            # before anything is read off
+    fs = f.front.state
+    assert fs.at_rest and fs.rest_time > p.rest_min_duration + 1.0
+    read = fs.rest_time - f.state.rest_sum[3]              # seconds read off so far
+    expected = 1.0 / (1.0 / prior + read / p.rest_bias_noise_density ** 2)
+    assert f.bias_covariance()[2, 2] == pytest.approx(expected, rel=0.05)
+    late = 1.0 / (1.0 / prior + (read - p.rest_min_duration) / p.rest_bias_noise_density ** 2)
+    assert f.bias_covariance()[2, 2] < 0.8 * late          # what reading off late gives
+    assert abs(f.gyro_bias()[2] - bz) < 4 * math.sqrt(f.bias_covariance()[2, 2])
+
+
 def test_covariance_stays_symmetric_positive_definite():
     rec = simulate(SimConfig(duration=30.0, seed=5))
     f = OrientationEKF(EkfParams())

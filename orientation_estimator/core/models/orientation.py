@@ -294,19 +294,24 @@ class OrientationEKF(Filter):
                b00, b01, b02, b11, b12, b22)
         n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         s.q = [q0 * n, q1 * n, q2 * n, q3 * n]
-        if fs.at_rest:
+        if fs.rest_time > 0.0:
             # Bias read-off from the mean rate over READOFF_PERIOD (the same information as
-            # every sample for white gyro noise, at a fraction of the cost).
+            # every sample for white gyro noise, at a fraction of the cost). The samples of a
+            # candidate rest are summed too and read off at once when the detector confirms
+            # it: the rest_min_duration that proved the stand-still was still. Read off
+            # from confirmation only, a 3 s rest gave 0.5 s of data (the detector's low-pass
+            # settling plus the 1.5 s), and the 6D heading drifted from the bias that was
+            # left (bench/robustness.py, every class: 6D 0.27 -> 0.20 deg on clean).
             acc_r = s.rest_sum
             acc_r[0] += gx * dt
             acc_r[1] += gy * dt
             acc_r[2] += gz * dt
             acc_r[3] += dt
-            if acc_r[3] >= READOFF_PERIOD:
+            if fs.at_rest and acc_r[3] >= READOFF_PERIOD:
                 T = acc_r[3]
                 self._bias_readoff(T, acc_r[0] / T, acc_r[1] / T, acc_r[2] / T)
                 acc_r[0] = acc_r[1] = acc_r[2] = acc_r[3] = 0.0
-        elif s.rest_sum[3]:
+        elif s.rest_sum[3]:                   # the candidate ended before confirmation
             s.rest_sum = [0.0, 0.0, 0.0, 0.0]
         if fs.status != Status.RUNNING:
             fe.update_status(self)
