@@ -258,11 +258,18 @@ class BodyIronTest:
       some sphere but not this);
     * the offset matters: ``|b| > min_offset`` and the raw norms scatter about the reference
       by more than 3 residuals (else the window sets the offset back to zero: magnet removed);
-    * it persists: two successive windows agree on it within :data:`AGREE_MAX`;
-    * it appeared after the reference was learnt: if ``b`` also explains the field the
-      reference was learnt on (``| |m_ref - b| - r | < | |m_ref| - r |``), the offset is the
-      device's own (a phone) and belongs in the static calibration; it is not applied, as
-      that would turn the heading reference mid-run.
+    * it persists: two successive windows agree on it within :data:`AGREE_MAX`, or the
+      field the reference was learnt on lies on the same sphere (below).
+
+    If ``b`` also explains the field the reference was learnt on
+    (``| |m_ref - b| - r | < | |m_ref| - r |``, within ``norm_tolerance`` of ``r``), the offset
+    was already there then (a magnet attached from the start, or the device's own field): the
+    reference norm and dip were learnt from a disturbed field and the heading was aligned to
+    it. That sample, taken seconds to minutes before the window, is the second observation
+    of the same offset, so it is applied at once, and :attr:`relearn` asks the front end to
+    re-learn the reference from corrected samples and to widen the heading's variance by
+    :attr:`relearn` (rad²), the heading change the offset can have caused, so that the
+    corrected field is followed at once.
 
     Field in µT internally (well scaled); :attr:`offset` in T. ``accepted`` and ``rejected``
     count the windows.
@@ -280,6 +287,7 @@ class BodyIronTest:
         self.accepted = self.rejected = 0
         self.candidate: Array | None = None
         self.ref_sum = [0.0, 0.0, 0.0, 0.0]
+        self.relearn = 0.0
         self._clear(math.nan)
 
     def _clear(self, t0: float) -> None:
@@ -294,6 +302,7 @@ class BodyIronTest:
 
     def note_reference(self, m: tuple[float, float, float]) -> None:
         """Add a sample (T, body, before the online offset) of the reference learning."""
+        self.relearn = 0.0
         s = self.ref_sum
         s[0] += m[0] * 1e6
         s[1] += m[1] * 1e6
@@ -349,24 +358,39 @@ class BodyIronTest:
         se = math.sqrt(s2 * max(Si[0, 0], Si[1, 1], Si[2, 2]))
         residual = math.sqrt(s2) / (2 * r)
         try:
-            b_up = np.linalg.solve(self.U, self.Uy)[:3]
+            th_up = np.linalg.solve(self.U, self.Uy)     # (u·b, the field's vertical)
         except np.linalg.LinAlgError:
-            b_up = np.full(3, np.inf)
-        if (se > self.SE_MAX or residual > self.RESIDUAL_MAX or abs(r / ref - 1) > self.tol
+            th_up = np.full(4, np.inf)
+        b_up = th_up[:3]
+        c = self.ref_sum
+        m_ref = np.array(c[:3]) / c[3]
+        own = abs(np.linalg.norm(m_ref - b) - r) < abs(np.linalg.norm(m_ref) - r)
+        # The sphere's radius is the Earth field's: the reference norm, or if the offset was
+        # there when the reference was learnt, the norm of the corrected reference sample.
+        r_ref = float(np.linalg.norm(m_ref - b)) if own else ref
+        if (se > self.SE_MAX or residual > self.RESIDUAL_MAX or abs(r / r_ref - 1) > self.tol
                 or not float(np.linalg.norm(b_up - b)) < self.AGREE_MAX):
             self.rejected += 1
             return
         self.accepted += 1
         raw = math.sqrt(self.Sraw / self.n)
-        c = self.ref_sum
-        m_ref = np.array(c[:3]) / c[3]
-        own = abs(np.linalg.norm(m_ref - b) - r) < abs(np.linalg.norm(m_ref) - r)
-        if (float(np.linalg.norm(b)) > self.min_offset and raw > max(self.RAW_MIN, 3 * residual)
-                and not own):
-            # Persistent: applied once two successive windows agree on it.
-            if self.candidate is not None and np.linalg.norm(b - self.candidate) < self.AGREE_MAX:
-                self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)
+        old = np.array(self.offset) * 1e6
+        kept = any(self.offset) and np.linalg.norm(b - old) < self.AGREE_MAX
+        if float(np.linalg.norm(b)) > self.min_offset and (
+                kept or raw > max(self.RAW_MIN, 3 * residual)):
+            # Persistent: applied once two successive windows agree on it, or at once if the
+            # reference sample is on the same sphere (then the reference is re-learnt).
+            if own and np.linalg.norm(b - old) >= self.AGREE_MAX:
+                self._apply(b)
+                horizontal = math.sqrt(max(r2 - float(th_up[3]) ** 2, 1e-12))
+                self.relearn = math.atan2(float(np.linalg.norm(b - old)), horizontal) ** 2
+            elif (self.candidate is not None
+                    and np.linalg.norm(b - self.candidate) < self.AGREE_MAX):
+                self._apply(b)
             self.candidate = b
         else:
             self.offset = (0.0, 0.0, 0.0)
             self.candidate = None
+
+    def _apply(self, b: Array) -> None:
+        self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)

@@ -3,7 +3,8 @@
 A model (:mod:`.models`) owns its nominal state and covariance and implements ``update_imu``,
 ``estimate``, and the hooks its :class:`~.frontend.FrontEnd` calls back: ``align`` and
 ``realign`` (first sample, after a gap), ``attitude_variances`` (for the status and the
-magnetometer), ``heading_prior`` and ``heading_fuse`` (the heading update).
+magnetometer), ``heading_prior`` and ``heading_fuse`` (the heading update), ``widen_heading``
+(the magnetometer's reference re-learnt).
 """
 
 from __future__ import annotations
@@ -173,6 +174,10 @@ class Filter(ABC):
     @abstractmethod
     def heading_prior(self, jx: float, jy: float) -> float:
         """Return ``H P Hᵀ`` (rad²) of the heading row ``H = [jx, jy, 1, 0, …]``; keep ``P Hᵀ``."""
+
+    @abstractmethod
+    def widen_heading(self, var: float) -> None:
+        """Add ``var`` (rad²) to the heading's variance (the reference field was re-learnt)."""
 
     @abstractmethod
     def heading_fuse(self, z: float, sv: float) -> float:

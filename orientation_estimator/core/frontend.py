@@ -273,6 +273,9 @@ class FrontEnd:
                 iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
                             (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
                              q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3))
+                if iron.relearn > 0.0:
+                    self._relearn_reference(model, iron)
+            raw = (mx, my, mz)
             o = iron.offset
             mx, my, mz = mx - o[0], my - o[1], mz - o[2]
         mn = math.sqrt(mx * mx + my * my + mz * mz)
@@ -300,8 +303,8 @@ class FrontEnd:
                 s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
                 return False
             self._learn_mag_reference(mn, dip)
-            if self.hard_iron is not None:
-                self.hard_iron.note_reference((mx, my, mz))
+            if iron is not None:
+                iron.note_reference(raw)
         elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
             s.counters[Reject.MAG_NORM] += 1
             s.t_mag_disturbed = t
@@ -366,6 +369,20 @@ class FrontEnd:
             dt = s.dt
         s.dt_mag_last = dt
         return dt
+
+    def _relearn_reference(self, model: Filter, iron: BodyIronTest) -> None:
+        """The reference was learnt with an offset now found: learn it again, corrected.
+
+        The heading was aligned to the disturbed field: its variance is widened by the heading
+        change the offset can have caused (``iron.relearn``), so the corrected field is
+        followed at once instead of being gated as a disturbance.
+        """
+        s = self.state
+        model.widen_heading(iron.relearn)
+        iron.relearn = 0.0
+        iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
+        s.mag_ref_sum = [0.0, 0.0, 0.0]
+        s.mag_ref_ok = False
 
     def _learn_mag_reference(self, norm: float, dip: float) -> None:
         s, p = self.state, self.params

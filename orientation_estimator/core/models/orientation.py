@@ -321,6 +321,11 @@ class OrientationEKF(Filter):
         self._h = h
         return jx * h[0] + jy * h[1] + h[2]
 
+    def widen_heading(self, var: float) -> None:
+        """Add ``var`` (rad²) to the heading's variance."""
+        P = self.state.P
+        self.state.P = tuple(P[:11]) + (P[11] + var,) + tuple(P[12:])
+
     def heading_fuse(self, z: float, sv: float) -> float:
         """Fuse the heading innovation ``z`` (rad, variance ``sv``); return the correction.
 

@@ -166,6 +166,11 @@ class OrientationRateEKF(Filter):
         self._hf = h
         return hph
 
+    def widen_heading(self, var: float) -> None:
+        """Add ``var`` (rad²) to the heading's variance."""
+        P = self.state.P
+        self.state.P = tuple(P[:17]) + (P[17] + var,) + tuple(P[18:])
+
     def heading_fuse(self, z: float, sv: float) -> float:
         s = self.state
         h = self._hf

@@ -438,6 +438,10 @@ class RigidBodyEKF(Filter):
         self._hf = h
         return jx * h.item(0) + jy * h.item(1) + h.item(2)
 
+    def widen_heading(self, var: float) -> None:
+        """Add ``var`` (rad²) to the heading's variance."""
+        self.state.P[2, 2] += var
+
     def heading_fuse(self, z: float, sv: float) -> float:
         """Fuse the heading innovation, correcting the heading only (Schmidt update).
 
