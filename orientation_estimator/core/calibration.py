@@ -288,6 +288,7 @@ class BodyIronTest:
         self.candidate: Array | None = None
         self.ref_sum = [0.0, 0.0, 0.0, 0.0]
         self.relearn = 0.0
+        self.ref_offset = np.zeros(3)           # µT, the offset applied to the reference sample
         self._clear(math.nan)
 
     def _clear(self, t0: float) -> None:
@@ -364,7 +365,13 @@ class BodyIronTest:
         b_up = th_up[:3]
         c = self.ref_sum
         m_ref = np.array(c[:3]) / c[3]
-        own = abs(np.linalg.norm(m_ref - b) - r) < abs(np.linalg.norm(m_ref) - r)
+        # Was the offset there when the reference was learnt (``own``)? The reference sample
+        # (raw) lies on the sphere once corrected by ``b`` rather than by the offset that was
+        # applied then; ``clear`` if by more than 3 residuals (else the two are not told apart).
+        d_own = abs(float(np.linalg.norm(m_ref - b)) - r)
+        d_then = abs(float(np.linalg.norm(m_ref - self.ref_offset)) - r)
+        own = d_own < d_then
+        clear = d_then - d_own > 3 * residual
         # The sphere's radius is the Earth field's: the reference norm, or if the offset was
         # there when the reference was learnt, the norm of the corrected reference sample.
         r_ref = float(np.linalg.norm(m_ref - b)) if own else ref
@@ -374,20 +381,28 @@ class BodyIronTest:
             return
         self.accepted += 1
         raw = math.sqrt(self.Sraw / self.n)
-        old = np.array(self.offset) * 1e6
-        kept = any(self.offset) and np.linalg.norm(b - old) < self.AGREE_MAX
-        if float(np.linalg.norm(b)) > self.min_offset and (
-                kept or raw > max(self.RAW_MIN, 3 * residual)):
-            # Persistent: applied once two successive windows agree on it, or at once if the
-            # reference sample is on the same sphere (then the reference is re-learnt).
-            if own and np.linalg.norm(b - old) >= self.AGREE_MAX:
+        if float(np.linalg.norm(b)) > self.min_offset and raw > max(self.RAW_MIN, 3 * residual):
+            if clear:
+                # Present when the reference was learnt: applied at once (the reference
+                # sample is its second observation), and the reference re-learnt corrected.
                 self._apply(b)
-                horizontal = math.sqrt(max(r2 - float(th_up[3]) ** 2, 1e-12))
-                self.relearn = math.atan2(float(np.linalg.norm(b - old)), horizontal) ** 2
+                change = float(np.linalg.norm(b - self.ref_offset))
+                if change >= self.AGREE_MAX:
+                    self.ref_offset = b
+                    horizontal = math.sqrt(max(r2 - float(th_up[3]) ** 2, 1e-12))
+                    self.relearn = math.atan2(change, horizontal) ** 2
+            elif own:
+                # Not told apart from the field the reference was learnt on: the offset the
+                # reference was learnt with stays (for `calibrate` if it is the device's own).
+                self._apply(self.ref_offset)
             elif (self.candidate is not None
                     and np.linalg.norm(b - self.candidate) < self.AGREE_MAX):
+                # Persistent: applied once two successive windows agree on it.
                 self._apply(b)
-            self.candidate = b
+            self.candidate = None if own else b
+        elif any(self.ref_offset) and np.linalg.norm(b - self.ref_offset) < self.AGREE_MAX:
+            self._apply(self.ref_offset)    # the reference's own offset, confirmed
+            self.candidate = None
         else:
             self.offset = (0.0, 0.0, 0.0)
             self.candidate = None
