@@ -67,16 +67,39 @@ def feed(iron, b, m_ref, n=2000):
     return iron
 
 
-@pytest.mark.parametrize('present_at_start', [False, True])
-def test_an_offset_present_when_the_reference_was_learnt_is_left_to_calibration(
-        present_at_start):
+@pytest.mark.parametrize('share_at_reference', [0.0, 1.0, 0.55])
+def test_an_offset_present_when_the_reference_was_learnt_relearns_it(share_at_reference):
+    """``share_at_reference`` of the offset was there when the reference was learnt: 0 (it
+    appeared later: applied, reference kept), 1 (there from the start: applied at once, the
+    reference re-learnt) or about half (the two hypotheses not told apart: not applied)."""
     from orientation_estimator.core.calibration import BodyIronTest
     b = np.array([10e-6, -6e-6, 5e-6])
     earth = np.array([0.0, 19e-6, -44e-6])
-    m_ref = earth + b if present_at_start else earth
-    iron = feed(BodyIronTest(window=10.0, norm_tolerance=0.2), b, m_ref)
+    iron = feed(BodyIronTest(window=10.0, norm_tolerance=0.2), b,
+                earth + share_at_reference * b)
     assert iron.accepted >= 2
-    if present_at_start:                     # the device's own field: for `calibrate`
-        assert iron.offset == (0.0, 0.0, 0.0)
+    if share_at_reference == 0.55:
+        assert iron.offset == (0.0, 0.0, 0.0) and iron.relearn == 0.0
     else:
         assert np.linalg.norm(np.array(iron.offset) - b) < 0.3e-6
+        # The heading change the offset can cause: |b| over the horizontal field.
+        expect = np.arctan2(np.linalg.norm(b), 19e-6) ** 2 if share_at_reference else 0.0
+        assert iron.relearn == pytest.approx(expect, rel=0.1)
+
+def test_an_offset_present_from_the_start_is_found_and_the_reference_relearnt():
+    """A magnet attached before the start: the reference norm/dip were learnt from the
+    disturbed field and the heading aligned to it. Once a window's sphere fit puts the
+    reference sample on the same sphere, the offset is applied, the reference re-learnt from
+    corrected samples and the heading follows the corrected field."""
+    rec = simulate(dataclasses.replace(BASE, iron_start=0.0))
+    f, r = run(rec)
+    front = f.front
+    assert np.linalg.norm(np.array(front.hard_iron.offset) - HARD) < 1e-6
+    earth = np.linalg.norm(rec.mag[0] - HARD)               # the field without the magnet
+    assert abs(front.state.mag_ref_norm / earth - 1) < 0.02 and front.state.mag_ref_ok
+    late = rec.t > 30.0
+    _, plain = run(rec, online=False)
+    head_on = np.sqrt(np.mean(np.degrees(error_angles(r.q[late], rec.q_true[late])[1]) ** 2))
+    head_off = np.sqrt(np.mean(np.degrees(
+        error_angles(plain.q[late], rec.q_true[late])[1]) ** 2))
+    assert head_on < 2.0 and head_off > 10.0

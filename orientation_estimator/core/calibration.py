@@ -289,6 +289,7 @@ class BodyIronTest:
         self.ref_sum = [0.0, 0.0, 0.0, 0.0]
         self.relearn = 0.0
         self.ref_offset = np.zeros(3)           # µT, the offset applied to the reference sample
+        self.pool: list[Array] | None = None    # sums of the windows behind the offset
         self._clear(math.nan)
 
     def _clear(self, t0: float) -> None:
@@ -338,22 +339,21 @@ class BodyIronTest:
         self.U += np.outer(psi, psi)
         self.Uy += psi * (up_b[0] * x + up_b[1] * y + up_b[2] * z)
         self.n += 1
+        if self.n % 20 == 0 and not any(self.ref_offset):
+            self._early(ref_norm * 1e6)
 
-    def _decide(self, ref: float) -> None:
-        if self.n < 20:
-            return
+    def _fit(self, ref: float) -> tuple | None:
+        """Fit the window; None if degenerate, else its offset and what the tests found."""
         try:
             Si = np.linalg.inv(self.S)
         except np.linalg.LinAlgError:
-            self.rejected += 1
-            return
+            return None
         th = Si @ self.Sy
         b = th[:3]
         r2 = th[3] + b @ b
         ss = self.Syy - 2 * th @ self.Sy + th @ self.S @ th
         if not r2 > 0 or not ss >= 0:
-            self.rejected += 1
-            return
+            return None
         r = math.sqrt(r2)
         s2 = ss / (self.n - 4)
         se = math.sqrt(s2 * max(Si[0, 0], Si[1, 1], Si[2, 2]))
@@ -362,7 +362,6 @@ class BodyIronTest:
             th_up = np.linalg.solve(self.U, self.Uy)     # (u·b, the field's vertical)
         except np.linalg.LinAlgError:
             th_up = np.full(4, np.inf)
-        b_up = th_up[:3]
         c = self.ref_sum
         m_ref = np.array(c[:3]) / c[3]
         # Was the offset there when the reference was learnt (``own``)? The reference sample
@@ -375,37 +374,86 @@ class BodyIronTest:
         # The sphere's radius is the Earth field's: the reference norm, or if the offset was
         # there when the reference was learnt, the norm of the corrected reference sample.
         r_ref = float(np.linalg.norm(m_ref - b)) if own else ref
-        if (se > self.SE_MAX or residual > self.RESIDUAL_MAX or abs(r / r_ref - 1) > self.tol
-                or not float(np.linalg.norm(b_up - b)) < self.AGREE_MAX):
+        ok = (se <= self.SE_MAX and residual <= self.RESIDUAL_MAX
+              and abs(r / r_ref - 1) <= self.tol
+              and float(np.linalg.norm(th_up[:3] - b)) < self.AGREE_MAX)
+        matters = (float(np.linalg.norm(b)) > self.min_offset
+                   and math.sqrt(self.Sraw / self.n) > max(self.RAW_MIN, 3 * residual))
+        return b, r2, float(th_up[3]), ok, matters, own, clear
+
+    def _relearn_if_clear(self, fit: tuple) -> bool:
+        """Apply a clear offset of the reference; ask for the reference again if it changed."""
+        b, r2, vertical, ok, matters, own, clear = fit
+        if not (ok and matters and clear):
+            return False
+        self._apply(b)
+        change = float(np.linalg.norm(b - self.ref_offset))
+        if change >= self.AGREE_MAX:
+            self.ref_offset = b
+            horizontal = math.sqrt(max(r2 - vertical ** 2, 1e-12))
+            self.relearn = math.atan2(change, horizontal) ** 2
+        return True
+
+    def _early(self, ref: float) -> None:
+        """Inside a window, each second: an offset that was there when the reference was
+        learnt needs no second window (the reference sample is its second observation)."""
+        fit = self._fit(ref)
+        if (fit is not None and float(np.linalg.norm(fit[0] - self.ref_offset)) >= self.AGREE_MAX
+                and self._relearn_if_clear(fit)):
+            self.accepted += 1
+            self.candidate = None
+            self._clear(self.t_next)
+
+    def _decide(self, ref: float) -> None:
+        if self.n < 20:
+            return
+        fit = self._fit(ref)
+        if fit is None or not fit[3]:
             self.rejected += 1
             return
         self.accepted += 1
-        raw = math.sqrt(self.Sraw / self.n)
-        if float(np.linalg.norm(b)) > self.min_offset and raw > max(self.RAW_MIN, 3 * residual):
-            if clear:
-                # Present when the reference was learnt: applied at once (the reference
-                # sample is its second observation), and the reference re-learnt corrected.
-                self._apply(b)
-                change = float(np.linalg.norm(b - self.ref_offset))
-                if change >= self.AGREE_MAX:
-                    self.ref_offset = b
-                    horizontal = math.sqrt(max(r2 - float(th_up[3]) ** 2, 1e-12))
-                    self.relearn = math.atan2(change, horizontal) ** 2
+        b, _, _, _, matters, own, clear = fit
+        if matters:
+            if self._relearn_if_clear(fit):
+                pass    # present when the reference was learnt: applied, reference re-learnt
             elif own:
                 # Not told apart from the field the reference was learnt on: the offset the
-                # reference was learnt with stays (for `calibrate` if it is the device's own).
-                self._apply(self.ref_offset)
+                # reference was learnt with stays (for `calibrate` if it is the device's own),
+                # refined by this window if it was found online.
+                near = float(np.linalg.norm(b - self.ref_offset)) < self.AGREE_MAX
+                if any(self.ref_offset) and near:
+                    self._apply(b)
+                else:
+                    self._apply(self.ref_offset, fitted=False)
             elif (self.candidate is not None
                     and np.linalg.norm(b - self.candidate) < self.AGREE_MAX):
                 # Persistent: applied once two successive windows agree on it.
                 self._apply(b)
             self.candidate = None if own else b
         elif any(self.ref_offset) and np.linalg.norm(b - self.ref_offset) < self.AGREE_MAX:
-            self._apply(self.ref_offset)    # the reference's own offset, confirmed
+            self._apply(b)    # the reference's own offset, confirmed (the raw norm may not show it)
             self.candidate = None
         else:
-            self.offset = (0.0, 0.0, 0.0)
+            self._apply(np.zeros(3))
             self.candidate = None
 
-    def _apply(self, b: Array) -> None:
+    def _apply(self, b: Array, fitted: bool = True) -> None:
+        """Apply the offset ``b`` (µT) that this window's fit found (``fitted``) or another.
+
+        A body-fixed offset is constant: the windows whose fits agree with the applied offset
+        are pooled (their sums added) and the pooled fit applied, which averages out the
+        bias a single window's partial rotation coverage leaves (soft iron: up to 2 µT).
+        """
+        if not fitted or not np.any(b):
+            self.pool = None
+        elif (self.pool is not None
+              and np.linalg.norm(b - np.array(self.offset) * 1e6) < self.AGREE_MAX):
+            self.pool[0] += self.S
+            self.pool[1] += self.Sy
+            try:
+                b = np.linalg.solve(self.pool[0], self.pool[1])[:3]
+            except np.linalg.LinAlgError:
+                self.pool = None
+        else:
+            self.pool = [self.S.copy(), self.Sy.copy()]
         self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)
