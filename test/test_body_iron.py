@@ -69,9 +69,12 @@ def feed(iron, b, m_ref, n=2000):
 
 @pytest.mark.parametrize('share_at_reference', [0.0, 1.0, 0.55])
 def test_an_offset_present_when_the_reference_was_learnt_relearns_it(share_at_reference):
-    """``share_at_reference`` of the offset was there when the reference was learnt: 0 (it
+    """Apply an offset; re-learn the reference only if it was there when that was learnt.
+
+    ``share_at_reference`` of the offset was there when the reference was learnt: 0 (it
     appeared later: applied, reference kept), 1 (there from the start: applied at once, the
-    reference re-learnt) or about half (the two hypotheses not told apart: not applied)."""
+    reference re-learnt) or about half (the two hypotheses not told apart: not applied).
+    """
     from orientation_estimator.core.calibration import BodyIronTest
     b = np.array([10e-6, -6e-6, 5e-6])
     earth = np.array([0.0, 19e-6, -44e-6])
@@ -86,11 +89,14 @@ def test_an_offset_present_when_the_reference_was_learnt_relearns_it(share_at_re
         expect = np.arctan2(np.linalg.norm(b), 19e-6) ** 2 if share_at_reference else 0.0
         assert iron.relearn == pytest.approx(expect, rel=0.1)
 
+
 def test_an_offset_present_from_the_start_is_found_and_the_reference_relearnt():
-    """A magnet attached before the start: the reference norm/dip were learnt from the
-    disturbed field and the heading aligned to it. Once a window's sphere fit puts the
-    reference sample on the same sphere, the offset is applied, the reference re-learnt from
-    corrected samples and the heading follows the corrected field."""
+    """Find a magnet attached before the start; re-learn the reference; correct the heading.
+
+    The reference norm/dip were learnt from the disturbed field and the heading aligned to it.
+    Once a sphere fit puts the reference sample on the same sphere, the offset is applied,
+    the reference re-learnt from corrected samples and the heading follows the corrected field.
+    """
     rec = simulate(dataclasses.replace(BASE, iron_start=0.0))
     f, r = run(rec)
     front = f.front

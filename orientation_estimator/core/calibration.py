@@ -261,15 +261,20 @@ class BodyIronTest:
     * it persists: two successive windows agree on it within :data:`AGREE_MAX`, or the
       field the reference was learnt on lies on the same sphere (below).
 
-    If ``b`` also explains the field the reference was learnt on
-    (``| |m_ref - b| - r | < | |m_ref| - r |``, within ``norm_tolerance`` of ``r``), the offset
-    was already there then (a magnet attached from the start, or the device's own field): the
-    reference norm and dip were learnt from a disturbed field and the heading was aligned to
-    it. That sample, taken seconds to minutes before the window, is the second observation
-    of the same offset, so it is applied at once, and :attr:`relearn` asks the front end to
-    re-learn the reference from corrected samples and to widen the heading's variance by
-    :attr:`relearn` (rad²), the heading change the offset can have caused, so that the
-    corrected field is followed at once.
+    If ``b`` also explains the field the reference was learnt on (``m_ref``, raw) better than
+    the offset applied then (``b_ref``, zero unless re-learnt), by more than 3 residuals
+    (``| |m_ref - b_ref| - r | - | |m_ref - b| - r | > 3 residual``), the offset was already
+    there then (a magnet attached from the start): the reference norm and dip were learnt from
+    a disturbed field and the heading was aligned to it. That sample, taken seconds to minutes
+    before the window, is the second observation of the same offset, so it is applied at once
+    (tested each second inside the window while no reference was re-learnt), and
+    :attr:`relearn` asks the front end to re-learn the reference from corrected samples and to
+    widen the heading's variance by :attr:`relearn` (rad²), the heading change the offset can
+    have caused, so that the corrected field is followed at once. If it explains it better
+    but not by 3 residuals, the two are not told apart (on BROAD: the phone trial), and the
+    offset of the reference stays (for `calibrate` if it is the device's own).
+
+    The windows whose fits agree with the applied offset are pooled (:meth:`_apply`).
 
     Field in µT internally (well scaled); :attr:`offset` in T. ``accepted`` and ``rejected``
     count the windows.
@@ -395,8 +400,10 @@ class BodyIronTest:
         return True
 
     def _early(self, ref: float) -> None:
-        """Inside a window, each second: an offset that was there when the reference was
-        learnt needs no second window (the reference sample is its second observation)."""
+        """Test the window so far (each second) for an offset present at the reference.
+
+        Such an offset needs no second window: the reference sample is its second observation.
+        """
         fit = self._fit(ref)
         if (fit is not None and float(np.linalg.norm(fit[0] - self.ref_offset)) >= self.AGREE_MAX
                 and self._relearn_if_clear(fit)):
@@ -431,7 +438,7 @@ class BodyIronTest:
                 self._apply(b)
             self.candidate = None if own else b
         elif any(self.ref_offset) and np.linalg.norm(b - self.ref_offset) < self.AGREE_MAX:
-            self._apply(b)    # the reference's own offset, confirmed (the raw norm may not show it)
+            self._apply(b)    # the reference's own offset, confirmed (raw norms may not show it)
             self.candidate = None
         else:
             self._apply(np.zeros(3))

@@ -371,7 +371,7 @@ class FrontEnd:
         return dt
 
     def _relearn_reference(self, model: Filter, iron: BodyIronTest) -> None:
-        """The reference was learnt with an offset now found: learn it again, corrected.
+        """Learn the reference again, corrected: it was learnt with an offset now found.
 
         The heading was aligned to the disturbed field: its variance is widened by the heading
         change the offset can have caused (``iron.relearn``), so the corrected field is
