@@ -258,11 +258,23 @@ class BodyIronTest:
       some sphere but not this);
     * the offset matters: ``|b| > min_offset`` and the raw norms scatter about the reference
       by more than 3 residuals (else the window sets the offset back to zero: magnet removed);
-    * it persists: two successive windows agree on it within :data:`AGREE_MAX`;
-    * it appeared after the reference was learnt: if ``b`` also explains the field the
-      reference was learnt on (``| |m_ref - b| - r | < | |m_ref| - r |``), the offset is the
-      device's own (a phone) and belongs in the static calibration; it is not applied, as
-      that would turn the heading reference mid-run.
+    * it persists: two successive windows agree on it within :data:`AGREE_MAX`, or the
+      field the reference was learnt on lies on the same sphere (below).
+
+    If ``b`` also explains the field the reference was learnt on (``m_ref``, raw) better than
+    the offset applied then (``b_ref``, zero unless re-learnt), by more than 3 residuals
+    (``| |m_ref - b_ref| - r | - | |m_ref - b| - r | > 3 residual``), the offset was already
+    there then (a magnet attached from the start): the reference norm and dip were learnt from
+    a disturbed field and the heading was aligned to it. That sample, taken seconds to minutes
+    before the window, is the second observation of the same offset, so it is applied at once
+    (tested each second inside the window while no reference was re-learnt), and
+    :attr:`relearn` asks the front end to re-learn the reference from corrected samples and to
+    widen the heading's variance by :attr:`relearn` (rad²), the heading change the offset can
+    have caused, so that the corrected field is followed at once. If it explains it better
+    but not by 3 residuals, the two are not told apart (on BROAD: the phone trial), and the
+    offset of the reference stays (for `calibrate` if it is the device's own).
+
+    The windows whose fits agree with the applied offset are pooled (:meth:`_apply`).
 
     Field in µT internally (well scaled); :attr:`offset` in T. ``accepted`` and ``rejected``
     count the windows.
@@ -280,6 +292,9 @@ class BodyIronTest:
         self.accepted = self.rejected = 0
         self.candidate: Array | None = None
         self.ref_sum = [0.0, 0.0, 0.0, 0.0]
+        self.relearn = 0.0
+        self.ref_offset = np.zeros(3)           # µT, the offset applied to the reference sample
+        self.pool: list[Array] | None = None    # sums of the windows behind the offset
         self._clear(math.nan)
 
     def _clear(self, t0: float) -> None:
@@ -294,6 +309,7 @@ class BodyIronTest:
 
     def note_reference(self, m: tuple[float, float, float]) -> None:
         """Add a sample (T, body, before the online offset) of the reference learning."""
+        self.relearn = 0.0
         s = self.ref_sum
         s[0] += m[0] * 1e6
         s[1] += m[1] * 1e6
@@ -328,45 +344,123 @@ class BodyIronTest:
         self.U += np.outer(psi, psi)
         self.Uy += psi * (up_b[0] * x + up_b[1] * y + up_b[2] * z)
         self.n += 1
+        if self.n % 20 == 0 and not any(self.ref_offset):
+            self._early(ref_norm * 1e6)
 
-    def _decide(self, ref: float) -> None:
-        if self.n < 20:
-            return
+    def _fit(self, ref: float) -> tuple | None:
+        """Fit the window; None if degenerate, else its offset and what the tests found."""
         try:
             Si = np.linalg.inv(self.S)
         except np.linalg.LinAlgError:
-            self.rejected += 1
-            return
+            return None
         th = Si @ self.Sy
         b = th[:3]
         r2 = th[3] + b @ b
         ss = self.Syy - 2 * th @ self.Sy + th @ self.S @ th
         if not r2 > 0 or not ss >= 0:
-            self.rejected += 1
-            return
+            return None
         r = math.sqrt(r2)
         s2 = ss / (self.n - 4)
         se = math.sqrt(s2 * max(Si[0, 0], Si[1, 1], Si[2, 2]))
         residual = math.sqrt(s2) / (2 * r)
         try:
-            b_up = np.linalg.solve(self.U, self.Uy)[:3]
+            th_up = np.linalg.solve(self.U, self.Uy)     # (u·b, the field's vertical)
         except np.linalg.LinAlgError:
-            b_up = np.full(3, np.inf)
-        if (se > self.SE_MAX or residual > self.RESIDUAL_MAX or abs(r / ref - 1) > self.tol
-                or not float(np.linalg.norm(b_up - b)) < self.AGREE_MAX):
+            th_up = np.full(4, np.inf)
+        c = self.ref_sum
+        m_ref = np.array(c[:3]) / c[3]
+        # Was the offset there when the reference was learnt (``own``)? The reference sample
+        # (raw) lies on the sphere once corrected by ``b`` rather than by the offset that was
+        # applied then; ``clear`` if by more than 3 residuals (else the two are not told apart).
+        d_own = abs(float(np.linalg.norm(m_ref - b)) - r)
+        d_then = abs(float(np.linalg.norm(m_ref - self.ref_offset)) - r)
+        own = d_own < d_then
+        clear = d_then - d_own > 3 * residual
+        # The sphere's radius is the Earth field's: the reference norm, or if the offset was
+        # there when the reference was learnt, the norm of the corrected reference sample.
+        r_ref = float(np.linalg.norm(m_ref - b)) if own else ref
+        ok = (se <= self.SE_MAX and residual <= self.RESIDUAL_MAX
+              and abs(r / r_ref - 1) <= self.tol
+              and float(np.linalg.norm(th_up[:3] - b)) < self.AGREE_MAX)
+        matters = (float(np.linalg.norm(b)) > self.min_offset
+                   and math.sqrt(self.Sraw / self.n) > max(self.RAW_MIN, 3 * residual))
+        return b, r2, float(th_up[3]), ok, matters, own, clear
+
+    def _relearn_if_clear(self, fit: tuple) -> bool:
+        """Apply a clear offset of the reference; ask for the reference again if it changed."""
+        b, r2, vertical, ok, matters, own, clear = fit
+        if not (ok and matters and clear):
+            return False
+        self._apply(b)
+        change = float(np.linalg.norm(b - self.ref_offset))
+        if change >= self.AGREE_MAX:
+            self.ref_offset = b
+            horizontal = math.sqrt(max(r2 - vertical ** 2, 1e-12))
+            self.relearn = math.atan2(change, horizontal) ** 2
+        return True
+
+    def _early(self, ref: float) -> None:
+        """Test the window so far (each second) for an offset present at the reference.
+
+        Such an offset needs no second window: the reference sample is its second observation.
+        """
+        fit = self._fit(ref)
+        if (fit is not None and float(np.linalg.norm(fit[0] - self.ref_offset)) >= self.AGREE_MAX
+                and self._relearn_if_clear(fit)):
+            self.accepted += 1
+            self.candidate = None
+            self._clear(self.t_next)
+
+    def _decide(self, ref: float) -> None:
+        if self.n < 20:
+            return
+        fit = self._fit(ref)
+        if fit is None or not fit[3]:
             self.rejected += 1
             return
         self.accepted += 1
-        raw = math.sqrt(self.Sraw / self.n)
-        c = self.ref_sum
-        m_ref = np.array(c[:3]) / c[3]
-        own = abs(np.linalg.norm(m_ref - b) - r) < abs(np.linalg.norm(m_ref) - r)
-        if (float(np.linalg.norm(b)) > self.min_offset and raw > max(self.RAW_MIN, 3 * residual)
-                and not own):
-            # Persistent: applied once two successive windows agree on it.
-            if self.candidate is not None and np.linalg.norm(b - self.candidate) < self.AGREE_MAX:
-                self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)
-            self.candidate = b
-        else:
-            self.offset = (0.0, 0.0, 0.0)
+        b, _, _, _, matters, own, clear = fit
+        if matters:
+            if self._relearn_if_clear(fit):
+                pass    # present when the reference was learnt: applied, reference re-learnt
+            elif own:
+                # Not told apart from the field the reference was learnt on: the offset the
+                # reference was learnt with stays (for `calibrate` if it is the device's own),
+                # refined by this window if it was found online.
+                near = float(np.linalg.norm(b - self.ref_offset)) < self.AGREE_MAX
+                if any(self.ref_offset) and near:
+                    self._apply(b)
+                else:
+                    self._apply(self.ref_offset, fitted=False)
+            elif (self.candidate is not None
+                    and np.linalg.norm(b - self.candidate) < self.AGREE_MAX):
+                # Persistent: applied once two successive windows agree on it.
+                self._apply(b)
+            self.candidate = None if own else b
+        elif any(self.ref_offset) and np.linalg.norm(b - self.ref_offset) < self.AGREE_MAX:
+            self._apply(b)    # the reference's own offset, confirmed (raw norms may not show it)
             self.candidate = None
+        else:
+            self._apply(np.zeros(3))
+            self.candidate = None
+
+    def _apply(self, b: Array, fitted: bool = True) -> None:
+        """Apply the offset ``b`` (µT) that this window's fit found (``fitted``) or another.
+
+        A body-fixed offset is constant: the windows whose fits agree with the applied offset
+        are pooled (their sums added) and the pooled fit applied, which averages out the
+        bias a single window's partial rotation coverage leaves (soft iron: up to 2 µT).
+        """
+        if not fitted or not np.any(b):
+            self.pool = None
+        elif (self.pool is not None
+              and np.linalg.norm(b - np.array(self.offset) * 1e6) < self.AGREE_MAX):
+            self.pool[0] += self.S
+            self.pool[1] += self.Sy
+            try:
+                b = np.linalg.solve(self.pool[0], self.pool[1])[:3]
+            except np.linalg.LinAlgError:
+                self.pool = None
+        else:
+            self.pool = [self.S.copy(), self.Sy.copy()]
+        self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)
