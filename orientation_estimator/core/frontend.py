@@ -25,6 +25,9 @@ if TYPE_CHECKING:                                  # only for the annotations
 MAG_GATE_TAU = 0.4
 """Time constant (s) of the low-passed heading innovation that the magnetometer gate tests."""
 
+MAG_REFERENCE_MAX_TIME = 10.0
+"""Seconds after which the reference window is no longer restarted by an inconsistent sample."""
+
 _EYE = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
@@ -52,6 +55,7 @@ class FrontState:
     mag_ref_dip: float = math.nan
     mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     mag_ref_ok: bool = False
+    t_mag_ref_start: float = math.nan
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
@@ -299,9 +303,15 @@ class FrontEnd:
             if not (vx < lim and vy < lim):
                 s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
                 return False
-            self._learn_mag_reference(mn, dip)
+            if self._learn_mag_reference(t, mn, dip) and self.hard_iron is not None:
+                self.hard_iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
             if self.hard_iron is not None:
                 self.hard_iron.note_reference((mx, my, mz))
+            if not s.mag_ref_ok:
+                # Not fused before the window is complete: a field not yet known to be
+                # the reference must not set the heading (a transient at the start did).
+                s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
+                return False
         elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
             s.counters[Reject.MAG_NORM] += 1
             s.t_mag_disturbed = t
@@ -367,9 +377,28 @@ class FrontEnd:
         s.dt_mag_last = dt
         return dt
 
-    def _learn_mag_reference(self, norm: float, dip: float) -> None:
+    def _learn_mag_reference(self, t: float, norm: float, dip: float) -> bool:
+        """Add one sample to the reference norm/dip being learnt; return whether it restarted.
+
+        The reference is the mean over ``mag_reference_time`` of a self-consistent field: a
+        sample off the mean so far by more than half a tolerance (norm or dip) starts the
+        window again from itself, so that a transient disturbance while learning (a spike, a
+        magnet passing) is not taken as the earth's field, which the norm and dip tests would
+        then reject for the rest of the run. After MAG_REFERENCE_MAX_TIME of restarts the
+        window is taken as it is (a field disturbed everywhere must not keep 9D unaligned).
+        """
         s, p = self.state, self.params
         acc = s.mag_ref_sum
+        restart = False
+        if acc[2] == 0.0:
+            s.t_mag_ref_start = t
+        elif t - s.t_mag_ref_start < MAG_REFERENCE_MAX_TIME and (
+                (p.mag_reference_norm <= 0
+                 and abs(norm * acc[2] / acc[0] - 1.0) > 0.5 * p.mag_norm_tolerance)
+                or (math.isnan(p.mag_reference_dip)
+                    and abs(dip - acc[1] / acc[2]) > 0.5 * p.mag_dip_tolerance)):
+            acc[0] = acc[1] = acc[2] = 0.0
+            restart = True
         acc[0] += norm
         acc[1] += dip
         acc[2] += 1.0
@@ -384,3 +413,4 @@ class FrontEnd:
             s.mag_ref_dip = p.mag_reference_dip
         if acc[2] >= n_needed:
             s.mag_ref_ok = True
+        return restart
