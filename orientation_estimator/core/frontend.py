@@ -55,7 +55,10 @@ class FrontState:
     mag_ref_dip: float = math.nan
     mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     mag_ref_ok: bool = False
-    t_mag_ref_start: float = math.nan
+    t_mag_ref_start: float = math.nan      # first sample of the reference learning
+    t_mag_ref_window: float = math.nan     # first sample of its current window
+    t_mag_ref_last: float = math.nan
+    t_mag_ref_done: float = math.nan
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
@@ -297,6 +300,7 @@ class FrontEnd:
         hn = math.sqrt(wx * wx + wy * wy)
         dip = math.atan2(-wz, hn)
         s.mag_rejected = True
+        self._relearn_mag_reference(t)
         if not s.mag_ref_ok:
             vx, vy, _ = model.attitude_variances()
             lim = p.aligned_tilt_std ** 2
@@ -391,18 +395,22 @@ class FrontEnd:
         acc = s.mag_ref_sum
         restart = False
         if acc[2] == 0.0:
-            s.t_mag_ref_start = t
+            if math.isnan(s.t_mag_ref_start):
+                s.t_mag_ref_start = t
+            s.t_mag_ref_window = s.t_mag_ref_last = t
         elif t - s.t_mag_ref_start < MAG_REFERENCE_MAX_TIME and (
                 (p.mag_reference_norm <= 0
                  and abs(norm * acc[2] / acc[0] - 1.0) > 0.5 * p.mag_norm_tolerance)
                 or (math.isnan(p.mag_reference_dip)
                     and abs(dip - acc[1] / acc[2]) > 0.5 * p.mag_dip_tolerance)):
             acc[0] = acc[1] = acc[2] = 0.0
+            s.t_mag_ref_window = t
             restart = True
+        period = t - s.t_mag_ref_last if t > s.t_mag_ref_last else s.dt
+        s.t_mag_ref_last = t
         acc[0] += norm
         acc[1] += dip
         acc[2] += 1.0
-        n_needed = max(1.0, p.mag_reference_time / s.dt_mag_last)
         if p.mag_reference_norm > 0:
             s.mag_ref_norm = p.mag_reference_norm
         else:
@@ -411,6 +419,22 @@ class FrontEnd:
             s.mag_ref_dip = acc[1] / acc[2]
         else:
             s.mag_ref_dip = p.mag_reference_dip
-        if acc[2] >= n_needed:
+        if t - s.t_mag_ref_window + period >= p.mag_reference_time:   # the window's samples
             s.mag_ref_ok = True
+            s.t_mag_ref_done = t
         return restart
+
+    def _relearn_mag_reference(self, t: float) -> None:
+        """Learn the reference again if still aligning and nothing passed since it was learnt.
+
+        A disturbance that lasted the whole window must not keep 9D aligning.
+        """
+        s, p = self.state, self.params
+        if (s.status == Status.ALIGNING and s.mag_ref_ok and not math.isnan(s.t_mag_ref_done)
+                and (p.mag_reference_norm <= 0 or math.isnan(p.mag_reference_dip))
+                and t - max(s.t_mag_fused, s.t_mag_ref_done) > MAG_REFERENCE_MAX_TIME):
+            s.mag_ref_ok = False
+            s.mag_ref_sum = [0.0, 0.0, 0.0]
+            s.t_mag_ref_start = math.nan
+            if self.hard_iron is not None:
+                self.hard_iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
