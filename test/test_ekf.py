@@ -123,6 +123,33 @@ def test_bias_read_off_uses_the_samples_that_confirmed_the_rest():
     assert abs(f.gyro_bias()[2] - bz) < 4 * math.sqrt(f.bias_covariance()[2, 2])
 
 
+def test_rate_model_reads_the_confirming_samples_off_at_confirmation():
+    # orientation_rate reads the bias off by per-sample zero-rate updates from the
+    # confirmation on; the rest_min_duration before it is one read-off at confirmation.
+    from orientation_estimator.core.models.orientation_rate import (GYRO_BIAS,
+                                                                    OrientationRateEKF)
+    rate, n, bz = 100.0, 300, 0.02
+    rng = np.random.default_rng(4)
+    t = np.arange(n) / rate
+    gyr = np.array([0.0, 0.0, bz]) + 0.003 * rng.standard_normal((n, 3))
+    acc = np.tile([0.0, 0.0, G], (n, 1)) + 0.03 * rng.standard_normal((n, 3))
+    p = EkfParams(model='orientation_rate', use_mag=False)
+    f = OrientationRateEKF(p)
+    before = None
+    for k in range(n):
+        j = GYRO_BIAS.start + 2
+        was = f.full_covariance()[j, j]
+        f.update_imu(t[k], gyr[k], acc[k])
+        if f.front.state.at_rest:
+            before, after = was, f.full_covariance()[j, j]
+            T = f.front.state.rest_time - 1.0 / rate             # the candidate's samples
+            break
+    assert before is not None
+    r = p.gyro_noise_density ** 2 / T + p.rest_rate_std ** 2
+    assert after < 1.1 / (1.0 / before + 1.0 / r)            # one read-off of T seconds
+    assert abs(f.gyro_bias()[2] - bz) < 4 * math.sqrt(after)
+
+
 def test_covariance_stays_symmetric_positive_definite():
     rec = simulate(SimConfig(duration=30.0, seed=5))
     f = OrientationEKF(EkfParams())

@@ -58,3 +58,31 @@ def align_attitude_rate(s: Any, gyr: ArrayLike, acc: ArrayLike) -> None:
     """
     s.q = from_up(*acc)
     s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
+
+
+def rest_candidate(c: list[float], fs: Any, gx: float, gy: float, gz: float, dt: float
+                   ) -> tuple[float, float, float, float] | None:
+    """Sum the gyroscope over a candidate rest; when the detector confirms it, return it.
+
+    ``c`` is the model's ``[Σ gx dt, Σ gy dt, Σ gz dt, T]``, ``fs`` the front end's state. The
+    samples of ``rest_min_duration`` that confirmed a rest were at rest too; the models with
+    a rate state read the bias off through per-sample zero-rate updates from the confirmation
+    on, and take these at once: ``(T, mean rate)`` (s, rad/s) at the first sample at rest.
+    """
+    if fs.rest_time <= 0.0:
+        if c[3]:
+            c[0] = c[1] = c[2] = c[3] = 0.0
+        return None
+    if not fs.at_rest:
+        c[0] += gx * dt
+        c[1] += gy * dt
+        c[2] += gz * dt
+        c[3] += dt
+        return None
+    if not c[3]:
+        return None
+    T = c[3]
+    out = (T, c[0] / T, c[1] / T, c[2] / T)
+    c[0] = c[1] = c[2] = c[3] = 0.0
+    return out
+

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import rate_predict, rate_updates
-from .common import align_attitude_rate, propagate_attitude, rotation_noise
+from .common import align_attitude_rate, propagate_attitude, rest_candidate, rotation_noise
 from ..codegen import packed_index
 from ..estimate import Estimate, Reject, Status
 from ..filter import Filter
@@ -79,6 +79,7 @@ class RateState:
     b: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])        # rad/s
     omega: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])    # rad/s, the state
     P: tuple[float, ...] = ()             # 45 floats: packed [δθ_w, δω, δb_g] covariance
+    rest_cand: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
 
 
 class OrientationRateEKF(Filter):
@@ -180,6 +181,21 @@ class OrientationRateEKF(Filter):
         s.b = [b[0] + d6 * g, b[1] + d7 * g, b[2] + d8 * g]
         return d2 * g
 
+    def _candidate_readoff(self, T: float, gx: float, gy: float, gz: float) -> None:
+        """Read the bias off the mean rate of a rest's confirming ``T`` s (once per rest)."""
+        s, co = self.state, self.front.coef
+        P = self._unpack(s.P)
+        r = co.gyro_var / T + self.params.rest_rate_std ** 2
+        for j, g in zip(range(GYRO_BIAS.start, GYRO_BIAS.stop), (gx, gy, gz)):
+            h = P[:, j].copy()
+            k = h / (h[j] + r)
+            P -= np.outer(k, h)
+            d = k * (g - s.b[j - GYRO_BIAS.start])
+            s.q = list(inject(*s.q, d[0], d[1], d[2]))
+            s.omega = [a + e for a, e in zip(s.omega, d[OMEGA])]
+            s.b = [a + e for a, e in zip(s.b, d[GYRO_BIAS])]
+        s.P = _pack(0.5 * (P + P.T))
+
     def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> bool:
         """Process one IMU sample (see :meth:`.Filter.update_imu`)."""
         r = propagate_attitude(self, t, gyr, acc)
@@ -218,6 +234,10 @@ class OrientationRateEKF(Filter):
         s.b = [b0 + D[6], b1 + D[7], b2 + D[8]]
         if zt is not None and zt[2]:
             fe.tilt_lowpass_correct(D[0], D[1])
+        if p.rest_updates:
+            cand = rest_candidate(s.rest_cand, fs, gx, gy, gz, dt)
+            if cand is not None:
+                self._candidate_readoff(*cand)
         if fs.status != Status.RUNNING:
             fe.update_status(self)
         return True
