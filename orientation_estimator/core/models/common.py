@@ -85,4 +85,3 @@ def rest_candidate(c: list[float], fs: Any, gx: float, gy: float, gz: float, dt:
     out = (T, c[0] / T, c[1] / T, c[2] / T)
     c[0] = c[1] = c[2] = c[3] = 0.0
     return out
-
