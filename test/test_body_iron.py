@@ -27,18 +27,12 @@ def appears():
 def test_an_offset_that_appears_is_found_and_corrects_the_heading(appears):
     f, r = run(appears)
     iron = f.front.hard_iron
-    # Within the fit's acceptance residual (1.5 µT): over seeds 1-5 the error is 0.1-1.2 µT.
-    assert np.linalg.norm(np.array(iron.offset) - HARD) < 1.5e-6
-    # The heading once it has converged (some 10 s after the offset is found), pooled over
-    # three seeds: one seed's ratio moves by ±0.2 with any change of the alignment.
-    on, off = [], []
-    for rec in [appears] + [simulate(dataclasses.replace(BASE, seed=k)) for k in (2, 3)]:
-        late = rec.t > 55.0
-        for online, out in ((True, on), (False, off)):
-            _, res = run(rec, online)
-            out.append(np.degrees(error_angles(res.q[late], rec.q_true[late])[1]))
-    rms = [np.sqrt(np.mean(np.concatenate(x) ** 2)) for x in (on, off)]
-    assert rms[0] < 0.5 * rms[1]
+    assert np.linalg.norm(np.array(iron.offset) - HARD) < 1e-6
+    late = appears.t > 55.0                  # the heading then converges in some 10 s
+    _, plain = run(appears, online=False)
+    head_on = np.degrees(error_angles(r.q[late], appears.q_true[late])[1])
+    head_off = np.degrees(error_angles(plain.q[late], appears.q_true[late])[1])
+    assert np.sqrt(np.mean(head_on ** 2)) < 0.5 * np.sqrt(np.mean(head_off ** 2))
 
 
 def test_no_offset_without_iron_at_rest_or_for_a_field_changed_in_the_world():

@@ -25,9 +25,6 @@ if TYPE_CHECKING:                                  # only for the annotations
 MAG_GATE_TAU = 0.4
 """Time constant (s) of the low-passed heading innovation that the magnetometer gate tests."""
 
-MAG_REFERENCE_MAX_TIME = 10.0
-"""Seconds after which the reference window is no longer restarted by an inconsistent sample."""
-
 _EYE = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
@@ -55,10 +52,6 @@ class FrontState:
     mag_ref_dip: float = math.nan
     mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     mag_ref_ok: bool = False
-    t_mag_ref_start: float = math.nan      # first sample of the reference learning
-    t_mag_ref_window: float = math.nan     # first sample of its current window
-    t_mag_ref_last: float = math.nan
-    t_mag_ref_done: float = math.nan
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
@@ -303,22 +296,15 @@ class FrontEnd:
         hn = math.sqrt(wx * wx + wy * wy)
         dip = math.atan2(-wz, hn)
         s.mag_rejected = True
-        self._relearn_mag_reference(t)
         if not s.mag_ref_ok:
             vx, vy, _ = model.attitude_variances()
             lim = p.aligned_tilt_std ** 2
             if not (vx < lim and vy < lim):
                 s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
                 return False
-            if self._learn_mag_reference(t, mn, dip) and iron is not None:
-                iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
+            self._learn_mag_reference(mn, dip)
             if iron is not None:
                 iron.note_reference(raw)
-            if not s.mag_ref_ok:
-                # Not fused before the window is complete: a field not yet known to be
-                # the reference must not set the heading (a transient at the start did).
-                s.counters[Reject.MAG_BEFORE_ALIGNED] += 1
-                return False
         elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
             s.counters[Reject.MAG_NORM] += 1
             s.t_mag_disturbed = t
@@ -397,38 +383,14 @@ class FrontEnd:
         iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
         s.mag_ref_sum = [0.0, 0.0, 0.0]
         s.mag_ref_ok = False
-        s.t_mag_ref_start = math.nan          # a new window, with a new restart budget
 
-    def _learn_mag_reference(self, t: float, norm: float, dip: float) -> bool:
-        """Add one sample to the reference norm/dip being learnt; return whether it restarted.
-
-        The reference is the mean over ``mag_reference_time`` of a self-consistent field: a
-        sample off the mean so far by more than half a tolerance (norm or dip) starts the
-        window again from itself, so that a transient disturbance while learning (a spike, a
-        magnet passing) is not taken as the earth's field, which the norm and dip tests would
-        then reject for the rest of the run. After MAG_REFERENCE_MAX_TIME of restarts the
-        window is taken as it is (a field disturbed everywhere must not keep 9D unaligned).
-        """
+    def _learn_mag_reference(self, norm: float, dip: float) -> None:
         s, p = self.state, self.params
         acc = s.mag_ref_sum
-        restart = False
-        if acc[2] == 0.0:
-            if math.isnan(s.t_mag_ref_start):
-                s.t_mag_ref_start = t
-            s.t_mag_ref_window = s.t_mag_ref_last = t
-        elif t - s.t_mag_ref_start < MAG_REFERENCE_MAX_TIME and (
-                (p.mag_reference_norm <= 0
-                 and abs(norm * acc[2] / acc[0] - 1.0) > 0.5 * p.mag_norm_tolerance)
-                or (math.isnan(p.mag_reference_dip)
-                    and abs(dip - acc[1] / acc[2]) > 0.5 * p.mag_dip_tolerance)):
-            acc[0] = acc[1] = acc[2] = 0.0
-            s.t_mag_ref_window = t
-            restart = True
-        period = t - s.t_mag_ref_last if t > s.t_mag_ref_last else s.dt
-        s.t_mag_ref_last = t
         acc[0] += norm
         acc[1] += dip
         acc[2] += 1.0
+        n_needed = max(1.0, p.mag_reference_time / s.dt_mag_last)
         if p.mag_reference_norm > 0:
             s.mag_ref_norm = p.mag_reference_norm
         else:
@@ -437,22 +399,5 @@ class FrontEnd:
             s.mag_ref_dip = acc[1] / acc[2]
         else:
             s.mag_ref_dip = p.mag_reference_dip
-        if t - s.t_mag_ref_window + period >= p.mag_reference_time:   # the window's samples
+        if acc[2] >= n_needed:
             s.mag_ref_ok = True
-            s.t_mag_ref_done = t
-        return restart
-
-    def _relearn_mag_reference(self, t: float) -> None:
-        """Learn the reference again if still aligning and nothing passed since it was learnt.
-
-        A disturbance that lasted the whole window must not keep 9D aligning.
-        """
-        s, p = self.state, self.params
-        if (s.status == Status.ALIGNING and s.mag_ref_ok and not math.isnan(s.t_mag_ref_done)
-                and (p.mag_reference_norm <= 0 or math.isnan(p.mag_reference_dip))
-                and t - max(s.t_mag_fused, s.t_mag_ref_done) > MAG_REFERENCE_MAX_TIME):
-            s.mag_ref_ok = False
-            s.mag_ref_sum = [0.0, 0.0, 0.0]
-            s.t_mag_ref_start = math.nan
-            if self.hard_iron is not None:
-                self.hard_iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
