@@ -123,21 +123,21 @@ def test_bias_read_off_uses_the_samples_that_confirmed_the_rest():
     assert abs(f.gyro_bias()[2] - bz) < 4 * math.sqrt(f.bias_covariance()[2, 2])
 
 
-def test_rate_model_reads_the_confirming_samples_off_at_confirmation():
-    # orientation_rate reads the bias off by per-sample zero-rate updates from the
+@pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])
+def test_rate_models_read_the_confirming_samples_off_at_confirmation(model):
+    # The rate models read the bias off by per-sample zero-rate updates from the
     # confirmation on; the rest_min_duration before it is one read-off at confirmation.
-    from orientation_estimator.core.models.orientation_rate import (GYRO_BIAS,
-                                                                    OrientationRateEKF)
+    from orientation_estimator.core import make_filter
     rate, n, bz = 100.0, 300, 0.02
     rng = np.random.default_rng(4)
     t = np.arange(n) / rate
     gyr = np.array([0.0, 0.0, bz]) + 0.003 * rng.standard_normal((n, 3))
     acc = np.tile([0.0, 0.0, G], (n, 1)) + 0.03 * rng.standard_normal((n, 3))
-    p = EkfParams(model='orientation_rate', use_mag=False)
-    f = OrientationRateEKF(p)
+    p = EkfParams(model=model, use_mag=False)
+    f = make_filter(p)
+    j = 8                                       # δb_z, in both models' error state
     before = None
     for k in range(n):
-        j = GYRO_BIAS.start + 2
         was = f.full_covariance()[j, j]
         f.update_imu(t[k], gyr[k], acc[k])
         if f.front.state.at_rest:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from ..params import EkfCoefficients, EkfParams
@@ -85,3 +86,20 @@ def rest_candidate(c: list[float], fs: Any, gx: float, gy: float, gz: float, dt:
     out = (T, c[0] / T, c[1] / T, c[2] / T)
     c[0] = c[1] = c[2] = c[3] = 0.0
     return out
+
+
+def bias_readoff(P: np.ndarray, b: list[float], j0: int, r: float,
+                 g: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Read the gyroscope bias (error states ``j0 .. j0+2``) off the mean rate ``g`` at rest.
+
+    Three scalar updates ``g_j = b_j + e`` (variance ``r``), each at the state corrected so
+    far; returns the new covariance and the total error-state correction.
+    """
+    dx = np.zeros(P.shape[0])
+    for j in range(3):
+        i = j0 + j
+        h = P[:, i].copy()
+        k = h / (h[i] + r)
+        P = P - np.outer(k, h)
+        dx += k * (g[j] - b[j] - dx[i])
+    return 0.5 * (P + P.T), dx

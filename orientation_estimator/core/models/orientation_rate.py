@@ -38,7 +38,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import rate_predict, rate_updates
-from .common import align_attitude_rate, propagate_attitude, rest_candidate, rotation_noise
+from .common import (align_attitude_rate, bias_readoff, propagate_attitude, rest_candidate,
+                     rotation_noise)
 from ..codegen import packed_index
 from ..estimate import Estimate, Reject, Status
 from ..filter import Filter
@@ -188,18 +189,13 @@ class OrientationRateEKF(Filter):
 
     def _candidate_readoff(self, T: float, gx: float, gy: float, gz: float) -> None:
         """Read the bias off the mean rate of a rest's confirming ``T`` s (once per rest)."""
-        s, co = self.state, self.front.coef
-        P = self._unpack(s.P)
-        r = co.gyro_var / T + self.params.rest_rate_std ** 2
-        for j, g in zip(range(GYRO_BIAS.start, GYRO_BIAS.stop), (gx, gy, gz)):
-            h = P[:, j].copy()
-            k = h / (h[j] + r)
-            P -= np.outer(k, h)
-            d = k * (g - s.b[j - GYRO_BIAS.start])
-            s.q = list(inject(*s.q, d[0], d[1], d[2]))
-            s.omega = [a + e for a, e in zip(s.omega, d[OMEGA])]
-            s.b = [a + e for a, e in zip(s.b, d[GYRO_BIAS])]
-        s.P = _pack(0.5 * (P + P.T))
+        s = self.state
+        r = self.front.coef.gyro_var / T + self.params.rest_rate_std ** 2
+        P, d = bias_readoff(self._unpack(s.P), s.b, GYRO_BIAS.start, r, (gx, gy, gz))
+        s.P = _pack(P)
+        s.q = list(inject(*s.q, d[0], d[1], d[2]))
+        s.omega = [a + e for a, e in zip(s.omega, d[OMEGA])]
+        s.b = [a + e for a, e in zip(s.b, d[GYRO_BIAS])]
 
     def update_imu(self, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> bool:
         """Process one IMU sample (see :meth:`.Filter.update_imu`)."""

@@ -38,7 +38,8 @@ from numpy.typing import ArrayLike
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.linalg.lapack import dposv as _dposv
 
-from .common import align_attitude_rate, propagate_attitude, rotation_noise
+from .common import (align_attitude_rate, bias_readoff, propagate_attitude, rest_candidate,
+                     rotation_noise)
 from ..estimate import Estimate, Health, Reject, Status
 from ..filter import Filter
 from ..kinematics.discretize import van_loan
@@ -103,6 +104,7 @@ class RigidBodyState:
     P: np.ndarray = field(default_factory=lambda: np.zeros((ERROR_STATES, ERROR_STATES)))
     origin_t: float = math.nan   # s, when the position origin was set
     navigating: bool = False     # aligned once: the position integrates
+    rest_cand: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
 
 
 class RigidBodyEKF(Filter):
@@ -291,6 +293,13 @@ class RigidBodyEKF(Filter):
         self._update(HT, zr[0], zr[1], gate, _ACC_ROWS)
         if not fs.acc_rejected:
             fs.acc_updates += 1
+        if p.rest_updates:
+            cand = rest_candidate(s.rest_cand, fs, gx, gy, gz, dt)
+            if cand is not None:              # the rest's confirming samples, read off at once
+                T = cand[0]
+                s.P, dx = bias_readoff(s.P, s.b, GYRO_BIAS.start,
+                                       co.gyro_var / T + p.rest_rate_std ** 2, cand[1:])
+                self._correct(list(dx))
         if fs.status != Status.RUNNING:
             fe.update_status(self)
         if not s.navigating:                  # not aligned yet, or aligned just now
