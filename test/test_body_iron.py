@@ -101,6 +101,11 @@ def test_an_offset_present_from_the_start_is_found_and_the_reference_relearnt():
     f, r = run(rec)
     front = f.front
     assert np.linalg.norm(np.array(front.hard_iron.offset) - HARD) < 1e-6
+    # Found before the first window ends: the window so far is tested every second.
+    early = rec.t < EkfParams().mag_iron_window
+    e, _ = run(dataclasses.replace(rec, t=rec.t[early], gyr=rec.gyr[early], acc=rec.acc[early],
+                                   mag=rec.mag[early]))
+    assert any(e.front.hard_iron.offset)
     earth = np.linalg.norm(rec.mag[0] - HARD)               # the field without the magnet
     assert abs(front.state.mag_ref_norm / earth - 1) < 0.02 and front.state.mag_ref_ok
     late = rec.t > 30.0
@@ -109,3 +114,29 @@ def test_an_offset_present_from_the_start_is_found_and_the_reference_relearnt():
     head_off = np.sqrt(np.mean(np.degrees(
         error_angles(plain.q[late], rec.q_true[late])[1]) ** 2))
     assert head_on < 2.0 and head_off > 10.0
+
+
+@pytest.mark.parametrize('change', [{'mag_norm_tolerance': 0.0808}, {'mag_iron_window': 12.0},
+                                    {'mag_hard_iron_online': False}])
+def test_a_retune_keeps_the_learnt_offset_or_relearns_the_reference(change):
+    # ros2 param set while running: retuning the online test keeps its offset; switching
+    # it off drops the offset and learns the reference again from the raw field. Either way
+    # the field goes on being fused (a rebuilt test had lost the offset with the reference
+    # still the corrected one: 81 of 6000 samples fused in the 30 s after).
+    rec = simulate(dataclasses.replace(BASE, iron_start=0.0))
+    p = EkfParams()
+    f = make_filter(p)
+    half = rec.t < 30.0
+    run_batch(p, rec.t[half], rec.gyr[half], rec.acc[half], rec.t[half], rec.mag[half], ekf=f)
+    assert np.linalg.norm(np.array(f.front.hard_iron.offset) - HARD) < 1e-6
+    f.set_params(dataclasses.replace(p, **change))
+    used = f.front.state.mag_updates
+    late = ~half
+    run_batch(f.params, rec.t[late], rec.gyr[late], rec.acc[late], rec.t[late], rec.mag[late],
+              ekf=f)
+    assert f.front.state.mag_updates - used > 0.5 * late.sum()
+    if f.front.hard_iron is not None:
+        assert np.linalg.norm(np.array(f.front.hard_iron.offset) - HARD) < 1e-6
+    else:
+        raw = np.linalg.norm(rec.mag[late], axis=1).mean()
+        assert abs(f.front.state.mag_ref_norm / raw - 1.0) < 0.1

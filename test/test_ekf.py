@@ -146,8 +146,29 @@ def test_rate_models_read_the_confirming_samples_off_at_confirmation(model):
             break
     assert before is not None
     r = p.gyro_noise_density ** 2 / T + p.rest_rate_std ** 2
-    assert after < 1.1 / (1.0 / before + 1.0 / r)            # one read-off of T seconds
+    expected = 1.0 / (1.0 / before + 1.0 / r)                 # one read-off of T seconds
+    assert 0.9 * expected < after < 1.1 * expected
     assert abs(f.gyro_bias()[2] - bz) < 4 * math.sqrt(after)
+
+
+@pytest.mark.parametrize('model', ['orientation', 'orientation_rate', 'rigid_body'])
+def test_a_gap_inside_a_candidate_rest_drops_its_samples(model):
+    # 1 s quiet at bias 0.015 (a candidate, not yet confirmed), a 2 s gap (a restart: the
+    # bias changed to 0), then still: the read-off at the next rest holds none of the samples
+    # from before the gap.
+    from orientation_estimator.core import make_filter
+    rate = 100.0
+    rng = np.random.default_rng(5)
+    t = np.r_[np.arange(100), np.arange(300, 600)] / rate
+    bias = np.where(t < 2.0, 0.015, 0.0)
+    gyr = np.c_[np.zeros((len(t), 2)), bias] + 0.003 * rng.standard_normal((len(t), 3))
+    acc = np.tile([0.0, 0.0, G], (len(t), 1)) + 0.03 * rng.standard_normal((len(t), 3))
+    f = make_filter(EkfParams(model=model, use_mag=False))
+    for k in range(len(t)):
+        f.update_imu(t[k], gyr[k], acc[k])
+        summed = f.state.rest_sum if model == 'orientation' else f.state.rest_cand
+        assert summed[3] <= f.front.state.rest_time + 1e-9
+    assert f.front.state.at_rest
 
 
 def test_covariance_stays_symmetric_positive_definite():

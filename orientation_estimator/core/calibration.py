@@ -297,6 +297,11 @@ class BodyIronTest:
         self.pool: list[Array] | None = None    # sums of the windows behind the offset
         self._clear(math.nan)
 
+    def retune(self, window: float, min_offset: float, norm_tolerance: float) -> None:
+        """Take new settings, keeping what was learnt; the current window starts again."""
+        self.window, self.min_offset, self.tol = window, min_offset * 1e6, norm_tolerance
+        self._clear(math.nan)
+
     def _clear(self, t0: float) -> None:
         self.t0, self.t_next = t0, -math.inf
         self.S = np.zeros((4, 4))

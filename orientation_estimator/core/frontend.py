@@ -95,12 +95,25 @@ class FrontEnd:
         self.mag_cal = (p.mag_hard_iron, p.mag_soft_iron) if (
             any(p.mag_hard_iron) or p.mag_soft_iron != _EYE) else None
         keep = getattr(self, 'hard_iron', None)
+        relearn = False
         if not p.mag_hard_iron_online:
+            # An offset no longer applied: the reference was learnt with it.
+            relearn = keep is not None and (any(keep.offset) or bool(keep.ref_offset.any()))
             self.hard_iron = None
-        elif keep is None or (keep.window, keep.min_offset, keep.tol) != (
-                p.mag_iron_window, p.mag_iron_min_offset * 1e6, p.mag_norm_tolerance):
+        elif keep is None:
+            # A new test needs the reference samples, which only its learning gives.
             self.hard_iron = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset,
                                           p.mag_norm_tolerance)
+            relearn = self.state.mag_ref_ok
+        elif (keep.window, keep.min_offset, keep.tol) != (
+                p.mag_iron_window, p.mag_iron_min_offset * 1e6, p.mag_norm_tolerance):
+            # Retuned: keep what was learnt (offset, reference sample, pooled windows) and
+            # start the current window again with the new settings.
+            keep.retune(p.mag_iron_window, p.mag_iron_min_offset, p.mag_norm_tolerance)
+        s = self.state
+        if relearn and (p.mag_reference_norm <= 0 or math.isnan(p.mag_reference_dip)):
+            s.mag_ref_sum = [0.0, 0.0, 0.0]
+            s.mag_ref_ok = False
 
     # -- IMU -----------------------------------------------------------------------------------
 

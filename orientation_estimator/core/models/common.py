@@ -70,10 +70,11 @@ def rest_candidate(c: list[float], fs: Any, gx: float, gy: float, gz: float, dt:
     a rate state read the bias off through per-sample zero-rate updates from the confirmation
     on, and take these at once: ``(T, mean rate)`` (s, rad/s) at the first sample at rest.
     """
-    if fs.rest_time <= 0.0:
+    if fs.rest_time <= 0.0 or c[3] > fs.rest_time:   # no candidate, or one from before a gap
         if c[3]:
             c[0] = c[1] = c[2] = c[3] = 0.0
-        return None
+        if fs.rest_time <= 0.0:
+            return None
     if not fs.at_rest:
         c[0] += gx * dt
         c[1] += gy * dt

@@ -125,6 +125,7 @@ class OrientationEKF(Filter):
                 acc: tuple[float, float, float]) -> None:
         """After a gap: keep q and the bias, widen the attitude covariance."""
         s = self.state
+        s.rest_sum = [0.0, 0.0, 0.0, 0.0]          # a rest does not span a gap
         P = unpack_covariance(s.P)
         s.P = self._initial_covariance((P[3, 3], P[4, 4], P[5, 5]))
 
@@ -301,8 +302,10 @@ class OrientationEKF(Filter):
             # it: the rest_min_duration that proved the stand-still was still. Read off
             # from confirmation only, a 3 s rest gave 0.5 s of data (the detector's low-pass
             # settling plus the 1.5 s), and the 6D heading drifted from the bias that was
-            # left (bench/robustness.py, every class: 6D 0.27 -> 0.20 deg on clean).
+            # left (bench/robustness.py, 3 seeds: 6D clean 0.27 -> 0.18 deg).
             acc_r = s.rest_sum
+            if acc_r[3] > fs.rest_time:       # summed before a gap (the detector restarted)
+                acc_r[0] = acc_r[1] = acc_r[2] = acc_r[3] = 0.0
             acc_r[0] += gx * dt
             acc_r[1] += gy * dt
             acc_r[2] += gz * dt

@@ -119,6 +119,7 @@ class OrientationRateEKF(Filter):
     def realign(self, t: float, gyr: Vec3, acc: Vec3) -> None:
         """After a gap: keep q and the bias (and its variance), widen the rest."""
         s = self.state
+        s.rest_cand = [0.0, 0.0, 0.0, 0.0]          # a rest does not span a gap
         s.P = self._initial_full(keep=s.P)
         s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
 
