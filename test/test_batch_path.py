@@ -317,7 +317,12 @@ def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):
         time.sleep(0.05)
     if len(kids) < 2:
         pytest.skip('replay did not fork its reader and writer here (one core?)')
-    time.sleep(1.0)
+    # Interrupt once the writer has written something, long before the end (a fixed sleep
+    # let a fast replay finish first on a loaded machine).
+    while time.monotonic() < deadline and p.poll() is None and not any(
+            f.stat().st_size > 0 for f in out.glob('*.mcap')):
+        time.sleep(0.02)
+    assert p.poll() is None, 'replay ended before it could be interrupted'
     p.send_signal(signal.SIGINT)
     text, _ = p.communicate(timeout=60)
     assert p.returncode == 130, text

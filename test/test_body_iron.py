@@ -140,3 +140,16 @@ def test_a_retune_keeps_the_learnt_offset_or_relearns_the_reference(change):
     else:
         raw = np.linalg.norm(rec.mag[late], axis=1).mean()
         assert abs(f.front.state.mag_ref_norm / raw - 1.0) < 0.1
+
+
+def test_a_zero_magnetometer_sample_is_counted_and_not_fitted():
+    # Some drivers send zeros for an invalid reading: rejected as a zero vector before the
+    # sphere fit sees it (it would inflate the window's residual).
+    from orientation_estimator.core import Reject
+    rec = simulate(dataclasses.replace(BASE, duration=8.0, iron_start=0.0))
+    f, _ = run(rec)
+    iron, n, zeros = f.front.hard_iron, f.front.hard_iron.n, f.counters[Reject.ZERO_VECTOR]
+    t = rec.t[-1] + 1.0                    # past the test's next sample time
+    f.update_imu(t, rec.gyr[-1], rec.acc[-1])
+    assert not f.update_mag(t, (0.0, 0.0, 0.0))
+    assert iron.n == n and f.counters[Reject.ZERO_VECTOR] == zeros + 1

@@ -1,5 +1,6 @@
 """The quaternion EKF on simulated data: poses by hand, convergence, biases, robustness."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -169,6 +170,24 @@ def test_a_gap_inside_a_candidate_rest_drops_its_samples(model):
         summed = f.state.rest_sum if model == 'orientation' else f.state.rest_cand
         assert summed[3] <= f.front.state.rest_time + 1e-9
     assert f.front.state.at_rest
+
+
+@pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])
+def test_rest_updates_switched_off_during_a_candidate_leave_no_stale_sums(model):
+    from orientation_estimator.core import make_filter
+    rate = 100.0
+    rng = np.random.default_rng(6)
+    t = np.arange(400) / rate
+    gyr = 0.003 * rng.standard_normal((400, 3))
+    gyr[100:250] += 0.5                        # 1 s still, 1.5 s of rotation, still again
+    acc = np.tile([0.0, 0.0, G], (400, 1)) + 0.03 * rng.standard_normal((400, 3))
+    p = EkfParams(model=model, use_mag=False)
+    f = make_filter(p)
+    for k in range(400):
+        if k in (90, 300):                     # off in the first candidate, on in the second
+            f.set_params(dataclasses.replace(f.params, rest_updates=k == 300))
+        f.update_imu(t[k], gyr[k], acc[k])
+        assert f.state.rest_cand[3] <= f.front.state.rest_time + 1e-9
 
 
 def test_covariance_stays_symmetric_positive_definite():

@@ -278,7 +278,7 @@ class FrontEnd:
         if self.mag_cal is not None:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
         iron = self.hard_iron
-        if iron is not None:
+        if iron is not None and mx * mx + my * my + mz * mz > 1e-18:   # not a zero sample
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
             # Between its samples (20 per second) inside a window, update() returns at once.
             if not (t < iron.t_next and t < iron.t0 + iron.window):

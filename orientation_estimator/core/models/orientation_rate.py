@@ -236,10 +236,9 @@ class OrientationRateEKF(Filter):
         s.b = [b0 + D[6], b1 + D[7], b2 + D[8]]
         if zt is not None and zt[2]:
             fe.tilt_lowpass_correct(D[0], D[1])
-        if p.rest_updates:
-            cand = rest_candidate(s.rest_cand, fs, gx, gy, gz, dt)
-            if cand is not None:
-                self._candidate_readoff(*cand)
+        cand = rest_candidate(s.rest_cand, fs, gx, gy, gz, dt)   # summed even when off
+        if cand is not None and p.rest_updates:
+            self._candidate_readoff(*cand)
         if fs.status != Status.RUNNING:
             fe.update_status(self)
         return True
