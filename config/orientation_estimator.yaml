@@ -241,7 +241,7 @@
     # magnetometer soft-iron correction, 3×3 row-major
     #   default [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], range [-10, 10]
     mag_soft_iron: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    # apply an online hard-iron offset where windowed sphere fits evidence a body-fixed field change (magnet attached to the sensor)
+    # apply an online hard-iron offset where windowed sphere fits evidence a body-fixed field change (magnet attached to the sensor); needs the reference learnt, so it is inactive when both mag_reference_norm and mag_reference_dip are given
     #   default true
     mag_hard_iron_online: true
     # online hard iron: length of each sphere-fit window, s

@@ -181,7 +181,8 @@ SCHEMA: tuple[Param, ...] = (
     # issue 15: the online hard iron (core/calibration.py BodyIronTest).
     _p('mag_hard_iron_online', _E.mag_hard_iron_online,
        'apply an online hard-iron offset where windowed sphere fits evidence a body-fixed '
-       'field change (magnet attached to the sensor)'),
+       'field change (magnet attached to the sensor); needs the reference learnt, so it is '
+       'inactive when both mag_reference_norm and mag_reference_dip are given'),
     _p('mag_iron_window', _E.mag_iron_window,
        'online hard iron: length of each sphere-fit window, s', 1.0, 600.0),
     _p('mag_iron_min_offset', _E.mag_iron_min_offset,
