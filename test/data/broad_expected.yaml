@@ -8,6 +8,9 @@
 # in-sample 9D 1.714, 6D 2.193; out-of-fold 9D 1.701, 6D 2.166; with the 2σ coverage band
 # that --cv now applies by default (acc15): out-of-fold 9D 1.886, 6D 2.193
 # (VQF real-time 2.363, 2.244). Before it: 9D 1.817 (trial 32 1.91, 34 2.78, 36 1.77, 26 1.52).
+# Issue 15's second session (offset present from the start, read-off of a rest's confirming
+# samples; limits unchanged): in-sample 9D 1.700, 6D 2.195; out-of-fold 9D 1.855, 6D 2.195;
+# orientation_rate 9D 1.664, rigid_body (hand-held) 1.745.
 mean_total_9d_max: 1.80
 mean_total_6d_max: 2.25
 # The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
