@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -236,6 +237,18 @@ class HardIronEstimator:
         return self.theta[:3] * 1e-6
 
 
+class _Fit(NamedTuple):
+    """One window's sphere fit and what :class:`BodyIronTest`'s tests found (µT)."""
+
+    b: Array            # the offset
+    r2: float           # the sphere's radius, squared
+    vertical: float     # the field's vertical component, from the attitude regression
+    ok: bool            # well determined, a sphere, the Earth field's radius, vertical agrees
+    matters: bool       # large enough, and the raw norms scatter
+    own: bool           # explains the reference sample better than the offset applied then
+    clear: bool         # ... by more than 3 residuals
+
+
 class BodyIronTest:
     r"""Online hard-iron offset, applied only where the body-fixed hypothesis is evidenced.
 
@@ -287,7 +300,6 @@ class BodyIronTest:
 
     def __init__(self, window: float = 10.0, min_offset: float = 3e-6,
                  norm_tolerance: float = 0.08) -> None:
-        self.window, self.min_offset, self.tol = window, min_offset * 1e6, norm_tolerance
         self.offset = (0.0, 0.0, 0.0)
         self.accepted = self.rejected = 0
         self.candidate: Array | None = None
@@ -295,7 +307,7 @@ class BodyIronTest:
         self.relearn = 0.0
         self.ref_offset = np.zeros(3)           # µT, the offset applied to the reference sample
         self.pool: list[Array] | None = None    # sums of the windows behind the offset
-        self._clear(math.nan)
+        self.retune(window, min_offset, norm_tolerance)
 
     def retune(self, window: float, min_offset: float, norm_tolerance: float) -> None:
         """Take new settings, keeping what was learnt; the current window starts again."""
@@ -352,7 +364,7 @@ class BodyIronTest:
         if self.n % 20 == 0 and not any(self.ref_offset):
             self._early(ref_norm * 1e6)
 
-    def _fit(self, ref: float) -> tuple | None:
+    def _fit(self, ref: float) -> _Fit | None:
         """Fit the window; None if degenerate, else its offset and what the tests found."""
         try:
             Si = np.linalg.inv(self.S)
@@ -389,18 +401,18 @@ class BodyIronTest:
               and float(np.linalg.norm(th_up[:3] - b)) < self.AGREE_MAX)
         matters = (float(np.linalg.norm(b)) > self.min_offset
                    and math.sqrt(self.Sraw / self.n) > max(self.RAW_MIN, 3 * residual))
-        return b, r2, float(th_up[3]), ok, matters, own, clear
+        return _Fit(b, r2, float(th_up[3]), ok, matters, own, clear)
 
-    def _relearn_if_clear(self, fit: tuple) -> bool:
+    def _relearn_if_clear(self, fit: _Fit) -> bool:
         """Apply a clear offset of the reference; ask for the reference again if it changed."""
-        b, r2, vertical, ok, matters, own, clear = fit
-        if not (ok and matters and clear):
+        if not (fit.ok and fit.matters and fit.clear):
             return False
+        b = fit.b
         self._apply(b)
         change = float(np.linalg.norm(b - self.ref_offset))
         if change >= self.AGREE_MAX:
             self.ref_offset = b
-            horizontal = math.sqrt(max(r2 - vertical ** 2, 1e-12))
+            horizontal = math.sqrt(max(fit.r2 - fit.vertical ** 2, 1e-12))
             self.relearn = math.atan2(change, horizontal) ** 2
         return True
 
@@ -410,7 +422,7 @@ class BodyIronTest:
         Such an offset needs no second window: the reference sample is its second observation.
         """
         fit = self._fit(ref)
-        if (fit is not None and float(np.linalg.norm(fit[0] - self.ref_offset)) >= self.AGREE_MAX
+        if (fit is not None and float(np.linalg.norm(fit.b - self.ref_offset)) >= self.AGREE_MAX
                 and self._relearn_if_clear(fit)):
             self.accepted += 1
             self.candidate = None
@@ -420,12 +432,12 @@ class BodyIronTest:
         if self.n < 20:
             return
         fit = self._fit(ref)
-        if fit is None or not fit[3]:
+        if fit is None or not fit.ok:
             self.rejected += 1
             return
         self.accepted += 1
-        b, _, _, _, matters, own, clear = fit
-        if matters:
+        b, own = fit.b, fit.own
+        if fit.matters:
             if self._relearn_if_clear(fit):
                 pass    # present when the reference was learnt: applied, reference re-learnt
             elif own:

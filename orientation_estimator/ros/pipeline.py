@@ -185,11 +185,7 @@ class Pipeline:
         self.ekf.set_params(new)
         self.values = merged
         self._max_dt_ns = int(merged['max_dt'] * 1e9)
-        self._forward_ns = self._forward_limit()
-
-    def _forward_limit(self) -> int:
-        """Return the longest step ahead that stays on the timeline, ns."""
-        return forward_limit(self.period_ns, self._max_dt_ns)
+        self._forward_ns = forward_limit(self.period_ns, self._max_dt_ns)
 
     # -- inputs --------------------------------------------------------------------------------
 

@@ -61,20 +61,22 @@ def align_attitude_rate(s: Any, gyr: ArrayLike, acc: ArrayLike) -> None:
     s.omega = [gyr[0] - s.b[0], gyr[1] - s.b[1], gyr[2] - s.b[2]]
 
 
-def rest_candidate(c: list[float], fs: Any, gx: float, gy: float, gz: float, dt: float
-                   ) -> tuple[float, float, float, float] | None:
-    """Sum the gyroscope over a candidate rest; when the detector confirms it, return it.
+def rest_candidate(f: Any, gx: float, gy: float, gz: float, dt: float
+                   ) -> tuple[float, tuple[float, float, float]] | None:
+    """Sum the gyroscope over a candidate rest of model ``f``; at its confirmation, return it.
 
-    ``c`` is the model's ``[Σ gx dt, Σ gy dt, Σ gz dt, T]``, ``fs`` the front end's state. The
-    samples of ``rest_min_duration`` that confirmed a rest were at rest too; the models with
-    a rate state read the bias off through per-sample zero-rate updates from the confirmation
-    on, and take these at once: ``(T, mean rate)`` (s, rad/s) at the first sample at rest.
+    The samples of ``rest_min_duration`` that confirmed a rest were at rest too; the models
+    with a rate state read the bias off through per-sample zero-rate updates from the
+    confirmation on, and take these at once: at the first sample at rest (and with
+    ``rest_updates``) the read-off's variance and the candidate's mean rate (rad/s) for
+    :func:`bias_readoff`. The sums (``f.state.rest_cand``: ``[Σ g dt, T]``) are kept whether
+    or not ``rest_updates`` is on; ``realign`` clears them (a rest does not span a gap).
     """
-    if fs.rest_time <= 0.0 or c[3] > fs.rest_time:   # no candidate, or one from before a gap
+    c, fs = f.state.rest_cand, f.front.state
+    if fs.rest_time <= 0.0:
         if c[3]:
             c[0] = c[1] = c[2] = c[3] = 0.0
-        if fs.rest_time <= 0.0:
-            return None
+        return None
     if not fs.at_rest:
         c[0] += gx * dt
         c[1] += gy * dt
@@ -84,9 +86,11 @@ def rest_candidate(c: list[float], fs: Any, gx: float, gy: float, gz: float, dt:
     if not c[3]:
         return None
     T = c[3]
-    out = (T, c[0] / T, c[1] / T, c[2] / T)
+    g = (c[0] / T, c[1] / T, c[2] / T)
     c[0] = c[1] = c[2] = c[3] = 0.0
-    return out
+    if not f.params.rest_updates:
+        return None
+    return f.front.coef.gyro_var / T + f.params.rest_rate_std ** 2, g
 
 
 def bias_readoff(P: np.ndarray, b: list[float], j0: int, r: float,

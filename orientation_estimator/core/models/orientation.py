@@ -303,9 +303,7 @@ class OrientationEKF(Filter):
             # from confirmation only, a 3 s rest gave 0.5 s of data (the detector's low-pass
             # settling plus the 1.5 s), and the 6D heading drifted from the bias that was
             # left (bench/robustness.py, 3 seeds: 6D clean 0.27 -> 0.18 deg).
-            acc_r = s.rest_sum
-            if acc_r[3] > fs.rest_time:       # summed before a gap (the detector restarted)
-                acc_r[0] = acc_r[1] = acc_r[2] = acc_r[3] = 0.0
+            acc_r = s.rest_sum                # (realign clears it: a rest does not span a gap)
             acc_r[0] += gx * dt
             acc_r[1] += gy * dt
             acc_r[2] += gz * dt

@@ -188,11 +188,10 @@ class OrientationRateEKF(Filter):
         s.b = [b[0] + d6 * g, b[1] + d7 * g, b[2] + d8 * g]
         return d2 * g
 
-    def _candidate_readoff(self, T: float, gx: float, gy: float, gz: float) -> None:
-        """Read the bias off the mean rate of a rest's confirming ``T`` s (once per rest)."""
+    def _candidate_readoff(self, r: float, g: tuple[float, float, float]) -> None:
+        """Read the bias off the mean rate ``g`` of a rest's confirming samples (once a rest)."""
         s = self.state
-        r = self.front.coef.gyro_var / T + self.params.rest_rate_std ** 2
-        P, d = bias_readoff(self._unpack(s.P), s.b, GYRO_BIAS.start, r, (gx, gy, gz))
+        P, d = bias_readoff(self._unpack(s.P), s.b, GYRO_BIAS.start, r, g)
         s.P = _pack(P)
         s.q = list(inject(*s.q, d[0], d[1], d[2]))
         s.omega = [a + e for a, e in zip(s.omega, d[OMEGA])]
@@ -236,8 +235,8 @@ class OrientationRateEKF(Filter):
         s.b = [b0 + D[6], b1 + D[7], b2 + D[8]]
         if zt is not None and zt[2]:
             fe.tilt_lowpass_correct(D[0], D[1])
-        cand = rest_candidate(s.rest_cand, fs, gx, gy, gz, dt)   # summed even when off
-        if cand is not None and p.rest_updates:
+        cand = rest_candidate(self, gx, gy, gz, dt)
+        if cand is not None:
             self._candidate_readoff(*cand)
         if fs.status != Status.RUNNING:
             fe.update_status(self)

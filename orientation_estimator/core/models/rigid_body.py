@@ -294,11 +294,9 @@ class RigidBodyEKF(Filter):
         self._update(HT, zr[0], zr[1], gate, _ACC_ROWS)
         if not fs.acc_rejected:
             fs.acc_updates += 1
-        cand = rest_candidate(s.rest_cand, fs, gx, gy, gz, dt)   # summed even when off
-        if cand is not None and p.rest_updates:   # the rest's confirming samples, at once
-            T = cand[0]
-            s.P, dx = bias_readoff(s.P, s.b, GYRO_BIAS.start,
-                                   co.gyro_var / T + p.rest_rate_std ** 2, cand[1:])
+        cand = rest_candidate(self, gx, gy, gz, dt)
+        if cand is not None:                  # the rest's confirming samples, at once
+            s.P, dx = bias_readoff(s.P, s.b, GYRO_BIAS.start, *cand)
             self._correct(list(dx))
         if fs.status != Status.RUNNING:
             fe.update_status(self)
