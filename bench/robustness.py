@@ -49,6 +49,7 @@ def classes(seed: int) -> dict[str, dict]:
         'taps': dict(tap_rate=0.5, tap_amplitude=40.0),
         'vibration': dict(vibration_amplitude=4.0, vibration_gyro_amplitude=0.3,
                           vibration_burst=5.0),
+        'mag_delay': dict(mag_delay=0.02),      # a magnetometer 20 ms behind its stamps
     }
 
 

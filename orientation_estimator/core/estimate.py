@@ -7,6 +7,7 @@ layout. Conventions in :mod:`.conventions`: ``q_wb`` scalar-first, world ENU, SI
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,6 +86,8 @@ class Health:
     mag_updates: int
     mag_reference_norm: float                     # T
     mag_reference_dip: float                      # rad
+    mag_delay: float = 0.0                        # s, in use (parameter or online estimate)
+    mag_delay_std: float = math.inf               # s, the online estimate's standard error
     navigating: bool | None = None                # rigid_body: the position integrates
     acc_bias: tuple[float, float, float] | None = None    # m/s², rigid_body
     speed: float | None = None                    # m/s, rigid_body

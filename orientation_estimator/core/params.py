@@ -12,6 +12,9 @@ MODELS = ('orientation', 'orientation_rate', 'rigid_body')
 
 _DEG = math.pi / 180.0
 
+MAG_DELAY_RANGE = (-0.05, 0.25)
+"""Plausible magnetometer delays (s) behind the IMU stamp; an online estimate outside is unused."""
+
 
 @dataclass
 class EkfParams:
@@ -37,6 +40,8 @@ class EkfParams:
     mag_reference_norm: float = 0.0            # T, 0 = learn during alignment
     mag_reference_dip: float = math.nan        # rad, NaN = learn during alignment
     mag_reference_time: float = 1.0            # s of accepted mag samples to learn the reference
+    mag_delay: float = 0.0                     # s, the mag sample stamped t measured at t - this
+    mag_delay_online: bool = True              # estimate mag_delay from the data (from it)
     rest_gyro_threshold: float = 2.0 * _DEG    # rad/s, on the bias-corrected, low-passed rate
     rest_acc_threshold: float = 0.5            # m/s²
     rest_min_duration: float = 1.5             # s
@@ -122,6 +127,10 @@ class EkfParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'parameter {name!r} must be finite and >= 0, got {v!r}')
+        if not (math.isfinite(self.mag_delay) and MAG_DELAY_RANGE[0] <= self.mag_delay
+                <= MAG_DELAY_RANGE[1]):
+            raise ValueError(f"parameter 'mag_delay' must be in [{MAG_DELAY_RANGE[0]}, "
+                             f'{MAG_DELAY_RANGE[1]}] s, got {self.mag_delay!r}')
         if self.model not in MODELS:
             raise ValueError(f"parameter 'model' must be one of {list(MODELS)}, "
                              f'got {self.model!r}')

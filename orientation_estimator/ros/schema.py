@@ -188,6 +188,14 @@ SCHEMA: tuple[Param, ...] = (
     _p('mag_iron_min_offset', _E.mag_iron_min_offset,
        'online hard iron: smallest offset applied, T (the distortion of the sensor itself is '
        'smaller)', 1e-7, 1e-3),
+    # The magnetometer's delay behind the IMU stamp (core/frontend.py FrontEnd._learn_delay).
+    _p('mag_delay', _E.mag_delay,
+       'time by which a magnetometer sample lags its stamp (internal filtering, readout), s; '
+       'the sample is rotated on by the body rate. With mag_delay_online, the value used until '
+       'the estimate is known', -0.05, 0.25),
+    _p('mag_delay_online', _E.mag_delay_online,
+       'estimate mag_delay from the data (field change against body rate, least squares); the '
+       'estimate is used once its standard error is below 2 ms'),
 )
 BY_NAME = {p.name: p for p in SCHEMA}
 EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}
@@ -257,6 +265,8 @@ NOT_SEARCHED: dict[str, str] = {
     'gyro_bias_init': 'calibration (calibrate)', 'acc_offset': 'calibration (calibrate)',
     'acc_matrix': 'calibration (calibrate)', 'mag_hard_iron': 'calibration (calibrate)',
     'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
+    'mag_delay': 'a property of the sensor (calibrate --mag-delay), estimated online',
+    'mag_delay_online': 'calibration',
 }
 """Tunables ``tune`` leaves alone, and why."""
 

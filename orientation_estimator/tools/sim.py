@@ -71,6 +71,7 @@ class SimConfig:
     vibration_gyro_amplitude: float = 0.0  # rad/s, its angular part (real motion)
     vibration_frequency: float = 27.0  # Hz
     vibration_burst: float = 0.0      # s on, s off; 0 = throughout
+    mag_delay: float = 0.0            # s, the magnetometer measures this long before its stamp
 
 
 @dataclass
@@ -330,6 +331,10 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     S = np.asarray(cfg.soft_iron, dtype=float).reshape(3, 3)
     mag[iron] = mag[iron] @ S.T + np.asarray(cfg.hard_iron)
     disturbed = np.linalg.norm(mag - mag_clean, axis=1) > 1e-6
+    if cfg.mag_delay != 0.0:
+        # A magnetometer that lags (internal filter, readout): the body field at t - delay,
+        # interpolated between samples (the motion is smooth on that scale).
+        mag = np.stack([np.interp(t - cfg.mag_delay, t, mag[:, i]) for i in range(3)], axis=1)
     # Gyroscope: the true mean rate, scale errors, a bias that walks, white noise.
     bias = np.tile(np.asarray(cfg.gyro_bias, dtype=float), (n, 1))
     if cfg.gyro_bias_walk > 0:

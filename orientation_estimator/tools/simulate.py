@@ -173,6 +173,8 @@ def add_disturbance_args(ap: argparse.ArgumentParser) -> None:
                    help='transient field changes per s (Poisson)')
     g.add_argument('--mag-spike-duration', type=float, default=d.mag_spike_duration, help='s')
     g.add_argument('--mag-spike-amplitude', type=float, default=d.mag_spike_amplitude, help='T')
+    g.add_argument('--mag-delay', type=float, default=d.mag_delay,
+                   help='s by which the magnetometer lags its stamps')
     g.add_argument('--tap-rate', type=float, default=d.tap_rate, help='taps per s (Poisson)')
     g.add_argument('--tap-amplitude', type=float, default=d.tap_amplitude,
                    help='peak acceleration of a tap, m/s²')
@@ -191,6 +193,8 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
     for name in ('mag_spike_duration', 'vibration_frequency'):
         if not getattr(a, name) > 0:
             raise ValueError(f'--{name.replace("_", "-")} must be > 0')
+    if not 0.0 <= a.mag_delay <= 1.0:
+        raise ValueError(f'--mag-delay must be in [0, 1] s, got {a.mag_delay}')
     return dict(motion_ramp=a.motion_ramp, gyro_bias_walk=a.gyro_bias_walk,
                 gyro_scale=tuple(a.gyro_scale), hard_iron=tuple(a.hard_iron),
                 soft_iron=tuple(a.soft_iron), iron_start=a.iron_start,
@@ -200,7 +204,7 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
                 tap_amplitude=a.tap_amplitude, vibration_amplitude=a.vibration_amplitude,
                 vibration_gyro_amplitude=a.vibration_gyro_amplitude,
                 vibration_frequency=a.vibration_frequency,
-                vibration_burst=a.vibration_burst)
+                vibration_burst=a.vibration_burst, mag_delay=a.mag_delay)
 
 
 def main(argv: list[str] | None = None) -> int:

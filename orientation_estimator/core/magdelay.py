@@ -1,0 +1,95 @@
+"""The magnetometer's delay behind its stamps, estimated online (:func:`learn_delay`).
+
+A magnetometer often measures some milliseconds before the stamp its sample carries (internal
+filtering, a slower readout): on BROAD about 12 ms, the same on every trial. In fast motion that
+turns the measured field by rate × delay (2° at 3 rad/s), which the heading follows and the
+dip test rejects. :meth:`.FrontEnd.update_mag` rotates each sample on by the body rate over
+the delay in use: ``mag_delay``, or this estimate once it is known.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from .params import MAG_DELAY_RANGE, EkfParams
+
+if TYPE_CHECKING:                                  # only for the annotations
+    from .frontend import FrontState
+
+DELAY_LP_TAU = 0.03
+"""Time constant (s) of the low-pass on field and rate before the delay estimate differentiates
+them (5 Hz: slower than the motion that carries the information, faster than sensor noise)."""
+
+DELAY_BLOCK = 2.0
+"""Time (s) of magnetometer samples per block of the delay estimate (their spread gives its
+standard error)."""
+
+DELAY_STD_USED = 0.002
+"""Standard error (s) below which the online magnetometer-delay estimate replaces ``mag_delay``
+(2 ms: 0.3° of heading at 3 rad/s)."""
+
+
+def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: float, my: float,
+                mz: float) -> None:
+    """Estimate how long before its stamp the magnetometer measured (``state.mag_delay``).
+
+    A world-fixed field seen from the body changes as ``ḃ(t) = -ω(t - d) × b(t)`` for a
+    field measured ``d`` late, so ``r = ḃ + ω × b ≈ d (ω̇ × b) = d g`` to first order: least
+    squares over the samples that pass the norm test, on field and rate low-passed alike
+    (``DELAY_LP_TAU``) and differentiated between magnetometer samples. Independent of
+    the attitude estimate; the estimate replaces ``mag_delay`` once its standard error (from
+    blocks of ``DELAY_BLOCK``) is below ``DELAY_STD_USED`` and it lies in
+    ``MAG_DELAY_RANGE``.
+    """
+    lp = s.delay_lp
+    w0, w1, w2 = omega
+    dt = t - lp[0]
+    if s.mag_ref_ok:
+        n2 = mx * mx + my * my + mz * mz
+        hi = s.mag_ref_norm * (1.0 + p.mag_norm_tolerance)
+        lo = s.mag_ref_norm * max(0.0, 1.0 - p.mag_norm_tolerance)
+        fit = lo * lo <= n2 <= hi * hi
+    else:
+        fit = False
+    if not (fit and 0.0 < dt <= p.max_dt):
+        lp[:] = [t, mx, my, mz, w0, w1, w2]
+        return
+    a = dt / (DELAY_LP_TAU + dt)
+    y0, y1, y2 = lp[1] + a * (mx - lp[1]), lp[2] + a * (my - lp[2]), lp[3] + a * (mz - lp[3])
+    v0, v1, v2 = lp[4] + a * (w0 - lp[4]), lp[5] + a * (w1 - lp[5]), lp[6] + a * (w2 - lp[6])
+    # At the midpoint of the interval: field b, rate w, their derivatives.
+    b0, b1, b2 = 0.5 * (y0 + lp[1]), 0.5 * (y1 + lp[2]), 0.5 * (y2 + lp[3])
+    u0, u1, u2 = 0.5 * (v0 + lp[4]), 0.5 * (v1 + lp[5]), 0.5 * (v2 + lp[6])
+    inv = 1.0 / dt
+    e0, e1, e2 = (v0 - lp[4]) * inv, (v1 - lp[5]) * inv, (v2 - lp[6]) * inv
+    r0 = (y0 - lp[1]) * inv + u1 * b2 - u2 * b1
+    r1 = (y1 - lp[2]) * inv + u2 * b0 - u0 * b2
+    r2 = (y2 - lp[3]) * inv + u0 * b1 - u1 * b0
+    g0, g1, g2 = e1 * b2 - e2 * b1, e2 * b0 - e0 * b2, e0 * b1 - e1 * b0
+    lp[:] = [t, y0, y1, y2, v0, v1, v2]
+    sm = s.delay_sums
+    sm[0] += r0 * g0 + r1 * g1 + r2 * g2
+    sm[1] += g0 * g0 + g1 * g1 + g2 * g2
+    sm[2] += dt
+    if sm[2] < DELAY_BLOCK:
+        return
+    # A block's estimate r·g / g·g has a variance of about σ²/g·g: the spread of the blocks
+    # about their weighted mean estimates σ² (the residuals of neighbouring samples are
+    # far from independent: the field's noise telescopes in the sum over a block).
+    if sm[1] > 0.0:
+        sm[3] += sm[1]
+        sm[4] += sm[0]
+        sm[5] += sm[0] * sm[0] / sm[1]
+        sm[6] += 1.0
+    sm[0] = sm[1] = sm[2] = 0.0
+    if sm[6] < 4.0:
+        return
+    w, wd = sm[3], sm[4]
+    var = max(sm[5] - wd * wd / w, 0.0) / ((sm[6] - 1.0) * w)
+    s.delay_std = math.sqrt(var)
+    # The estimate is the field's delay behind the rate; the filter takes a gyro sample as
+    # the mean rate over the interval before its stamp, half an interval behind it.
+    d = wd / w + 0.5 * s.dt
+    if s.delay_std < DELAY_STD_USED and MAG_DELAY_RANGE[0] <= d <= MAG_DELAY_RANGE[1]:
+        s.delay_est = s.mag_delay = d
