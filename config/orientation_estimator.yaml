@@ -250,9 +250,9 @@
     # online hard iron: smallest offset applied, T (the distortion of the sensor itself is smaller)
     #   default 3.0e-06, range [1e-07, 0.001]
     mag_iron_min_offset: 3.0e-06
-    # time by which a magnetometer sample lags its stamp (internal filtering, readout), s; the sample is rotated on by the body rate. With mag_delay_online, the value used until the estimate is known
+    # time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, for a magnetometer stamped with the IMU): internal filtering, readout; s. The sample is rotated on by the body rate. With mag_delay_online, the value used until the estimate is known (setting it later has no effect then)
     #   default 0.0, range [-0.05, 0.25]
     mag_delay: 0.0
-    # estimate mag_delay from the data (field change against body rate, least squares); the estimate is used once its standard error is below 2 ms
+    # estimate mag_delay from the data (field change against body rate, least squares); the estimate is used once its standard error is below 2 ms (diagnostics: mag_delay, mag_delay_estimate, mag_delay_std)
     #   default true
     mag_delay_online: true

@@ -1,7 +1,7 @@
 """A magnetometer that lags its stamps: the delay estimated online and compensated by the rate.
 
 The simulator's magnetometer measures the body field ``mag_delay`` before its stamp; the
-filter's estimate (``FrontEnd._learn_delay``) is independent of the attitude, so it is checked
+filter's estimate (``magdelay.learn_delay``) is independent of the attitude, so it is checked
 against the simulated delay itself, and the compensation against the heading error.
 """
 
@@ -11,7 +11,10 @@ import math
 import numpy as np
 import pytest
 
+from scipy.spatial.transform import Rotation
+
 from orientation_estimator.core import EkfParams, make_filter, run_batch
+from orientation_estimator.core.magdelay import rotate_on
 from orientation_estimator.eval.metrics import error_angles
 from orientation_estimator.tools.sim import SimConfig, simulate
 
@@ -43,7 +46,7 @@ def test_a_late_magnetometer_is_found_and_its_samples_rotated_on(late):
     h = f.health()
     assert (h.mag_delay, h.mag_delay_std) == (s.mag_delay, s.delay_std)
     _, off = run(late, mag_delay_online=False)
-    # Once the estimate is in use (after some 20 s) the heading error comes close to that of
+    # Once the estimate is in use (from about 9 s) the heading error comes close to that of
     # a magnetometer on time (what is left: the early error decaying, and the rate taken as
     # constant over the 20 ms); uncompensated, 20 ms at up to 3 rad/s is several times larger.
     _, on_time = run(simulate(FAST), mag_delay_online=False)
@@ -60,7 +63,7 @@ def test_a_given_delay_is_used_from_the_start(late):
 def test_no_delay_is_invented_for_a_magnetometer_on_time():
     rec = simulate(FAST)
     f, r = run(rec)
-    assert abs(f.front.state.mag_delay) < 1e-3
+    assert abs(f.front.state.mag_delay) < 1e-3 and f.front.state.delay_std < 2e-3
     _, off = run(rec, mag_delay_online=False)
     assert heading_rms(rec, r) < 1.2 * heading_rms(rec, off)
 
@@ -100,3 +103,43 @@ def test_retuning_switches_between_the_estimate_and_the_parameter(late):
 def test_an_implausible_delay_is_refused(bad):
     with pytest.raises(ValueError, match='mag_delay'):
         EkfParams(mag_delay=bad).validate()
+
+
+def test_the_rotation_on_is_exp_of_minus_the_rate_times_the_delay():
+    w, m = np.array([0.3, -1.2, 2.0]), np.array([2e-5, -1e-5, 4e-5])
+    for d in (0.012, -0.03, 0.2):
+        want = Rotation.from_rotvec(-w * d).apply(m)
+        assert np.allclose(rotate_on(d, list(w), *m), want, rtol=0, atol=1e-15)
+    assert rotate_on(0.01, [0.0, 0.0, 0.0], *m) == tuple(m)
+
+
+def test_samples_failing_the_norm_test_do_not_spoil_the_estimate(late):
+    # One 15 µT glitch per second: each fails the norm test and is skipped; the estimate's
+    # differentiation spans it instead of restarting at it (which cost it its precision).
+    bad = late.mag.copy()
+    k = np.arange(100, len(bad), 200)
+    bad[k] += 15e-6
+    f, _ = run(dataclasses.replace(late, mag=bad))
+    assert abs(f.front.state.mag_delay - 0.02) < 1e-3 and f.front.state.delay_std < 1e-3
+
+
+def test_a_rate_gone_stale_in_an_imu_dropout_is_not_used(late):
+    # The IMU drops 0.3 s every 5 s while the magnetometer goes on: the frozen rate (and its
+    # jump back) would pull the estimate several ms low.
+    keep = (late.t % 5.0) < 4.7
+    p = EkfParams()
+    f = make_filter(p)
+    run_batch(p, late.t[keep], late.gyr[keep], late.acc[keep], late.t, late.mag, ekf=f)
+    assert abs(f.front.state.mag_delay - 0.02) < 1.5e-3, f.front.state.mag_delay
+
+
+def test_an_exactly_constant_gyro_at_rest_is_no_division_by_zero():
+    n = 4000
+    t = np.arange(n) * 0.005
+    gyr = np.tile([0.001, -0.002, 0.0005], (n, 1))          # quantised: never changes
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    mag = np.tile([0.0, 2e-5, -4.5e-5], (n, 1))
+    still = dataclasses.replace(simulate(FAST), t=t, gyr=gyr, acc=acc, mag=mag,
+                                at_rest=np.ones(n, bool), q_true=np.tile([1.0, 0, 0, 0], (n, 1)))
+    f, _ = run(still)
+    assert f.front.state.mag_delay == 0.0 and not f.front.state.delay_std < 2e-3

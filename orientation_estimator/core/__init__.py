@@ -8,7 +8,8 @@ from .batch import BatchResult, run_batch
 from .estimate import Estimate, Health, Reject, Status
 from .filter import Filter
 from .models import FILTERS, make_filter
-from .params import MODELS, EkfParams
+from .params import MAG_DELAY_RANGE, MODELS, EkfParams
 
-__all__ = ['BatchResult', 'EkfParams', 'Estimate', 'FILTERS', 'Filter', 'Health', 'MODELS',
-           'Reject', 'Status', 'conventions', 'make_filter', 'rotation', 'run_batch']
+__all__ = ['BatchResult', 'EkfParams', 'Estimate', 'FILTERS', 'Filter', 'Health',
+           'MAG_DELAY_RANGE', 'MODELS', 'Reject', 'Status', 'conventions', 'make_filter',
+           'rotation', 'run_batch']

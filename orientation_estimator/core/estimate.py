@@ -87,6 +87,7 @@ class Health:
     mag_reference_norm: float                     # T
     mag_reference_dip: float                      # rad
     mag_delay: float = 0.0                        # s, in use (parameter or online estimate)
+    mag_delay_estimate: float = math.nan          # s, the online estimate (NaN: none usable)
     mag_delay_std: float = math.inf               # s, the online estimate's standard error
     navigating: bool | None = None                # rigid_body: the position integrates
     acc_bias: tuple[float, float, float] | None = None    # m/s², rigid_body

@@ -94,7 +94,8 @@ class Filter(ABC):
                       acc_nis_sum=s.acc_nis_sum, acc_updates=s.acc_updates,
                       mag_nis_sum=s.mag_nis_sum, mag_updates=s.mag_updates,
                       mag_reference_norm=s.mag_ref_norm, mag_reference_dip=s.mag_ref_dip,
-                      mag_delay=s.mag_delay, mag_delay_std=s.delay_std)
+                      mag_delay=s.mag_delay, mag_delay_estimate=s.delay_est,
+                      mag_delay_std=s.delay_std)
 
     @property
     def counters(self) -> list[int]:

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 
 from .calibration import BodyIronTest
 from .estimate import Reject, Status
-from .magdelay import learn_delay
+from .magdelay import learn_delay, rotate_on
 from .params import EkfCoefficients, EkfParams
 
 if TYPE_CHECKING:                                  # only for the annotations
@@ -61,7 +61,8 @@ class FrontState:
     mag_delay: float = 0.0                   # s, the delay in use (parameter or estimate)
     delay_est: float = math.nan              # s, the online estimate once usable
     delay_std: float = math.inf              # s, standard error of the online estimate
-    delay_lp: list[float] = field(default_factory=lambda: [math.nan] * 7)   # t, field, rate
+    # t, field, rate (low-passed), the time of the last restart
+    delay_lp: list[float] = field(default_factory=lambda: [math.nan] * 8)
     delay_off: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the iron offset of delay_lp
     # the block's r·g, g·g, time; over the blocks: Σw, Σw·d, Σw·d², count (w = g·g)
     delay_sums: list[float] = field(default_factory=lambda: [0.0] * 7)
@@ -93,7 +94,6 @@ class FrontEnd:
         s.mag_ref_norm = p.mag_reference_norm
         s.mag_ref_dip = p.mag_reference_dip
         s.mag_ref_ok = p.mag_reference_norm > 0 and not math.isnan(p.mag_reference_dip)
-        s.mag_delay = p.mag_delay
 
     def set_params(self, p: EkfParams) -> None:
         """Derive what the hot path needs from ``p`` (coefficients, calibration)."""
@@ -307,16 +307,8 @@ class FrontEnd:
                 s.delay_lp[0] = math.nan           # the field jumped: differentiate afresh
         if p.mag_delay_online and s.status != Status.UNINITIALISED:
             learn_delay(s, p, model.state.omega, t, mx, my, mz)
-        d = s.mag_delay
-        if d != 0.0:
-            # The sample is the field at t - d: rotate it on to t by the body rate,
-            # b(t) = exp(-[ω]× d) b(t - d), to second order (ḃ = -ω × b for a world-fixed b).
-            w0, w1, w2 = model.state.omega
-            cx, cy, cz = w1 * mz - w2 * my, w2 * mx - w0 * mz, w0 * my - w1 * mx
-            h = 0.5 * d
-            mx -= d * (cx - h * (w1 * cz - w2 * cy))
-            my -= d * (cy - h * (w2 * cx - w0 * cz))
-            mz -= d * (cz - h * (w0 * cy - w1 * cx))
+        if s.mag_delay != 0.0:
+            mx, my, mz = rotate_on(s.mag_delay, model.state.omega, mx, my, mz)
         mn = math.sqrt(mx * mx + my * my + mz * mz)
         if mn < 1e-9:
             s.counters[Reject.ZERO_VECTOR] += 1

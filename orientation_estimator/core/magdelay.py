@@ -30,6 +30,27 @@ DELAY_STD_USED = 0.002
 (2 ms: 0.3° of heading at 3 rad/s)."""
 
 
+def rotate_on(d: float, omega: list[float], mx: float, my: float, mz: float
+              ) -> tuple[float, float, float]:
+    """Return the body field ``m`` measured ``d`` s ago as it is now: ``exp(-[ω]× d) m``.
+
+    A world-fixed field seen from the body turns as ``ḃ = -ω × b`` (``q_wb`` body → world,
+    ``Ṙ = R [ω]×``); ``ω`` (rad/s, body) is taken as constant over ``d`` (Rodrigues, exact for
+    that, so the norm is kept).
+    """
+    w0, w1, w2 = omega
+    th = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * d
+    if th == 0.0:
+        return mx, my, mz
+    inv = d / th
+    k0, k1, k2 = w0 * inv, w1 * inv, w2 * inv      # unit axis (sign of d included)
+    c, sn = math.cos(th), math.sin(th)
+    kc0, kc1, kc2 = k1 * mz - k2 * my, k2 * mx - k0 * mz, k0 * my - k1 * mx   # k × m
+    km = (k0 * mx + k1 * my + k2 * mz) * (1.0 - c)
+    return (mx * c - kc0 * sn + k0 * km, my * c - kc1 * sn + k1 * km,
+            mz * c - kc2 * sn + k2 * km)
+
+
 def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: float, my: float,
                 mz: float) -> None:
     """Estimate how long before its stamp the magnetometer measured (``state.mag_delay``).
@@ -52,8 +73,13 @@ def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: f
         fit = lo * lo <= n2 <= hi * hi
     else:
         fit = False
-    if not (fit and 0.0 < dt <= p.max_dt):
-        lp[:] = [t, mx, my, mz, w0, w1, w2]
+    if not fit:
+        return                                 # skipped: the next sample spans it
+    if t - s.t > 1.5 * s.dt:
+        lp[0] = math.nan                           # no IMU sample lately: the rate is stale
+        return
+    if not 0.0 < dt <= p.max_dt:
+        lp[:] = [t, mx, my, mz, w0, w1, w2, t]     # (re)start; lp[7]: when
         return
     a = dt / (DELAY_LP_TAU + dt)
     y0, y1, y2 = lp[1] + a * (mx - lp[1]), lp[2] + a * (my - lp[2]), lp[3] + a * (mz - lp[3])
@@ -67,7 +93,11 @@ def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: f
     r1 = (y1 - lp[2]) * inv + u2 * b0 - u0 * b2
     r2 = (y2 - lp[3]) * inv + u0 * b1 - u1 * b0
     g0, g1, g2 = e1 * b2 - e2 * b1, e2 * b0 - e0 * b2, e0 * b1 - e1 * b0
-    lp[:] = [t, y0, y1, y2, v0, v1, v2]
+    lp[:7] = [t, y0, y1, y2, v0, v1, v2]
+    if t - lp[7] < 4.0 * DELAY_LP_TAU:
+        # Both low-passes start at the current value, so ḃ is a fraction of the field's change
+        # while ω × b is whole: nothing is summed until they have settled.
+        return
     sm = s.delay_sums
     sm[0] += r0 * g0 + r1 * g1 + r2 * g2
     sm[1] += g0 * g0 + g1 * g1 + g2 * g2

@@ -40,8 +40,8 @@ class EkfParams:
     mag_reference_norm: float = 0.0            # T, 0 = learn during alignment
     mag_reference_dip: float = math.nan        # rad, NaN = learn during alignment
     mag_reference_time: float = 1.0            # s of accepted mag samples to learn the reference
-    mag_delay: float = 0.0                     # s, the mag sample stamped t measured at t - this
-    mag_delay_online: bool = True              # estimate mag_delay from the data (from it)
+    mag_delay: float = 0.0                     # s, a mag sample is the field this long before
+    mag_delay_online: bool = True              # estimate mag_delay from the data
     rest_gyro_threshold: float = 2.0 * _DEG    # rad/s, on the bias-corrected, low-passed rate
     rest_acc_threshold: float = 0.5            # m/s²
     rest_min_duration: float = 1.5             # s

@@ -459,7 +459,9 @@ class Pipeline:
             'mag_nis_mean': h.mag_nis_sum / h.mag_updates if h.mag_updates else float('nan'),
             'mag_reference_norm': h.mag_reference_norm,
             'mag_reference_dip': h.mag_reference_dip,
-            'mag_delay': h.mag_delay, 'mag_delay_std': h.mag_delay_std,
+            # in use; the online estimate (NaN until usable) and its standard error
+            'mag_delay': h.mag_delay, 'mag_delay_estimate': h.mag_delay_estimate,
+            'mag_delay_std': h.mag_delay_std,
         }
         out['model'] = self.model
         if h.navigating is not None:

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ..core import MODELS, EkfParams
+from ..core import MAG_DELAY_RANGE, MODELS, EkfParams
 
 
 @dataclass(frozen=True)
@@ -188,14 +188,16 @@ SCHEMA: tuple[Param, ...] = (
     _p('mag_iron_min_offset', _E.mag_iron_min_offset,
        'online hard iron: smallest offset applied, T (the distortion of the sensor itself is '
        'smaller)', 1e-7, 1e-3),
-    # The magnetometer's delay behind the IMU stamp (core/frontend.py FrontEnd._learn_delay).
+    # The magnetometer's delay (core/magdelay.py learn_delay, rotate_on).
     _p('mag_delay', _E.mag_delay,
-       'time by which a magnetometer sample lags its stamp (internal filtering, readout), s; '
-       'the sample is rotated on by the body rate. With mag_delay_online, the value used until '
-       'the estimate is known', -0.05, 0.25),
+       'time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, '
+       'for a magnetometer stamped with the IMU): internal filtering, readout; s. The sample '
+       'is rotated on by the body rate. With mag_delay_online, the value used until the '
+       'estimate is known (setting it later has no effect then)', *MAG_DELAY_RANGE),
     _p('mag_delay_online', _E.mag_delay_online,
        'estimate mag_delay from the data (field change against body rate, least squares); the '
-       'estimate is used once its standard error is below 2 ms'),
+       'estimate is used once its standard error is below 2 ms (diagnostics: mag_delay, '
+       'mag_delay_estimate, mag_delay_std)'),
 )
 BY_NAME = {p.name: p for p in SCHEMA}
 EKF_FIELDS = {f.name for f in dataclasses.fields(EkfParams)}
@@ -265,8 +267,8 @@ NOT_SEARCHED: dict[str, str] = {
     'gyro_bias_init': 'calibration (calibrate)', 'acc_offset': 'calibration (calibrate)',
     'acc_matrix': 'calibration (calibrate)', 'mag_hard_iron': 'calibration (calibrate)',
     'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
-    'mag_delay': 'a property of the sensor (calibrate --mag-delay), estimated online',
-    'mag_delay_online': 'calibration',
+    'mag_delay': 'a property of the sensor, estimated online (mag_delay_online)',
+    'mag_delay_online': 'a sensor property learnt from the data, not a tuning choice',
 }
 """Tunables ``tune`` leaves alone, and why."""
 

@@ -22,20 +22,20 @@ mean_total_9d_max_rigid_body: 1.82
 # now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials); limit +0.1.
 mean_total_9d_max_rigid_body_defaults: 2.34
 per_trial_total_max:
-  01_undisturbed_slow_rotation_A: {9D: 1.92, 6D: 5.08}
-  03_undisturbed_slow_rotation_C: {9D: 2.19, 6D: 1.59}
-  05_undisturbed_slow_rotation_with_breaks_B: {9D: 1.04, 6D: 0.83}
-  07_undisturbed_fast_rotation_B: {9D: 2.27, 6D: 1.80}
-  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.67, 6D: 1.42}
-  10_undisturbed_slow_translation_A: {9D: 2.05, 6D: 1.01}
+  01_undisturbed_slow_rotation_A: {9D: 1.97, 6D: 5.08}
+  03_undisturbed_slow_rotation_C: {9D: 2.17, 6D: 1.59}
+  05_undisturbed_slow_rotation_with_breaks_B: {9D: 0.96, 6D: 0.83}
+  07_undisturbed_fast_rotation_B: {9D: 1.88, 6D: 1.80}
+  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.42, 6D: 1.42}
+  10_undisturbed_slow_translation_A: {9D: 2.03, 6D: 1.01}
   12_undisturbed_slow_translation_C: {9D: 1.58, 6D: 1.59}
   14_undisturbed_slow_translation_with_breaks_B: {9D: 0.92, 6D: 0.83}
-  16_undisturbed_fast_translation_B: {9D: 1.05, 6D: 0.91}
-  21_undisturbed_fast_combined: {9D: 4.48, 6D: 4.02}
-  24_disturbed_tapping_A: {9D: 1.41, 6D: 1.21}
-  26_disturbed_phone_vibration_A: {9D: 2.22, 6D: 1.31}
-  28_disturbed_stationary_magnet_A: {9D: 2.18, 6D: 3.94}
-  30_disturbed_stationary_magnet_C: {9D: 3.39, 6D: 5.51}
-  32_disturbed_attached_magnet_1cm: {9D: 1.11, 6D: 2.06}
-  34_disturbed_attached_magnet_3cm: {9D: 1.85, 6D: 3.85}
-  36_disturbed_attached_magnet_5cm: {9D: 2.06, 6D: 4.57}
+  16_undisturbed_fast_translation_B: {9D: 1.01, 6D: 0.91}
+  21_undisturbed_fast_combined: {9D: 2.91, 6D: 4.02}
+  24_disturbed_tapping_A: {9D: 1.38, 6D: 1.21}
+  26_disturbed_phone_vibration_A: {9D: 2.09, 6D: 1.31}
+  28_disturbed_stationary_magnet_A: {9D: 2.74, 6D: 3.94}
+  30_disturbed_stationary_magnet_C: {9D: 2.43, 6D: 5.51}
+  32_disturbed_attached_magnet_1cm: {9D: 1.28, 6D: 2.06}
+  34_disturbed_attached_magnet_3cm: {9D: 1.80, 6D: 3.85}
+  36_disturbed_attached_magnet_5cm: {9D: 2.15, 6D: 4.57}
