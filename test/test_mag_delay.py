@@ -143,3 +143,18 @@ def test_an_exactly_constant_gyro_at_rest_is_no_division_by_zero():
                                 at_rest=np.ones(n, bool), q_true=np.tile([1.0, 0, 0, 0], (n, 1)))
     f, _ = run(still)
     assert f.front.state.mag_delay == 0.0 and not f.front.state.delay_std < 2e-3
+
+
+def test_learning_stops_once_the_estimate_is_final(late):
+    from orientation_estimator.core.magdelay import DELAY_STD_DONE
+    p = EkfParams()
+    f = make_filter(p)
+    n = len(late.t)
+    run_batch(p, late.t[:n // 2], late.gyr[:n // 2], late.acc[:n // 2], late.t[:n // 2],
+              late.mag[:n // 2], ekf=f)
+    s = f.front.state
+    assert s.delay_std < DELAY_STD_DONE
+    sums, est = list(s.delay_sums), s.mag_delay
+    run_batch(p, late.t[n // 2:], late.gyr[n // 2:], late.acc[n // 2:], late.t[n // 2:],
+              late.mag[n // 2:], ekf=f)
+    assert s.delay_sums == sums and s.mag_delay == est

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 
 from .calibration import BodyIronTest
 from .estimate import Reject, Status
-from .magdelay import learn_delay, rotate_on
+from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
 from .params import EkfCoefficients, EkfParams
 
 if TYPE_CHECKING:                                  # only for the annotations
@@ -305,8 +305,12 @@ class FrontEnd:
             if o != s.delay_off:
                 s.delay_off = (o[0], o[1], o[2])
                 s.delay_lp[0] = math.nan           # the field jumped: differentiate afresh
-        if p.mag_delay_online and s.status != Status.UNINITIALISED:
-            learn_delay(s, p, model.state.omega, t, mx, my, mz)
+        if (p.mag_delay_online and s.delay_std >= DELAY_STD_DONE
+                and s.status != Status.UNINITIALISED):
+            if s.at_rest:
+                s.delay_lp[0] = math.nan           # no information at rest: restart after it
+            else:
+                learn_delay(s, p, model.state.omega, t, mx, my, mz)
         if s.mag_delay != 0.0:
             mx, my, mz = rotate_on(s.mag_delay, model.state.omega, mx, my, mz)
         mn = math.sqrt(mx * mx + my * my + mz * mz)

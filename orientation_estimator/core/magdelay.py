@@ -25,6 +25,10 @@ DELAY_BLOCK = 2.0
 """Time (s) of magnetometer samples per block of the delay estimate (their spread gives its
 standard error)."""
 
+DELAY_STD_DONE = 0.0005
+"""Standard error (s) at which the estimate is final until ``reset()``: the delay is a property
+of the sensor, and more samples would move it by less (learning costs ~2 µs a sample)."""
+
 DELAY_STD_USED = 0.002
 """Standard error (s) below which the online magnetometer-delay estimate replaces ``mag_delay``
 (2 ms: 0.3° of heading at 3 rad/s)."""

@@ -191,7 +191,8 @@ class OrientationRateEKF(Filter):
     def _candidate_readoff(self, r: float, g: tuple[float, float, float]) -> None:
         """Read the bias off the mean rate ``g`` of a rest's confirming samples (once a rest)."""
         s = self.state
-        P, d = bias_readoff(self._unpack(s.P), s.b, GYRO_BIAS.start, r, g)
+        P, dx = bias_readoff(self._unpack(s.P), s.b, GYRO_BIAS.start, r, g)
+        d = dx.tolist()                 # Python floats: numpy scalars would slow every step after
         s.P = _pack(P)
         s.q = list(inject(*s.q, d[0], d[1], d[2]))
         s.omega = [a + e for a, e in zip(s.omega, d[OMEGA])]

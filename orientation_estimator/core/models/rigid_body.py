@@ -297,7 +297,7 @@ class RigidBodyEKF(Filter):
         cand = rest_candidate(self, gx, gy, gz, dt)
         if cand is not None:                  # the rest's confirming samples, at once
             s.P, dx = bias_readoff(s.P, s.b, GYRO_BIAS.start, *cand)
-            self._correct(list(dx))
+            self._correct(dx.tolist())      # Python floats, not numpy scalars (speed)
         if fs.status != Status.RUNNING:
             fe.update_status(self)
         if not s.navigating:                  # not aligned yet, or aligned just now
