@@ -304,27 +304,36 @@ def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):
     import signal
     import time
     from orientation_estimator.eval.live import venv_executable
-    out = tmp_path / 'out'
-    bag = write_sim_bag(tmp_path / 'long', SimConfig(duration=120.0, rate=400.0))
-    p = subprocess.Popen([str(venv_executable('replay')), str(bag), '--output', str(out),
-                          '--no-progress'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                         text=True)
-    kids = []
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(kids) < 2 and p.poll() is None:
-        kids = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True,
-                              text=True).stdout.split()
-        time.sleep(0.05)
-    if len(kids) < 2:
-        pytest.skip('replay did not fork its reader and writer here (one core?)')
-    # Interrupt once the writer has written something, long before the end (a fixed sleep
-    # let a fast replay finish first on a loaded machine).
-    while time.monotonic() < deadline and p.poll() is None and not any(
-            f.stat().st_size > 0 for f in out.glob('*.mcap')):
-        time.sleep(0.02)
-    assert p.poll() is None, 'replay ended before it could be interrupted'
-    p.send_signal(signal.SIGINT)
-    text, _ = p.communicate(timeout=60)
+    # A replay that ends before the interrupt reaches it (a fast run, or the signal landing in
+    # its last moments) has tested nothing: then again, on a recording four times as long.
+    for duration in (120.0, 480.0):
+        out = tmp_path / f'out{duration:.0f}'
+        bag = write_sim_bag(tmp_path / f'long{duration:.0f}',
+                            SimConfig(duration=duration, rate=400.0))
+        p = subprocess.Popen([str(venv_executable('replay')), str(bag), '--output', str(out),
+                              '--no-progress'], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+        kids = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(kids) < 2 and p.poll() is None:
+            kids = subprocess.run(['pgrep', '-P', str(p.pid)], capture_output=True,
+                                  text=True).stdout.split()
+            time.sleep(0.05)
+        if len(kids) < 2 and p.poll() is not None:
+            p.communicate()
+            continue                                  # ended before it could be watched
+        if len(kids) < 2:
+            pytest.skip('replay did not fork its reader and writer here (one core?)')
+        # Interrupt once the writer has written something, long before the end (a fixed sleep
+        # let a fast replay finish first on a loaded machine).
+        while time.monotonic() < deadline and p.poll() is None and not any(
+                f.stat().st_size > 0 for f in out.glob('*.mcap')):
+            time.sleep(0.02)
+        p.send_signal(signal.SIGINT)
+        text, _ = p.communicate(timeout=60)
+        if p.returncode == 0:
+            continue                                  # it had finished: try the longer one
+        break
     assert p.returncode == 130, text
     assert 'interrupted' in text and 'Traceback' not in text, text
     time.sleep(0.5)
