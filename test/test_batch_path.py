@@ -324,9 +324,10 @@ def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):
             continue                                  # ended before it could be watched
         if len(kids) < 2:
             pytest.skip('replay did not fork its reader and writer here (one core?)')
-        # Interrupt once the writer has written something, long before the end (a fixed sleep
-        # let a fast replay finish first on a loaded machine).
-        while time.monotonic() < deadline and p.poll() is None and not any(
+        # Interrupt once the writer has written something or after 1 s, long before the end of
+        # the longer recording (the writer may hold its first chunk until it closes).
+        soon = time.monotonic() + 1.0
+        while time.monotonic() < soon and p.poll() is None and not any(
                 f.stat().st_size > 0 for f in out.glob('*.mcap')):
             time.sleep(0.02)
         p.send_signal(signal.SIGINT)
