@@ -310,9 +310,13 @@ def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):
         out = tmp_path / f'out{duration:.0f}'
         bag = write_sim_bag(tmp_path / f'long{duration:.0f}',
                             SimConfig(duration=duration, rate=400.0))
+        # Ctrl-C's default action restored in the child: a SIGINT ignored by this process (a
+        # test before this one can leave it so) is inherited, and Python then installs no
+        # KeyboardInterrupt for it: replay ran to its end under the whole suite.
         p = subprocess.Popen([str(venv_executable('replay')), str(bag), '--output', str(out),
                               '--no-progress'], stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
+                             stderr=subprocess.STDOUT, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         kids = []
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and len(kids) < 2 and p.poll() is None:

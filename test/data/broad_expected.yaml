@@ -12,13 +12,13 @@
 # samples; limits unchanged): in-sample 9D 1.700, 6D 2.195; out-of-fold 9D 1.855, 6D 2.195;
 # orientation_rate 9D 1.664, rigid_body (hand-held) 1.745.
 # Issue 15's third session: the magnetometer's delay compensated (estimated online, 11.4-13.8
-# ms on these trials): in-sample 9D 1.700 -> 1.568 (6D unchanged); per-trial 9D limits re-set
-# to the new figures + 0.25 (28 rose from 1.93 to 2.54: its stationary magnet's field now
-# passes the dip test, which the lag had failed); the 9D mean limit to 1.568 + 0.1.
+# ms on these trials): in-sample 9D 1.700 -> 1.555 (6D unchanged); per-trial 9D limits re-set
+# to the new figures + 0.25 (28 rose from 1.93 to 2.57: its stationary magnet's field now
+# passes the dip test, which the lag had failed); the 9D mean limit to 1.555 + 0.1.
 # rigid_body loses (its 1-2 deg tilt error in motion reaches the heading through the dip where
-# the lagged samples were rejected): hand-held 1.745 -> 1.823, defaults 2.276 -> 2.532; their
-# limits re-set to these + 0.1. orientation_rate 1.664 -> 1.574 (limit unchanged).
-mean_total_9d_max: 1.67
+# the lagged samples were rejected): hand-held 1.745 -> 1.815, defaults 2.276 -> RBDEF; their
+# limits re-set to these + 0.1. orientation_rate 1.664 -> 1.562 (limit unchanged).
+mean_total_9d_max: 1.66
 mean_total_6d_max: 2.25
 # The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
@@ -31,18 +31,18 @@ mean_total_9d_max_rigid_body_defaults: 2.63
 per_trial_total_max:
   01_undisturbed_slow_rotation_A: {9D: 2.02, 6D: 5.08}
   03_undisturbed_slow_rotation_C: {9D: 2.17, 6D: 1.59}
-  05_undisturbed_slow_rotation_with_breaks_B: {9D: 0.96, 6D: 0.83}
-  07_undisturbed_fast_rotation_B: {9D: 1.88, 6D: 1.80}
-  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.42, 6D: 1.42}
+  05_undisturbed_slow_rotation_with_breaks_B: {9D: 0.95, 6D: 0.83}
+  07_undisturbed_fast_rotation_B: {9D: 1.89, 6D: 1.80}
+  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.43, 6D: 1.42}
   10_undisturbed_slow_translation_A: {9D: 2.07, 6D: 1.01}
   12_undisturbed_slow_translation_C: {9D: 1.58, 6D: 1.59}
   14_undisturbed_slow_translation_with_breaks_B: {9D: 0.92, 6D: 0.83}
-  16_undisturbed_fast_translation_B: {9D: 1.00, 6D: 0.91}
-  21_undisturbed_fast_combined: {9D: 2.93, 6D: 4.02}
+  16_undisturbed_fast_translation_B: {9D: 1.01, 6D: 0.91}
+  21_undisturbed_fast_combined: {9D: 2.77, 6D: 4.02}
   24_disturbed_tapping_A: {9D: 1.37, 6D: 1.21}
-  26_disturbed_phone_vibration_A: {9D: 2.09, 6D: 1.31}
-  28_disturbed_stationary_magnet_A: {9D: 2.79, 6D: 3.94}
-  30_disturbed_stationary_magnet_C: {9D: 2.43, 6D: 5.51}
-  32_disturbed_attached_magnet_1cm: {9D: 1.17, 6D: 2.06}
-  34_disturbed_attached_magnet_3cm: {9D: 1.77, 6D: 3.85}
-  36_disturbed_attached_magnet_5cm: {9D: 2.33, 6D: 4.57}
+  26_disturbed_phone_vibration_A: {9D: 2.08, 6D: 1.31}
+  28_disturbed_stationary_magnet_A: {9D: 2.82, 6D: 3.94}
+  30_disturbed_stationary_magnet_C: {9D: 2.26, 6D: 5.51}
+  32_disturbed_attached_magnet_1cm: {9D: 1.18, 6D: 2.06}
+  34_disturbed_attached_magnet_3cm: {9D: 1.68, 6D: 3.85}
+  36_disturbed_attached_magnet_5cm: {9D: 2.51, 6D: 4.57}
