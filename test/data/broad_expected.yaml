@@ -11,12 +11,12 @@
 # Issue 15's second session (offset present from the start, read-off of a rest's confirming
 # samples; limits unchanged): in-sample 9D 1.700, 6D 2.195; out-of-fold 9D 1.855, 6D 2.195;
 # orientation_rate 9D 1.664, rigid_body (hand-held) 1.745.
-# Issue 15's third session: the magnetometer's delay compensated (estimated online, 11.4-13.8
+# Issue 15's third session: the magnetometer's delay compensated (estimated online, 11.1-13.8
 # ms on these trials): in-sample 9D 1.700 -> 1.555 (6D unchanged); per-trial 9D limits re-set
 # to the new figures + 0.25 (28 rose from 1.93 to 2.57: its stationary magnet's field now
 # passes the dip test, which the lag had failed); the 9D mean limit to 1.555 + 0.1.
 # rigid_body loses (its 1-2 deg tilt error in motion reaches the heading through the dip where
-# the lagged samples were rejected): hand-held 1.745 -> 1.815, defaults 2.276 -> RBDEF; their
+# the lagged samples were rejected): hand-held 1.745 -> 1.815, defaults 2.276 -> 2.501; their
 # limits re-set to these + 0.1. orientation_rate 1.664 -> 1.562 (limit unchanged).
 mean_total_9d_max: 1.66
 mean_total_6d_max: 2.25
