@@ -211,3 +211,26 @@ def test_simulated_pose_stamped_ground_truth_in_replay_and_tune(tmp_path, capsys
                              'acc_noise_density', '--output', str(tmp_path / 't.yaml'),
                              '--no-progress']) == 0
     assert 'ground truth /ground_truth/pose' in (tmp_path / 't.yaml').read_text()
+
+
+def test_gt_timing_bench_finds_a_lag_of_the_estimate():
+    # bench/gt_timing.py scores an estimate against the truth at t - s: an estimate that is the
+    # truth 3 ms late has its smallest inclination error at s = 3 ms, and none there.
+    import importlib.util
+    from orientation_estimator.tools.bagio import ImuRecording
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    spec = importlib.util.spec_from_file_location(
+        'gt_timing', Path(__file__).resolve().parents[1] / 'bench' / 'gt_timing.py')
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    sim = simulate(SimConfig(duration=6.0, rate=1000.0, seed=2, max_rate=4.0))
+    ns = np.round(sim.t * 1e9).astype(np.int64)
+    late = groundtruth.slerp_onto(groundtruth.GroundTruth(ns, sim.q_true), ns - 3_000_000)
+    ok = np.all(np.isfinite(late), axis=1)
+    rec = ImuRecording(t_imu=sim.t[ok], gyr=sim.gyr[ok], acc=sim.acc[ok], stamps_ns=ns[ok],
+                       t_gt=sim.t, q_gt=sim.q_true, gt_stamps_ns=ns,
+                       movement_intervals=[(3.5, 5.5)])
+    shifts = np.arange(0.0, 6.01, 1.0)
+    r = bench.shifted_scores(rec, late[ok], None, shifts)
+    incl = [x[0] for x in r]
+    assert int(np.argmin(incl)) == 3 and incl[3] < 1e-6 < 0.1 < incl[0]

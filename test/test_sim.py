@@ -100,3 +100,28 @@ def test_simulate_writes_the_disturbances_into_the_bag(tmp_path):
                        tuple(v) if isinstance(v, list) else v for k, v in side.items()})
     rec, bag = simulate(cfg), read_recording(out)
     assert np.allclose(bag.mag, rec.mag) and np.allclose(bag.acc, rec.acc)
+
+
+def test_a_lever_arm_accelerates_the_sensor_as_its_world_position_says():
+    # The specific force of a sensor 0.3 m from the translating point, checked against the second
+    # difference of its world position p + R r (which the simulator never computes that way).
+    r = np.array([0.3, -0.1, 0.2])
+    base = SimConfig(duration=12.0, rate=400.0, seed=3, translation=0.5, max_rate=3.0,
+                     acc_noise=0.0, gyro_noise=0.0, mag_noise=0.0)
+    plain = simulate(base)
+    rec = simulate(dataclasses.replace(base, lever_arm=tuple(r)))
+    assert np.array_equal(plain.q_true, rec.q_true) and np.array_equal(plain.gyr, rec.gyr)
+    R = Rotation.from_quat(rec.q_true[:, [1, 2, 3, 0]]).as_matrix()
+    p = rec.p_true + R @ r
+    dt = 1.0 / base.rate
+    a_w = (p[2:] - 2 * p[1:-1] + p[:-2]) / dt ** 2 + np.array([0.0, 0.0, sim.GRAVITY_SIM])
+    expected = np.einsum('nji,nj->ni', R[1:-1], a_w)
+    err = np.linalg.norm(rec.acc[1:-1] - expected, axis=1)
+    lever = np.linalg.norm(rec.acc - plain.acc, axis=1)
+    assert lever.max() > 3.0                       # the lever arm's own part is large ...
+    assert err.max() < 0.02 * lever.max()          # ... and it is the position's
+    # A world-fixed dipole is felt where the sensor is, not at the translating point.
+    dip = ((0.5, 0.0, 0.0, 0.0, 0.0, 1.0),)
+    far = simulate(dataclasses.replace(base, dipoles=dip))
+    near = simulate(dataclasses.replace(base, dipoles=dip, lever_arm=tuple(r)))
+    assert not np.allclose(far.mag, near.mag, atol=1e-7)

@@ -51,6 +51,9 @@ class SimConfig:
     mag_field: tuple[float, float, float] = tuple(EARTH_FIELD_ENU)   # T, ENU
     q0: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     translation: float = 0.0          # m, largest displacement per axis and motion segment
+    # m, body frame: where the sensor sits relative to the point that follows the translation
+    # (a hand's wrist, a vehicle's centre of rotation): rotation then accelerates the sensor.
+    lever_arm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     seed: int = 0
     motion_ramp: float = 1.0          # s, raised-cosine start and end of each motion
     # Disturbances (all off by default).
@@ -120,6 +123,12 @@ def _to_body(q: Array, v_w: Array) -> Array:
 
 
 # -- trajectory ---------------------------------------------------------------------------------
+
+def _to_world(q: Array, v_b: Array) -> Array:
+    """Rotate body vectors into the world: ``R(q) v`` row by row."""
+    qc = q * np.array([1.0, -1.0, -1.0, -1.0])
+    return _to_body(qc, v_b)
+
 
 def rest_mask(t: Array, cfg: SimConfig) -> Array:
     """Return which times lie in a rest."""
@@ -312,6 +321,17 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     # Accelerometer: specific force of the true motion (a body-fixed vibration included).
     up = np.array([0.0, 0.0, GRAVITY_SIM])
     acc = _to_body(q, a_w + up)
+    r = np.asarray(cfg.lever_arm, dtype=float)
+    if np.any(r != 0.0):
+        # The sensor at r from the translating point: a = ω̇ × r + ω × (ω × r) in the body
+        # frame (ω̇ by a central difference far below the sample period), and it sits at
+        # p + R r in the world, where the dipoles are felt.
+        h = 1e-5
+        w_dot = (true_rate(t + h) - true_rate(t - h)) / (2 * h)
+        acc += np.cross(w_dot, r) + np.cross(omega, np.cross(omega, r))
+        p_sensor = p + _to_world(q, np.tile(r, (n, 1)))
+    else:
+        p_sensor = p
     if cfg.vibration_amplitude > 0:
         acc += (vib_gain * cfg.vibration_amplitude
                 * np.sin(2 * math.pi * cfg.vibration_frequency * t + vib_phase))[:, None] \
@@ -319,7 +339,7 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     # Magnetometer: the Earth field plus world-fixed dipoles and spikes, then body-fixed iron.
     m_w = np.tile(np.asarray(cfg.mag_field, dtype=float), (n, 1))
     if cfg.dipoles:
-        m_w += dipole_field(p, cfg.dipoles)
+        m_w += dipole_field(p_sensor, cfg.dipoles)
     spikes = _events(drng, cfg.mag_spike_rate, cfg.duration)
     for ts, u in zip(spikes, _unit(drng, len(spikes))):
         x = (t - ts) / cfg.mag_spike_duration

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -175,6 +176,11 @@ def add_disturbance_args(ap: argparse.ArgumentParser) -> None:
     g.add_argument('--mag-spike-amplitude', type=float, default=d.mag_spike_amplitude, help='T')
     g.add_argument('--mag-delay', type=float, default=d.mag_delay,
                    help='s by which the magnetometer lags its stamps')
+    g.add_argument('--lever-arm', type=float, nargs=3, default=d.lever_arm,
+                   metavar=('X', 'Y', 'Z'),
+                   help="m, body frame: the sensor's offset from the translating point (a "
+                   "hand's wrist): rotation then accelerates it (0.2 m: BROAD-like hand-held "
+                   'motion)')
     g.add_argument('--tap-rate', type=float, default=d.tap_rate, help='taps per s (Poisson)')
     g.add_argument('--tap-amplitude', type=float, default=d.tap_amplitude,
                    help='peak acceleration of a tap, m/s²')
@@ -195,6 +201,8 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
             raise ValueError(f'--{name.replace("_", "-")} must be > 0')
     if not 0.0 <= a.mag_delay <= 1.0:
         raise ValueError(f'--mag-delay must be in [0, 1] s, got {a.mag_delay}')
+    if not all(math.isfinite(x) and abs(x) <= 10.0 for x in a.lever_arm):
+        raise ValueError(f'--lever-arm must be finite and within ±10 m, got {a.lever_arm}')
     return dict(motion_ramp=a.motion_ramp, gyro_bias_walk=a.gyro_bias_walk,
                 gyro_scale=tuple(a.gyro_scale), hard_iron=tuple(a.hard_iron),
                 soft_iron=tuple(a.soft_iron), iron_start=a.iron_start,
@@ -204,7 +212,8 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
                 tap_amplitude=a.tap_amplitude, vibration_amplitude=a.vibration_amplitude,
                 vibration_gyro_amplitude=a.vibration_gyro_amplitude,
                 vibration_frequency=a.vibration_frequency,
-                vibration_burst=a.vibration_burst, mag_delay=a.mag_delay)
+                vibration_burst=a.vibration_burst, mag_delay=a.mag_delay,
+                lever_arm=tuple(a.lever_arm))
 
 
 def main(argv: list[str] | None = None) -> int:
