@@ -98,6 +98,7 @@ CV_GRID = {
     # its shipped value (one at a time, the others at their shipped values).
     'gyro_noise_density': (0.5, 2.0),
     'gyro_scale_noise': (0.5, 2.0),
+    'heading_scale_noise': (0.5, 2.0),
     'rest_bias_noise_density': (0.5, 2.0),
     'acc_noise_density': (0.5, 2.0),
     'acc_lowpass_tau': (0.5, 2.0),

@@ -60,7 +60,7 @@ def matched_params(model: str, cfg: SimConfig, extra: dict | None = None) -> Ekf
     """
     rate = cfg.rate
     v = dict(model=model, gyro_noise_density=cfg.gyro_noise / np.sqrt(rate),
-             gyro_scale_noise=0.0, gyro_bias_random_walk=1e-7,
+             gyro_scale_noise=0.0, heading_scale_noise=0.0, gyro_bias_random_walk=1e-7,
              acc_noise_density=cfg.acc_noise / np.sqrt(rate), acc_lowpass_tau=0.0,
              mag_noise_density=cfg.mag_noise / np.sqrt(rate), mag_heading_gate=0.0,
              rest_bias_noise_density=cfg.gyro_noise / np.sqrt(rate),

@@ -117,6 +117,16 @@
     #   against 1.886° / 2.193°) costs the simulator (6D 0.27° → 0.31° on the clean classes) and
     #   fails test_ekf / test_body_iron bounds: not shipped
     gyro_scale_noise: 0.0012
+    # heading process noise proportional to the rate (world-vertical axis only), √s; 0 = off
+    #   default 0.002, range [0, 1]
+    #   why: the heading error that scale-factor and misalignment errors leave grows with the
+    #   rotation and, unlike the tilt, gravity does not hold it: 0.1°/s of heading drift in motion
+    #   (6D runs on BROAD) at its mean rate of 3.7 rad/s, a random walk over the 20 s of
+    #   mag_gate_timeout: 0.1°/s / 3.7 rad/s · √20 s ≈ 0.002 √s. A clean field then corrects the
+    #   heading in motion at once. In-sample BROAD 9D 1.555° → 1.460° (0.001: 1.508°, 0.004:
+    #   1.496°), 6D and the tilt coverage unchanged; in simulation, whose gyroscope has no such
+    #   errors, the appearing magnet 1.28° → 1.33°
+    heading_scale_noise: 0.002
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
     #   default 0.12, range [0.0001, 100]
     #   why: the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the

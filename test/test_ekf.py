@@ -362,3 +362,28 @@ def test_ned_covariance_is_the_enu_one_in_ned_axes_while_moving():
         assert np.array_equal(ned, T @ enu @ T.T)
         n += abs(enu[0, 2]) > 1e-9 and abs(enu[1, 2]) > 1e-9
     assert n > 500
+
+
+@pytest.mark.parametrize('model', ['orientation', 'orientation_rate', 'rigid_body'])
+def test_heading_scale_noise_widens_the_heading_alone_by_its_rate(model):
+    # heading_scale_noise adds q_h |ω|² dt to the heading's variance each step and nothing to
+    # the tilt's: the same rotation with and without it, gyroscope only after the alignment.
+    from orientation_estimator.core import make_filter
+    w, dt, n = np.array([0.3, -0.5, 1.2]), 0.005, 400
+    grown = {}
+    for hs in (0.0, 0.01):
+        f = make_filter(EkfParams(model=model, use_mag=False, heading_scale_noise=hs))
+        t = 0.0
+        for _ in range(400):
+            f.update_imu(t, (0.0, 0.0, 0.0), (0.0, 0.0, G))
+            t += dt
+        assert f.front.state.status == Status.RUNNING
+        v0 = np.array(f.attitude_variances())
+        for _ in range(n):
+            f.update_imu(t, tuple(w), None)
+            t += dt
+        grown[hs] = np.array(f.attitude_variances()) - v0
+    extra = grown[0.01] - grown[0.0]
+    expected = 0.01 ** 2 * float(w @ w) * dt * n
+    assert abs(extra[2] / expected - 1.0) < 0.02          # the rate models' ω settles first
+    assert np.all(np.abs(extra[:2]) < 1e-6 * expected)

@@ -26,6 +26,7 @@ class EkfParams:
     gyro_bias_random_walk: float = 1.4e-5      # rad/s²/√Hz, bias drift
     gyro_bias_init_std: float = 0.01           # rad/s, prior std of each bias component
     gyro_scale_noise: float = 0.0012           # √s, rate-proportional gyro noise (scale errors)
+    heading_scale_noise: float = 0.002         # √s, rate-proportional heading process noise
     acc_noise_density: float = 0.12            # m/s²/√Hz, incl. unmodelled linear acceleration
     acc_norm_tolerance: float = 100.0          # m/s², reject acc when ||a| - g| exceeds it
     acc_gate_chi2: float = 0.0                 # acc innovation gate (χ²(2); rigid_body χ²(3))
@@ -120,7 +121,7 @@ class EkfParams:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'parameter {name!r} must be finite and > 0, got {v!r}')
         for name in ('acc_gate_chi2', 'mag_reference_norm', 'rest_min_duration',
-                     'gyro_scale_noise',
+                     'gyro_scale_noise', 'heading_scale_noise',
                      'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout',
                      'mag_disturbance_hold', 'acc_time_constant',
                      'velocity_time_constant'):
@@ -156,6 +157,7 @@ class EkfCoefficients:
 
     gyro_var: float            # (rad/s)²/Hz
     scale_var: float           # s
+    heading_scale_var: float   # s
     bias_var: float            # (rad/s²)²/Hz
     acc_var_g2: float          # 1/Hz: acc noise density² / g²
     inv_gravity: float         # s²/m
@@ -167,6 +169,7 @@ class EkfCoefficients:
     def of(cls, p: EkfParams) -> 'EkfCoefficients':
         """Derive the coefficients of ``p``."""
         return cls(gyro_var=p.gyro_noise_density ** 2, scale_var=p.gyro_scale_noise ** 2,
+                   heading_scale_var=p.heading_scale_noise ** 2,
                    bias_var=p.gyro_bias_random_walk ** 2,
                    acc_var_g2=(p.acc_noise_density / p.gravity) ** 2,
                    inv_gravity=1.0 / p.gravity, mag_var=p.mag_noise_density ** 2,

@@ -91,6 +91,9 @@ SCHEMA: tuple[Param, ...] = (
        1e-6, 1.0),
     _p('gyro_scale_noise', _E.gyro_scale_noise,
        'gyro noise proportional to the rate (scale-factor, misalignment errors), √s', 0.0, 1.0),
+    _p('heading_scale_noise', _E.heading_scale_noise,
+       'heading process noise proportional to the rate (world-vertical axis only), √s; 0 = off',
+       0.0, 1.0),
     _p('acc_noise_density', _E.acc_noise_density,
        'accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz', 1e-4, 100.0),
     _p('acc_norm_tolerance', _E.acc_norm_tolerance,
@@ -225,6 +228,7 @@ SEARCH_SPACE: dict[str, SearchRange] = {
     'gyro_bias_random_walk': SearchRange(1e-7, 1e-2, True),
     'gyro_bias_init_std': SearchRange(1e-4, 1e-1, True),
     'gyro_scale_noise': SearchRange(0.0, 0.05),
+    'heading_scale_noise': SearchRange(0.0, 0.05),
     'acc_noise_density': SearchRange(1e-3, 10.0, True),
     'acc_norm_tolerance': SearchRange(0.5, 1000.0, True),
     'acc_gate_chi2': SearchRange(0.0, 50.0),
@@ -289,6 +293,14 @@ WHY: dict[str, str] = {
         '0.15 (9D 1.660°, 6D 2.180°, 92 %; the pair 6 of 9 cross-validation folds chose, out '
         'of fold 1.765° / 2.170° against 1.886° / 2.193°) costs the simulator (6D 0.27° → '
         '0.31° on the clean classes) and fails test_ekf / test_body_iron bounds: not shipped',
+    'heading_scale_noise':
+        'the heading error that scale-factor and misalignment errors leave grows with the '
+        'rotation and, unlike the tilt, gravity does not hold it: 0.1°/s of heading drift in '
+        'motion (6D runs on BROAD) at its mean rate of 3.7 rad/s, a random walk over the 20 s '
+        'of mag_gate_timeout: 0.1°/s / 3.7 rad/s · √20 s ≈ 0.002 √s. A clean field then '
+        'corrects the heading in motion at once. In-sample BROAD 9D 1.555° → 1.460° (0.001: '
+        '1.508°, 0.004: 1.496°), 6D and the tilt coverage unchanged; in simulation, whose '
+        'gyroscope has no such errors, the appearing magnet 1.28° → 1.33°',
     'acc_noise_density':
         "the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the "
         'unmodelled linear acceleration of hand-held motion, which also sets the published '

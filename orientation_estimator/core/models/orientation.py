@@ -223,7 +223,8 @@ class OrientationEKF(Filter):
         m21 = g20 * c10 + g21 * c11 + g22 * c12
         m22 = g20 * c20 + g21 * c21 + g22 * c22
         # Gyro white noise, plus rate-proportional noise for scale-factor and misalignment
-        # errors (so fast rotations are honestly less certain).
+        # errors (so fast rotations are honestly less certain); the heading has more of the
+        # latter (heading_scale_noise): its error is not bounded by gravity.
         co = fe.coef
         qg = (co.gyro_var + co.scale_var * nw * nw) * dt
         qb = co.bias_var * dt
@@ -232,7 +233,7 @@ class OrientationEKF(Filter):
         a02 += m02 + m20
         a11 += 2 * m11 + qg
         a12 += m12 + m21
-        a22 += 2 * m22 + qg
+        a22 += 2 * m22 + qg + co.heading_scale_var * nw * nw * dt
         # C' = C + G B
         c00, c01, c02 = (c00 + g00 * b00 + g01 * b01 + g02 * b02,
                          c01 + g00 * b01 + g01 * b11 + g02 * b12,

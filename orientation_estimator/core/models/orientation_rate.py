@@ -54,6 +54,7 @@ GYRO_BIAS = slice(6, 9)
 ERROR_STATES = 9
 
 _IDX = packed_index(ERROR_STATES)
+_H22 = _IDX[2][2]                       # the heading's variance in the packed covariance
 _ZERO = (0.0,) * ERROR_STATES
 # The generated kernels (see codegen.RATE_KERNELS): the prediction F (P + Q̃) Fᵀ,
 # F = I + [T R on (θ, ω)], Q̃ on ω and b_g, then the gyroscope rows ω_j + b_j; the tilt rows
@@ -214,6 +215,11 @@ class OrientationRateEKF(Filter):
         rg = (co.gyro_var + co.scale_var * (wx * wx + wy * wy + wz * wz)) / dt
         P, D = _predict_gyro(s.P, _ZERO, (gx - wx - b0, gy - wy - b1, gz - wz - b2), rg,
                              Rw, dt, self._q_diag)
+        if co.heading_scale_var:
+            # The heading's rate-proportional process noise (see heading_scale_noise); added
+            # after the gyroscope rows, which do not involve it (the same P results).
+            P = (*P[:_H22], P[_H22] + co.heading_scale_var * (wx * wx + wy * wy + wz * wz) * dt,
+                 *P[_H22 + 1:])
         zt = fe.tilt_innovation(dt, acc is None, an2, ax, ay, az, *Rw)
         if zt is not None:
             ra = co.acc_var_g2 / dt

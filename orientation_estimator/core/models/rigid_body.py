@@ -253,6 +253,8 @@ class RigidBodyEKF(Filter):
         self._F.ravel()[self._iF] = [dt * r for r in Rw]
         P = s.P + self._Q
         P = np.dot(np.dot(self._F, P), self._F.T)
+        if co.heading_scale_var:             # the heading's own (see heading_scale_noise)
+            P[2, 2] += co.heading_scale_var * (wx * wx + wy * wy + wz * wz) * dt
         s.P = P
 
         # Measurements: gyroscope and accelerometer; at rest zero velocity, rate, acceleration.
