@@ -10,8 +10,10 @@ every shift s of the grid (ms). Printed per trial: the inclination RMSE during m
 s = 0 and at the best s, that s, the mean body rate, and for this package the share of tilt
 errors inside its published 2σ at both shifts. A best s > 0 that is the same for both
 estimators is a lag of the inertial data behind the ground truth (the gyroscope's internal
-filter, or the two clocks' synchronisation): no estimator can know it from the IMU, so the
-error it causes (about rate × s) is in every figure scored against this ground truth.
+filter, the two clocks' synchronisation, or the convention both share that a gyro sample is
+the mean rate over the interval before its stamp, worth up to half a sample period): the IMU
+data do not show it, so the error it causes (about rate × s) is in every figure scored
+against this ground truth.
 """
 
 from __future__ import annotations
@@ -59,9 +61,15 @@ def main() -> int:
     if not Path(a.broad).is_dir():
         print(f'no BROAD trials at {a.broad} (--broad DIR)', file=sys.stderr)
         return 2
-    lo, hi, step = (float(x) for x in a.shifts.split(':'))
-    shifts = np.arange(lo, hi + step / 2, step)
-    zero = int(np.argmin(np.abs(shifts)))
+    try:
+        lo, hi, step = (float(x) for x in a.shifts.split(':'))
+    except ValueError:
+        ap.error(f'--shifts: first:last:step in ms, got {a.shifts!r}')
+    if not (step > 0 and hi >= lo and (hi - lo) / step <= 1000):
+        ap.error(f'--shifts: need step > 0, last >= first and at most 1000 steps, got {a.shifts}')
+    # s = 0 is always scored (BROAD's own figure), whatever the grid.
+    shifts = np.unique(np.append(np.arange(lo, hi + step / 2, step), 0.0))
+    zero = int(np.flatnonzero(shifts == 0.0)[0])
     vqf = None
     if not a.no_vqf:
         try:

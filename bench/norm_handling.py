@@ -27,7 +27,8 @@ from orientation_estimator.eval.broad import (evaluate, mean_over_trials, ours, 
 from orientation_estimator.core.kinematics.additive import AdditiveQuaternionEKF  # noqa: E402
 from orientation_estimator.ros.params import ekf_params  # noqa: E402
 
-PLAIN = {'acc_lowpass_tau': 0.0, 'mag_heading_gate': 0.0, 'init_heading_std': 0.5}
+PLAIN = {'acc_lowpass_tau': 0.0, 'mag_heading_gate': 0.0, 'init_heading_std': 0.5,
+         'heading_scale_noise': 0.0}   # the additive filter has no heading process noise
 
 
 class Additive:

@@ -37,11 +37,12 @@ def classes(seed: int) -> dict[str, dict]:
     """Return the disturbance classes: ``{name: SimConfig keywords}`` for one seed."""
     hard = (8e-6, -5e-6, 4e-6)                 # T, a small magnet a few cm away
     soft = (1.04, 0.02, 0.0, 0.02, 0.97, 0.01, 0.0, 0.01, 1.01)
-    # Hand-held motion at BROAD's intensity (its gyro and ground truth, 17 trials, in motion):
-    # the sensor sits off the wrist, so rotation accelerates it (ω̇ × r + ω × (ω × r)). Slow:
-    # |ω| 2.0 rad/s and linear acceleration 1.4 m/s² RMS (BROAD's slow rotations: 1.2-2.2 rad/s,
-    # 0.9-1.2 m/s²); fast: 7.9 rad/s, 9.0 m/s² (its fast rotations and fast combined: 7.0-8.6
-    # rad/s, 3.0-10.9 m/s²). The gyroscope is ideal here (its errors: gyro_errors).
+    # Hand-held motion at about BROAD's intensity (its gyro and ground truth, 17 trials, RMS
+    # in motion): the sensor sits off the wrist, so rotation accelerates it (ω̇ × r +
+    # ω × (ω × r)). Slow: |ω| 2.0 rad/s, linear acceleration 1.4 m/s² (BROAD's slow rotations:
+    # 1.2-2.2 rad/s, 0.9-1.2 m/s²; its slow translations 1.4-2.7 m/s²); fast: 7.9 rad/s,
+    # 9.0 m/s² (its fast rotations 7.5-8.6 rad/s, 3.0-4.6 m/s²; fast combined 7.1, 10.9).
+    # The gyroscope has no scale errors here (those are gyro_errors').
     return {
         'clean': {},
         'gyro_errors': dict(gyro_scale=(0.01, -0.008, 0.012), gyro_bias_walk=1e-4),

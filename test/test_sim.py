@@ -104,24 +104,27 @@ def test_simulate_writes_the_disturbances_into_the_bag(tmp_path):
 
 def test_a_lever_arm_accelerates_the_sensor_as_its_world_position_says():
     # The specific force of a sensor 0.3 m from the translating point, checked against the second
-    # difference of its world position p + R r (which the simulator never computes that way).
+    # difference of its world position p + R r (which the simulator never computes that way);
+    # the truth is the sensor's, and a dipole is felt where the sensor is.
     r = np.array([0.3, -0.1, 0.2])
+    dip = ((0.5, 0.0, 0.0, 0.0, 0.0, 1.0),)
     base = SimConfig(duration=12.0, rate=400.0, seed=3, translation=0.5, max_rate=3.0,
-                     acc_noise=0.0, gyro_noise=0.0, mag_noise=0.0)
+                     acc_noise=0.0, gyro_noise=0.0, mag_noise=0.0, dipoles=dip)
     plain = simulate(base)
     rec = simulate(dataclasses.replace(base, lever_arm=tuple(r)))
     assert np.array_equal(plain.q_true, rec.q_true) and np.array_equal(plain.gyr, rec.gyr)
     R = Rotation.from_quat(rec.q_true[:, [1, 2, 3, 0]]).as_matrix()
-    p = rec.p_true + R @ r
+    p = plain.p_true + R @ r
+    assert np.allclose(rec.p_true, p, atol=1e-12)
     dt = 1.0 / base.rate
-    a_w = (p[2:] - 2 * p[1:-1] + p[:-2]) / dt ** 2 + np.array([0.0, 0.0, sim.GRAVITY_SIM])
-    expected = np.einsum('nji,nj->ni', R[1:-1], a_w)
+    a_w = (p[2:] - 2 * p[1:-1] + p[:-2]) / dt ** 2
+    assert np.abs(np.gradient(p, dt, axis=0) - rec.v_true)[1:-1].max() < 0.01
+    assert np.abs(a_w - rec.a_true[1:-1]).max() < 0.02
+    expected = np.einsum('nji,nj->ni', R[1:-1], a_w + np.array([0.0, 0.0, sim.GRAVITY_SIM]))
     err = np.linalg.norm(rec.acc[1:-1] - expected, axis=1)
     lever = np.linalg.norm(rec.acc - plain.acc, axis=1)
     assert lever.max() > 3.0                       # the lever arm's own part is large ...
     assert err.max() < 0.02 * lever.max()          # ... and it is the position's
-    # A world-fixed dipole is felt where the sensor is, not at the translating point.
-    dip = ((0.5, 0.0, 0.0, 0.0, 0.0, 1.0),)
-    far = simulate(dataclasses.replace(base, dipoles=dip))
-    near = simulate(dataclasses.replace(base, dipoles=dip, lever_arm=tuple(r)))
-    assert not np.allclose(far.mag, near.mag, atol=1e-7)
+    field_w = EARTH_FIELD_ENU + dipole_field(p, dip)
+    assert np.abs(rec.mag - np.einsum('nji,nj->ni', R, field_w)).max() < 1e-15
+    assert np.abs(rec.mag - plain.mag).max() > 1e-7

@@ -7,7 +7,9 @@ follow the slide "Sensor model for kinematic model", ``y_gyro = ω̄_b + b_gyro 
 true mean rate over the sample period), ``y_acc = R_wbᵀ (a_w - g_w) + b_acc + e``,
 ``y_mag = S R_wbᵀ m_w(p) + h + e`` (ENU, SI units, tesla), plus the disturbances of
 :class:`SimConfig`: a body-fixed hard/soft iron appearing at a chosen time, world-fixed dipoles
-near the path, transient field spikes, taps, vibration and a gyro-bias random walk.
+near the path, transient field spikes, taps, vibration and a gyro-bias random walk. With a
+``lever_arm`` r the sensor sits at ``p + R_wb r`` from the translating point, so rotation
+accelerates it (``ω̇ × r + ω × (ω × r)``) and the truth (``p``, ``v``, ``a``) is the sensor's.
 """
 
 from __future__ import annotations
@@ -89,6 +91,8 @@ class SimRecording:
     omega_true: Array
     at_rest: Array
     config: SimConfig = field(default_factory=SimConfig)
+    # The sensor's position, velocity and acceleration (with a lever arm: not the translating
+    # point's).
     p_true: Array = field(default_factory=lambda: np.zeros((0, 3)))      # m, world
     v_true: Array = field(default_factory=lambda: np.zeros((0, 3)))      # m/s, world
     a_true: Array = field(default_factory=lambda: np.zeros((0, 3)))      # m/s², world
@@ -323,15 +327,16 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     acc = _to_body(q, a_w + up)
     r = np.asarray(cfg.lever_arm, dtype=float)
     if np.any(r != 0.0):
-        # The sensor at r from the translating point: a = ω̇ × r + ω × (ω × r) in the body
-        # frame (ω̇ by a central difference far below the sample period), and it sits at
-        # p + R r in the world, where the dipoles are felt.
+        # The sensor at r from the translating point: it adds ω̇ × r + ω × (ω × r) (body frame;
+        # ω̇ by a central difference far below the sample period) to the acceleration and
+        # sits at p + R r, where the dipoles are felt. The truth is the sensor's from here on.
         h = 1e-5
         w_dot = (true_rate(t + h) - true_rate(t - h)) / (2 * h)
-        acc += np.cross(w_dot, r) + np.cross(omega, np.cross(omega, r))
-        p_sensor = p + _to_world(q, np.tile(r, (n, 1)))
-    else:
-        p_sensor = p
+        lever = np.cross(w_dot, r) + np.cross(omega, np.cross(omega, r))
+        acc += lever
+        p = p + _to_world(q, np.tile(r, (n, 1)))
+        v = v + _to_world(q, np.cross(omega, r))
+        a_w = a_w + _to_world(q, lever)
     if cfg.vibration_amplitude > 0:
         acc += (vib_gain * cfg.vibration_amplitude
                 * np.sin(2 * math.pi * cfg.vibration_frequency * t + vib_phase))[:, None] \
@@ -339,7 +344,7 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     # Magnetometer: the Earth field plus world-fixed dipoles and spikes, then body-fixed iron.
     m_w = np.tile(np.asarray(cfg.mag_field, dtype=float), (n, 1))
     if cfg.dipoles:
-        m_w += dipole_field(p_sensor, cfg.dipoles)
+        m_w += dipole_field(p, cfg.dipoles)
     spikes = _events(drng, cfg.mag_spike_rate, cfg.duration)
     for ts, u in zip(spikes, _unit(drng, len(spikes))):
         x = (t - ts) / cfg.mag_spike_duration

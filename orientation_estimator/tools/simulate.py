@@ -179,8 +179,8 @@ def add_disturbance_args(ap: argparse.ArgumentParser) -> None:
     g.add_argument('--lever-arm', type=float, nargs=3, default=d.lever_arm,
                    metavar=('X', 'Y', 'Z'),
                    help="m, body frame: the sensor's offset from the translating point (a "
-                   "hand's wrist): rotation then accelerates it (0.2 m: BROAD-like hand-held "
-                   'motion)')
+                   "hand's wrist): rotation then accelerates it, and the ground truth is the "
+                   "sensor's (0.15 0.05 0.1 with --max-rate 3: BROAD's slow hand-held motion)")
     g.add_argument('--tap-rate', type=float, default=d.tap_rate, help='taps per s (Poisson)')
     g.add_argument('--tap-amplitude', type=float, default=d.tap_amplitude,
                    help='peak acceleration of a tap, m/s²')
