@@ -18,31 +18,37 @@
 # rigid_body loses (its 1-2 deg tilt error in motion reaches the heading through the dip where
 # the lagged samples were rejected): hand-held 1.745 -> 1.815, defaults 2.276 -> 2.501; their
 # limits re-set to these + 0.1. orientation_rate 1.664 -> 1.562 (limit unchanged).
-mean_total_9d_max: 1.66
+# Issue 15's fourth session: heading_scale_noise (a rate-proportional heading process noise):
+# in-sample 9D 1.555 -> 1.460, out of fold 1.583 -> 1.490 (6D unchanged); per-trial 9D limits
+# re-set to the new figures + 0.25 (07 rose 1.64 -> 1.68, 09 1.18 -> 1.24, 24 1.12 -> 1.18,
+# 32 0.93 -> 1.01; 21, 28, 30, 34, 36 fell by 0.25-0.40); the 9D mean limit to 1.460 + 0.1;
+# orientation_rate 1.562 -> 1.448, rigid_body hand-held 1.815 -> 1.654, defaults 2.501 -> 2.307,
+# their limits re-set to these + 0.1.
+mean_total_9d_max: 1.56
 mean_total_6d_max: 2.25
 # The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
 # reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689.
-mean_total_9d_max_orientation_rate: 1.88
-mean_total_9d_max_rigid_body: 1.92
+mean_total_9d_max_orientation_rate: 1.55
+mean_total_9d_max_rigid_body: 1.75
 # rigid_body with its shipped defaults (no preset), 9D, when set: 2.238 (the former defaults,
 # now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials); limit +0.1.
-mean_total_9d_max_rigid_body_defaults: 2.63
+mean_total_9d_max_rigid_body_defaults: 2.41
 per_trial_total_max:
-  01_undisturbed_slow_rotation_A: {9D: 2.02, 6D: 5.08}
-  03_undisturbed_slow_rotation_C: {9D: 2.17, 6D: 1.59}
-  05_undisturbed_slow_rotation_with_breaks_B: {9D: 0.95, 6D: 0.83}
-  07_undisturbed_fast_rotation_B: {9D: 1.89, 6D: 1.80}
-  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.43, 6D: 1.42}
+  01_undisturbed_slow_rotation_A: {9D: 1.93, 6D: 5.08}
+  03_undisturbed_slow_rotation_C: {9D: 2.05, 6D: 1.59}
+  05_undisturbed_slow_rotation_with_breaks_B: {9D: 0.97, 6D: 0.83}
+  07_undisturbed_fast_rotation_B: {9D: 1.93, 6D: 1.80}
+  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.49, 6D: 1.42}
   10_undisturbed_slow_translation_A: {9D: 2.07, 6D: 1.01}
-  12_undisturbed_slow_translation_C: {9D: 1.58, 6D: 1.59}
+  12_undisturbed_slow_translation_C: {9D: 1.57, 6D: 1.59}
   14_undisturbed_slow_translation_with_breaks_B: {9D: 0.92, 6D: 0.83}
-  16_undisturbed_fast_translation_B: {9D: 1.01, 6D: 0.91}
-  21_undisturbed_fast_combined: {9D: 2.77, 6D: 4.02}
-  24_disturbed_tapping_A: {9D: 1.37, 6D: 1.21}
-  26_disturbed_phone_vibration_A: {9D: 2.08, 6D: 1.31}
-  28_disturbed_stationary_magnet_A: {9D: 2.82, 6D: 3.94}
-  30_disturbed_stationary_magnet_C: {9D: 2.26, 6D: 5.51}
-  32_disturbed_attached_magnet_1cm: {9D: 1.18, 6D: 2.06}
-  34_disturbed_attached_magnet_3cm: {9D: 1.68, 6D: 3.85}
-  36_disturbed_attached_magnet_5cm: {9D: 2.51, 6D: 4.57}
+  16_undisturbed_fast_translation_B: {9D: 1.00, 6D: 0.91}
+  21_undisturbed_fast_combined: {9D: 2.37, 6D: 4.02}
+  24_disturbed_tapping_A: {9D: 1.43, 6D: 1.21}
+  26_disturbed_phone_vibration_A: {9D: 2.09, 6D: 1.31}
+  28_disturbed_stationary_magnet_A: {9D: 2.45, 6D: 3.94}
+  30_disturbed_stationary_magnet_C: {9D: 1.91, 6D: 5.51}
+  32_disturbed_attached_magnet_1cm: {9D: 1.26, 6D: 2.06}
+  34_disturbed_attached_magnet_3cm: {9D: 1.43, 6D: 3.85}
+  36_disturbed_attached_magnet_5cm: {9D: 2.20, 6D: 4.57}
