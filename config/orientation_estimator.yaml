@@ -119,14 +119,14 @@
     gyro_scale_noise: 0.0012
     # heading process noise proportional to the rate (world-vertical axis only), √s; 0 = off
     #   default 0.002, range [0, 1]
-    #   why: the errors that come with motion (scale, misalignment, what is left of the
-    #   magnetometer's delay and soft iron) reach heading and tilt alike, but gravity holds the
-    #   tilt at every sample; a clean field then corrects the heading in motion at once. Chosen on
-    #   an in-sample grid: BROAD 9D 1.555° without, 1.508° / 1.460° / 1.496° at 0.001 / 0.002 /
-    #   0.004 (a constant heading noise instead: 1.506° at best); out of fold 1.490° (kept in every
-    #   fold); 6D and the tilt coverage unchanged. Its order: up to 0.1°/s of 6D drift in motion at
-    #   BROAD's mean rate 3.7 rad/s, over the 20 s of mag_gate_timeout (≈ 0.002 √s). In simulation,
-    #   whose gyroscope has no such errors, the appearing magnet 1.28° → 1.33°
+    #   why: the errors that come with motion reach heading and tilt alike, but gravity holds the
+    #   tilt at every sample; a clean field then corrects the heading in motion at once. The value
+    #   is the best of an in-sample grid: BROAD 9D 1.555° without, 1.508° / 1.460° / 1.496° at
+    #   0.001 / 0.002 / 0.004 (a constant heading noise, two values tried: 1.519° / 1.506°); out of
+    #   fold 1.490° (kept in every fold); 6D and the tilt coverage unchanged. Only its order has a
+    #   physical reading (6D drift in motion 0.01-0.18°/s, RMS rate 3.7 rad/s, 20 s of
+    #   mag_gate_timeout: 0.0002-0.004), and that drift does not track the rate across trials. In
+    #   simulation the gyro-error class gains 0.01°, the appearing magnet loses 0.05°
     heading_scale_noise: 0.002
     # accelerometer noise incl. unmodelled linear acceleration, m/s²/√Hz
     #   default 0.12, range [0.0001, 100]

@@ -26,13 +26,15 @@
 # their limits re-set to these + 0.1.
 mean_total_9d_max: 1.56
 mean_total_6d_max: 2.25
-# The other models, 9D, when set: orientation_rate 1.783, rigid_body (with
+# The other models, 9D, when first set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
-# reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689.
+# reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689. Now (fourth
+# session, see above): orientation_rate 1.448, rigid_body 1.654; limits these + 0.1.
 mean_total_9d_max_orientation_rate: 1.55
 mean_total_9d_max_rigid_body: 1.75
-# rigid_body with its shipped defaults (no preset), 9D, when set: 2.238 (the former defaults,
-# now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials); limit +0.1.
+# rigid_body with its shipped defaults (no preset), 9D, when first set: 2.238 (the former
+# defaults, now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials; 37.7
+# in the fourth session); now 2.307, limit + 0.1.
 mean_total_9d_max_rigid_body_defaults: 2.41
 per_trial_total_max:
   01_undisturbed_slow_rotation_A: {9D: 1.93, 6D: 5.08}
