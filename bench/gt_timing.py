@@ -1,7 +1,7 @@
 """How much of BROAD's tilt error is timing: each estimate scored against a time-shifted truth.
 
     .venv/bin/python bench/gt_timing.py [--broad ../shared/broad] [--trials 07,21]
-        [--shifts -2:6:0.5] [--no-vqf]
+        [--shifts=-2:6:0.5] [--no-vqf]
 
 For each trial, the shipped ``orientation`` model (6D: the tilt is the accelerometer's in both
 modes) and VQF real-time (6D, library defaults) are scored as BROAD scores them, except that the
@@ -55,7 +55,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--broad', default=str(DEFAULT_BROAD))
     ap.add_argument('--trials', default='', help='comma-separated trial numbers (default: all)')
-    ap.add_argument('--shifts', default='-2:6:0.5', help='first:last:step, ms')
+    ap.add_argument('--shifts', default='-2:6:0.5',
+                    help='first:last:step, ms (a negative first: --shifts=-2:6:0.5)')
     ap.add_argument('--no-vqf', action='store_true')
     a = ap.parse_args()
     if not Path(a.broad).is_dir():

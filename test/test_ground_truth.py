@@ -213,16 +213,21 @@ def test_simulated_pose_stamped_ground_truth_in_replay_and_tune(tmp_path, capsys
     assert 'ground truth /ground_truth/pose' in (tmp_path / 't.yaml').read_text()
 
 
-def test_gt_timing_bench_finds_a_lag_of_the_estimate():
-    # bench/gt_timing.py scores an estimate against the truth at t - s: an estimate that is the
-    # truth 3 ms late has its smallest inclination error at s = 3 ms, and none there.
+def _gt_timing_bench():
     import importlib.util
-    from orientation_estimator.tools.bagio import ImuRecording
-    from orientation_estimator.tools.sim import SimConfig, simulate
     spec = importlib.util.spec_from_file_location(
         'gt_timing', Path(__file__).resolve().parents[1] / 'bench' / 'gt_timing.py')
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_gt_timing_bench_finds_a_lag_of_the_estimate():
+    # bench/gt_timing.py scores an estimate against the truth at t - s: an estimate that is the
+    # truth 3 ms late has its smallest inclination error at s = 3 ms, and none there.
+    from orientation_estimator.tools.bagio import ImuRecording
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    bench = _gt_timing_bench()
     sim = simulate(SimConfig(duration=6.0, rate=1000.0, seed=2, max_rate=4.0))
     ns = np.round(sim.t * 1e9).astype(np.int64)
     late = groundtruth.slerp_onto(groundtruth.GroundTruth(ns, sim.q_true), ns - 3_000_000)
@@ -234,3 +239,21 @@ def test_gt_timing_bench_finds_a_lag_of_the_estimate():
     r = bench.shifted_scores(rec, late[ok], None, shifts)
     incl = [x[0] for x in r]
     assert int(np.argmin(incl)) == 3 and incl[3] < 1e-6 < 0.1 < incl[0]
+
+
+def test_gt_timing_bench_reports_no_lag_where_there_is_none(tmp_path, monkeypatch, capsys):
+    # The whole bench on a simulated bag in BROAD's layout: the simulator's gyro sample is the
+    # mean rate over the interval before its stamp, as the filter takes it, so the estimate
+    # does not lag its truth and the best shift of the grid is 0.
+    from orientation_estimator.tools.simulate import main as simulate_main
+    assert simulate_main([str(tmp_path / '01_sim'), '--duration', '20', '--rate', '400',
+                          '--max-rate', '4', '--translation', '0']) == 0
+    bench = _gt_timing_bench()
+    monkeypatch.setattr('sys.argv', ['gt_timing.py', '--broad', str(tmp_path), '--no-vqf',
+                                     '--shifts=-1.5:1.5:0.75'])
+    assert bench.main() == 0
+    out = capsys.readouterr().out
+    row = next(ln for ln in out.splitlines() if ln.startswith('01_sim'))
+    rate, at0, best, s, cov0, covb = (float(x) for x in row.split()[1:7])
+    assert s == 0.0 and best == at0 and rate > 1.0
+    assert 'ours: best shift median 0.0 ms' in out
