@@ -169,10 +169,10 @@ def heading_drift(rec: ImuRecording, q: np.ndarray) -> float:
     return float(abs(np.degrees(slope)) * 60.0)
 
 
-def _cv_trial(job: tuple[Path, dict[str, dict[str, Any]], tuple[str, ...]]
+def _cv_trial(job: tuple[Path, dict[str, dict[str, Any]], tuple[str, ...], int]
               ) -> tuple[str, dict[str, dict[str, dict[str, float]]]]:
     """Score every candidate (and each peer) on one trial, both modes."""
-    path, cands, peers = job
+    path, cands, peers, shift_ns = job
     rec = read_recording(path)
     out: dict[str, dict[str, dict[str, float]]] = {}
     runs = [(name, Ours(v), (True, False)) for name, v in cands.items()]
@@ -181,7 +181,7 @@ def _cv_trial(job: tuple[Path, dict[str, dict[str, Any]], tuple[str, ...]]
         out[name] = {}
         for use_mag in modes:
             q, cov = est(rec, use_mag)
-            m = score(rec, q, cov, use_mag)
+            m = score(rec, q, cov, use_mag, coverage_shift_ns=shift_ns)
             if not use_mag:
                 m['drift_deg_min'] = heading_drift(rec, q)
             out[name]['9D' if use_mag else '6D'] = m
@@ -253,13 +253,15 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
         print(f'peers unavailable: {exc} (pip install -r bench/requirements.txt)',
               file=sys.stderr)
         peers = ()
-    doc: dict[str, Any] = {'classes': classes, 'grid': {k: list(v) for k, v in grid.items()}}
+    doc: dict[str, Any] = {'classes': classes, 'grid': {k: list(v) for k, v in grid.items()},
+                           'coverage_shift_ms': a.cv_coverage_shift}
     for mi, model in enumerate([m for m in a.models.split(',') if m]):
         v = {**values, 'model': model}
         if model == 'rigid_body' and not a.rigid_defaults:
             v.update(load_params_file(HANDHELD))
         cands = cv_candidates(v, grid)
-        jobs = [(p, cands, peers if mi == 0 else ()) for p in trial_dirs(a.broad)]
+        shift_ns = int(round(a.cv_coverage_shift * 1e6))
+        jobs = [(p, cands, peers if mi == 0 else (), shift_ns) for p in trial_dirs(a.broad)]
         with Pool(a.processes) as pool:
             scores = dict(pool.imap_unordered(_cv_trial, jobs))
         if mi == 0:
@@ -276,7 +278,9 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
         print(f'\n== {model}: leave-one-class-out over {len(set(classes.values()))} classes, '
               f'{len(cands)} candidates (shipped values and one key changed: {", ".join(grid)})'
               + (f'; competing: mean 2σ coverage on the training classes in '
-                 f'{100 * band[0]:g}-{100 * band[1]:g} %' if band else ''))
+                 f'{100 * band[0]:g}-{100 * band[1]:g} %' if band else '')
+              + (f' (coverage against the truth {a.cv_coverage_shift:g} ms earlier)'
+                 if shift_ns else ''))
         print('chosen per left-out class: '
               + ', '.join(f'{c}: {k}' for c, k in chosen.items()))
         print(f'chosen on all trials (in-sample): {insample_best}')
@@ -349,6 +353,10 @@ def main() -> int:
     ap.add_argument('--cv-keys', default='',
                     help=f'comma-separated subset of the searched keys (default all: '
                          f'{", ".join(CV_GRID)})')
+    ap.add_argument('--cv-coverage-shift', type=float, default=0.0, metavar='MS',
+                    help='--cv: score the 2σ coverage (not the RMSE) against the truth MS ms '
+                    'earlier, for a reference that leads the IMU (bench/gt_timing.py: 2.5 on '
+                    'BROAD); default 0, the truth as recorded')
     ap.add_argument('--cv-coverage', default='90,97', metavar='LOW,HIGH',
                     help='--cv: only candidates whose mean 2σ coverage of the tilt error (%%) '
                          'on the training classes lies in LOW-HIGH in 9D and 6D compete (the '

@@ -257,3 +257,24 @@ def test_gt_timing_bench_reports_no_lag_where_there_is_none(tmp_path, monkeypatc
     rate, at0, best, s, cov0, covb = (float(x) for x in row.split()[1:7])
     assert s == 0.0 and best == at0 and rate > 1.0
     assert 'ours: best shift median 0.0 ms' in out
+
+
+def test_broad_score_takes_the_coverage_against_a_shifted_truth_only():
+    # eval.broad.score(coverage_shift_ns=...): an estimate that is the truth 3 ms late, with a
+    # tiny published covariance, is covered nowhere against the truth as recorded and
+    # everywhere against the truth 3 ms earlier; its RMSEs stay those of the recorded truth.
+    from orientation_estimator.eval.broad import score
+    from orientation_estimator.tools.bagio import ImuRecording
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    sim = simulate(SimConfig(duration=6.0, rate=1000.0, seed=2, max_rate=4.0))
+    ns = np.round(sim.t * 1e9).astype(np.int64)
+    late = groundtruth.slerp_onto(groundtruth.GroundTruth(ns, sim.q_true), ns - 3_000_000)
+    ok = np.all(np.isfinite(late), axis=1)
+    rec = ImuRecording(t_imu=sim.t[ok], gyr=sim.gyr[ok], acc=sim.acc[ok], stamps_ns=ns[ok],
+                       t_gt=sim.t, q_gt=sim.q_true, gt_stamps_ns=ns,
+                       movement_intervals=[(3.5, 5.5)])
+    cov = np.tile(np.eye(2) * 1e-10, (int(ok.sum()), 1, 1))     # tilt (x, y), rad²
+    plain = score(rec, late[ok], cov, True)
+    shifted = score(rec, late[ok], cov, True, coverage_shift_ns=3_000_000)
+    assert plain['within_2sigma'] < 0.05 and shifted['within_2sigma'] > 0.99
+    assert shifted['total'] == plain['total'] > 0.1

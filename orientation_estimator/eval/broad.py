@@ -15,6 +15,7 @@ import numpy as np
 
 from ..tools.bagio import ImuRecording, read_recording
 from ..core import Status, run_batch
+from .groundtruth import GroundTruth, slerp_onto
 from .metrics import broad_metrics, inclination_within_2sigma
 from ..ros.params import ekf_params
 
@@ -56,13 +57,20 @@ ours = Ours
 
 
 def score(rec: ImuRecording, q: np.ndarray, cov: np.ndarray | None,
-          use_mag: bool) -> dict[str, float]:
-    """Return BROAD's RMSEs (deg) and the share of tilt errors inside 2σ (if ``cov``)."""
+          use_mag: bool, coverage_shift_ns: int = 0) -> dict[str, float]:
+    """Return BROAD's RMSEs (deg) and the share of tilt errors inside 2σ (if ``cov``).
+
+    ``coverage_shift_ns``: the 2σ share against the truth that many ns earlier (slerp), for a
+    reference that leads the inertial data (``bench/gt_timing.py``); the RMSEs are always
+    against the truth as recorded.
+    """
     gt = rec.gt_at_imu()
     mask = rec.movement_mask(rec.t_imu)
     m = broad_metrics(q, gt, mask, remove_heading=not use_mag)
     if cov is not None:
-        m['within_2sigma'] = inclination_within_2sigma(q, gt, cov, mask)
+        gc = gt if not coverage_shift_ns else slerp_onto(
+            GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns - int(coverage_shift_ns))
+        m['within_2sigma'] = inclination_within_2sigma(q, gc, cov, mask)
     return m
 
 
