@@ -255,12 +255,12 @@ def run_cv(a: argparse.Namespace, values: Mapping[str, Any]) -> int:
         peers = ()
     doc: dict[str, Any] = {'classes': classes, 'grid': {k: list(v) for k, v in grid.items()},
                            'coverage_shift_ms': a.cv_coverage_shift}
+    shift_ns = int(round(a.cv_coverage_shift * 1e6))
     for mi, model in enumerate([m for m in a.models.split(',') if m]):
         v = {**values, 'model': model}
         if model == 'rigid_body' and not a.rigid_defaults:
             v.update(load_params_file(HANDHELD))
         cands = cv_candidates(v, grid)
-        shift_ns = int(round(a.cv_coverage_shift * 1e6))
         jobs = [(p, cands, peers if mi == 0 else (), shift_ns) for p in trial_dirs(a.broad)]
         with Pool(a.processes) as pool:
             scores = dict(pool.imap_unordered(_cv_trial, jobs))

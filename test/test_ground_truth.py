@@ -213,6 +213,20 @@ def test_simulated_pose_stamped_ground_truth_in_replay_and_tune(tmp_path, capsys
     assert 'ground truth /ground_truth/pose' in (tmp_path / 't.yaml').read_text()
 
 
+def _late_recording():
+    """Return a simulated recording and an estimate that is its truth 3 ms late."""
+    from orientation_estimator.tools.bagio import ImuRecording
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    sim = simulate(SimConfig(duration=6.0, rate=1000.0, seed=2, max_rate=4.0))
+    ns = np.round(sim.t * 1e9).astype(np.int64)
+    late = groundtruth.slerp_onto(groundtruth.GroundTruth(ns, sim.q_true), ns - 3_000_000)
+    ok = np.all(np.isfinite(late), axis=1)
+    rec = ImuRecording(t_imu=sim.t[ok], gyr=sim.gyr[ok], acc=sim.acc[ok], stamps_ns=ns[ok],
+                       t_gt=sim.t, q_gt=sim.q_true, gt_stamps_ns=ns,
+                       movement_intervals=[(3.5, 5.5)])
+    return rec, late[ok]
+
+
 def _gt_timing_bench():
     import importlib.util
     spec = importlib.util.spec_from_file_location(
@@ -225,18 +239,10 @@ def _gt_timing_bench():
 def test_gt_timing_bench_finds_a_lag_of_the_estimate():
     # bench/gt_timing.py scores an estimate against the truth at t - s: an estimate that is the
     # truth 3 ms late has its smallest inclination error at s = 3 ms, and none there.
-    from orientation_estimator.tools.bagio import ImuRecording
-    from orientation_estimator.tools.sim import SimConfig, simulate
     bench = _gt_timing_bench()
-    sim = simulate(SimConfig(duration=6.0, rate=1000.0, seed=2, max_rate=4.0))
-    ns = np.round(sim.t * 1e9).astype(np.int64)
-    late = groundtruth.slerp_onto(groundtruth.GroundTruth(ns, sim.q_true), ns - 3_000_000)
-    ok = np.all(np.isfinite(late), axis=1)
-    rec = ImuRecording(t_imu=sim.t[ok], gyr=sim.gyr[ok], acc=sim.acc[ok], stamps_ns=ns[ok],
-                       t_gt=sim.t, q_gt=sim.q_true, gt_stamps_ns=ns,
-                       movement_intervals=[(3.5, 5.5)])
+    rec, late = _late_recording()
     shifts = np.arange(0.0, 6.01, 1.0)
-    r = bench.shifted_scores(rec, late[ok], None, shifts)
+    r = bench.shifted_scores(rec, late, None, shifts)
     incl = [x[0] for x in r]
     assert int(np.argmin(incl)) == 3 and incl[3] < 1e-6 < 0.1 < incl[0]
 
@@ -264,17 +270,9 @@ def test_broad_score_takes_the_coverage_against_a_shifted_truth_only():
     # tiny published covariance, is covered nowhere against the truth as recorded and
     # everywhere against the truth 3 ms earlier; its RMSEs stay those of the recorded truth.
     from orientation_estimator.eval.broad import score
-    from orientation_estimator.tools.bagio import ImuRecording
-    from orientation_estimator.tools.sim import SimConfig, simulate
-    sim = simulate(SimConfig(duration=6.0, rate=1000.0, seed=2, max_rate=4.0))
-    ns = np.round(sim.t * 1e9).astype(np.int64)
-    late = groundtruth.slerp_onto(groundtruth.GroundTruth(ns, sim.q_true), ns - 3_000_000)
-    ok = np.all(np.isfinite(late), axis=1)
-    rec = ImuRecording(t_imu=sim.t[ok], gyr=sim.gyr[ok], acc=sim.acc[ok], stamps_ns=ns[ok],
-                       t_gt=sim.t, q_gt=sim.q_true, gt_stamps_ns=ns,
-                       movement_intervals=[(3.5, 5.5)])
-    cov = np.tile(np.eye(2) * 1e-10, (int(ok.sum()), 1, 1))     # tilt (x, y), rad²
-    plain = score(rec, late[ok], cov, True)
-    shifted = score(rec, late[ok], cov, True, coverage_shift_ns=3_000_000)
+    rec, late = _late_recording()
+    cov = np.tile(np.eye(2) * 1e-10, (len(late), 1, 1))     # tilt (x, y), rad²
+    plain = score(rec, late, cov, True)
+    shifted = score(rec, late, cov, True, coverage_shift_ns=3_000_000)
     assert plain['within_2sigma'] < 0.05 and shifted['within_2sigma'] > 0.99
     assert shifted['total'] == plain['total'] > 0.1

@@ -126,13 +126,13 @@ def _to_body(q: Array, v_w: Array) -> Array:
     return v_w + w * t + np.cross(u, t)
 
 
-# -- trajectory ---------------------------------------------------------------------------------
-
 def _to_world(q: Array, v_b: Array) -> Array:
     """Rotate body vectors into the world: ``R(q) v`` row by row."""
     qc = q * np.array([1.0, -1.0, -1.0, -1.0])
     return _to_body(qc, v_b)
 
+
+# -- trajectory ---------------------------------------------------------------------------------
 
 def rest_mask(t: Array, cfg: SimConfig) -> Array:
     """Return which times lie in a rest."""

@@ -212,14 +212,14 @@ class OrientationRateEKF(Filter):
         # generated step, then the other rows. Scalar updates in sequence: D accumulates the
         # error-state correction, so each innovation is taken at the state corrected so far.
         b0, b1, b2 = s.b
-        rg = (co.gyro_var + co.scale_var * (wx * wx + wy * wy + wz * wz)) / dt
+        nw2 = wx * wx + wy * wy + wz * wz
+        rg = (co.gyro_var + co.scale_var * nw2) / dt
         P, D = _predict_gyro(s.P, _ZERO, (gx - wx - b0, gy - wy - b1, gz - wz - b2), rg,
                              Rw, dt, self._q_diag)
         if co.heading_scale_var:
             # The heading's rate-proportional process noise (see heading_scale_noise); added
             # after the gyroscope rows, which do not involve it (the same P results).
-            P = (*P[:_H22], P[_H22] + co.heading_scale_var * (wx * wx + wy * wy + wz * wz) * dt,
-                 *P[_H22 + 1:])
+            P = (*P[:_H22], P[_H22] + co.heading_scale_var * nw2 * dt, *P[_H22 + 1:])
         zt = fe.tilt_innovation(dt, acc is None, an2, ax, ay, az, *Rw)
         if zt is not None:
             ra = co.acc_var_g2 / dt

@@ -253,8 +253,9 @@ class RigidBodyEKF(Filter):
         self._F.ravel()[self._iF] = [dt * r for r in Rw]
         P = s.P + self._Q
         P = np.dot(np.dot(self._F, P), self._F.T)
+        nw2 = wx * wx + wy * wy + wz * wz
         if co.heading_scale_var:             # the heading's own (see heading_scale_noise)
-            P[2, 2] += co.heading_scale_var * (wx * wx + wy * wy + wz * wz) * dt
+            P[2, 2] += co.heading_scale_var * nw2 * dt
         s.P = P
 
         # Measurements: gyroscope and accelerometer; at rest zero velocity, rate, acceleration.
@@ -263,7 +264,6 @@ class RigidBodyEKF(Filter):
         key = (use_acc, rest)
         HT = self._HT[key]
         b0, b1, b2 = s.b
-        nw2 = wx * wx + wy * wy + wz * wz
         rg = (co.gyro_var + co.scale_var * nw2) / dt
         z = [gx - wx - b0, gy - wy - b1, gz - wz - b2]
         rv = [rg, rg, rg]
