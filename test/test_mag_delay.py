@@ -158,3 +158,15 @@ def test_learning_stops_once_the_estimate_is_final(late):
     run_batch(p, late.t[n // 2:], late.gyr[n // 2:], late.acc[n // 2:], late.t[n // 2:],
               late.mag[n // 2:], ekf=f)
     assert s.delay_sums == sums and s.mag_delay == est
+
+
+@pytest.mark.parametrize('delay', [0.0, 0.02])
+def test_fast_hand_held_motion_does_not_bias_the_estimate(delay):
+    # Up to 12 rad/s per axis (RMS 6.6 rad/s), the sensor 12 cm off the wrist. With field and
+    # rate low-passed before ω × b was formed, the low-pass of a product is not the product of
+    # the low-passes: the estimate read -1.5 ms for a magnetometer on time and 18.5 ms for 20.
+    rec = simulate(SimConfig(duration=60.0, seed=2, max_rate=12.0, lever_arm=(0.10, 0.03, 0.06),
+                             mag_delay=delay))
+    f, _ = run(rec)
+    s = f.front.state
+    assert abs(s.mag_delay - delay) < 5e-4 and s.delay_std < 5e-4, (s.mag_delay, s.delay_std)

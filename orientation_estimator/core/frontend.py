@@ -62,7 +62,7 @@ class FrontState:
     delay_est: float = math.nan              # s, the online estimate once usable
     delay_std: float = math.inf              # s, standard error of the online estimate
     # t, field, rate (low-passed), the time of the last restart
-    delay_lp: list[float] = field(default_factory=lambda: [math.nan] * 8)
+    delay_lp: list[float] = field(default_factory=lambda: [math.nan] * 14)
     delay_off: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the iron offset of delay_lp
     # the block's r·g, g·g, time; over the blocks: Σw, Σw·d, Σw·d², count (w = g·g)
     delay_sums: list[float] = field(default_factory=lambda: [0.0] * 7)

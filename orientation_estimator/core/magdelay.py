@@ -18,8 +18,8 @@ if TYPE_CHECKING:                                  # only for the annotations
     from .frontend import FrontState
 
 DELAY_LP_TAU = 0.03
-"""Time constant (s) of the low-pass on field and rate before the delay estimate differentiates
-them (5 Hz: slower than the motion that carries the information, faster than sensor noise)."""
+"""Time constant (s) of the low-pass on the delay estimate's residual and regressor (5 Hz:
+slower than the motion that carries the information, faster than sensor noise)."""
 
 DELAY_BLOCK = 2.0
 """Time (s) of magnetometer samples per block of the delay estimate (their spread gives its
@@ -61,8 +61,8 @@ def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: f
 
     A world-fixed field seen from the body changes as ``ḃ(t) = -ω(t - d) × b(t)`` for a
     field measured ``d`` late, so ``r = ḃ + ω × b ≈ d (ω̇ × b) = d g`` to first order: least
-    squares over the samples that pass the norm test, on field and rate low-passed alike
-    (``DELAY_LP_TAU``) and differentiated between magnetometer samples. Independent of
+    squares over the samples that pass the norm test, ``r`` and ``g`` formed between
+    consecutive magnetometer samples and then low-passed alike (``DELAY_LP_TAU``). Independent of
     the attitude estimate; the estimate replaces ``mag_delay`` once its standard error (from
     blocks of ``DELAY_BLOCK``) is below ``DELAY_STD_USED`` and it lies in
     ``MAG_DELAY_RANGE``.
@@ -83,24 +83,29 @@ def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: f
         lp[0] = math.nan                           # no IMU sample lately: the rate is stale
         return
     if not 0.0 < dt <= p.max_dt:
-        lp[:] = [t, mx, my, mz, w0, w1, w2, t]     # (re)start; lp[7]: when
+        # (Re)start: lp[1:7] the last field and rate, lp[7] when, lp[8:14] the filtered r, g.
+        lp[:] = [t, mx, my, mz, w0, w1, w2, t, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         return
-    a = dt / (DELAY_LP_TAU + dt)
-    y0, y1, y2 = lp[1] + a * (mx - lp[1]), lp[2] + a * (my - lp[2]), lp[3] + a * (mz - lp[3])
-    v0, v1, v2 = lp[4] + a * (w0 - lp[4]), lp[5] + a * (w1 - lp[5]), lp[6] + a * (w2 - lp[6])
-    # At the midpoint of the interval: field b, rate w, their derivatives.
-    b0, b1, b2 = 0.5 * (y0 + lp[1]), 0.5 * (y1 + lp[2]), 0.5 * (y2 + lp[3])
-    u0, u1, u2 = 0.5 * (v0 + lp[4]), 0.5 * (v1 + lp[5]), 0.5 * (v2 + lp[6])
+    # r and g of the interval from the raw samples (field b and rate w at its midpoint, their
+    # derivatives), low-passed only then: the relation r = d g is linear, so it holds for the
+    # filtered pair too. (Low-passing b and w first and forming ω × b from them does not:
+    # the low-pass of a product is not the product of the low-passes, which in fast motion,
+    # 6.6 rad/s RMS, biased the estimate by -1.5 ms.)
+    b0, b1, b2 = 0.5 * (mx + lp[1]), 0.5 * (my + lp[2]), 0.5 * (mz + lp[3])
+    u0, u1, u2 = 0.5 * (w0 + lp[4]), 0.5 * (w1 + lp[5]), 0.5 * (w2 + lp[6])
     inv = 1.0 / dt
-    e0, e1, e2 = (v0 - lp[4]) * inv, (v1 - lp[5]) * inv, (v2 - lp[6]) * inv
-    r0 = (y0 - lp[1]) * inv + u1 * b2 - u2 * b1
-    r1 = (y1 - lp[2]) * inv + u2 * b0 - u0 * b2
-    r2 = (y2 - lp[3]) * inv + u0 * b1 - u1 * b0
-    g0, g1, g2 = e1 * b2 - e2 * b1, e2 * b0 - e0 * b2, e0 * b1 - e1 * b0
-    lp[:7] = [t, y0, y1, y2, v0, v1, v2]
+    e0, e1, e2 = (w0 - lp[4]) * inv, (w1 - lp[5]) * inv, (w2 - lp[6]) * inv
+    r0 = (mx - lp[1]) * inv + u1 * b2 - u2 * b1
+    r1 = (my - lp[2]) * inv + u2 * b0 - u0 * b2
+    r2 = (mz - lp[3]) * inv + u0 * b1 - u1 * b0
+    a = dt / (DELAY_LP_TAU + dt)
+    r0, r1, r2 = lp[8] + a * (r0 - lp[8]), lp[9] + a * (r1 - lp[9]), lp[10] + a * (r2 - lp[10])
+    g0 = lp[11] + a * (e1 * b2 - e2 * b1 - lp[11])
+    g1 = lp[12] + a * (e2 * b0 - e0 * b2 - lp[12])
+    g2 = lp[13] + a * (e0 * b1 - e1 * b0 - lp[13])
+    lp[:] = [t, mx, my, mz, w0, w1, w2, lp[7], r0, r1, r2, g0, g1, g2]
     if t - lp[7] < 4.0 * DELAY_LP_TAU:
-        # Both low-passes start at the current value, so ḃ is a fraction of the field's change
-        # while ω × b is whole: nothing is summed until they have settled.
+        # Both low-passes start at zero: nothing is summed until they have settled.
         return
     sm = s.delay_sums
     sm[0] += r0 * g0 + r1 * g1 + r2 * g2
