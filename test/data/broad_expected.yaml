@@ -24,18 +24,25 @@
 # 32 0.93 -> 1.01; 21, 28, 30, 34, 36 fell by 0.25-0.40); the 9D mean limit to 1.460 + 0.1;
 # orientation_rate 1.562 -> 1.448, rigid_body hand-held 1.815 -> 1.654, defaults 2.501 -> 2.307,
 # their limits re-set to these + 0.1.
-mean_total_9d_max: 1.56
+# Issue 15's fifth session: the magnetometer-delay estimate no longer low-passes field and
+# rate before forming ω × b (biased by -1.5 ms in fast simulated motion): BROAD's fast and
+# magnet trials now read 13-14 ms where 11-12.3 ms had been learnt, and lose: in-sample 9D
+# 1.460 -> 1.484, out of fold 1.490 -> 1.506 (6D unchanged); 21 2.12 -> 2.22, 28 2.20 -> 2.22,
+# 30 1.66 -> 1.91, 36 1.95 -> 2.00, their 9D limits re-set to these + 0.25; the mean limits to
+# the new means + 0.1 (orientation_rate 1.448 -> 1.473, rigid_body hand-held 1.654 -> 1.689,
+# defaults 2.307 -> 2.342).
+mean_total_9d_max: 1.58
 mean_total_6d_max: 2.25
 # The other models, 9D, when first set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
 # reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689. Now (fourth
 # session, see above): orientation_rate 1.448, rigid_body 1.654; limits these + 0.1.
-mean_total_9d_max_orientation_rate: 1.55
-mean_total_9d_max_rigid_body: 1.75
+mean_total_9d_max_orientation_rate: 1.57
+mean_total_9d_max_rigid_body: 1.79
 # rigid_body with its shipped defaults (no preset), 9D, when first set: 2.238 (the former
 # defaults, now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials; 37.7
 # in the fourth session); now 2.307, limit + 0.1.
-mean_total_9d_max_rigid_body_defaults: 2.41
+mean_total_9d_max_rigid_body_defaults: 2.44
 per_trial_total_max:
   01_undisturbed_slow_rotation_A: {9D: 1.93, 6D: 5.08}
   03_undisturbed_slow_rotation_C: {9D: 2.05, 6D: 1.59}
@@ -46,11 +53,11 @@ per_trial_total_max:
   12_undisturbed_slow_translation_C: {9D: 1.57, 6D: 1.59}
   14_undisturbed_slow_translation_with_breaks_B: {9D: 0.92, 6D: 0.83}
   16_undisturbed_fast_translation_B: {9D: 1.00, 6D: 0.91}
-  21_undisturbed_fast_combined: {9D: 2.37, 6D: 4.02}
+  21_undisturbed_fast_combined: {9D: 2.47, 6D: 4.02}
   24_disturbed_tapping_A: {9D: 1.43, 6D: 1.21}
   26_disturbed_phone_vibration_A: {9D: 2.09, 6D: 1.31}
-  28_disturbed_stationary_magnet_A: {9D: 2.45, 6D: 3.94}
-  30_disturbed_stationary_magnet_C: {9D: 1.91, 6D: 5.51}
+  28_disturbed_stationary_magnet_A: {9D: 2.47, 6D: 3.94}
+  30_disturbed_stationary_magnet_C: {9D: 2.16, 6D: 5.51}
   32_disturbed_attached_magnet_1cm: {9D: 1.26, 6D: 2.06}
   34_disturbed_attached_magnet_3cm: {9D: 1.43, 6D: 3.85}
-  36_disturbed_attached_magnet_5cm: {9D: 2.20, 6D: 4.57}
+  36_disturbed_attached_magnet_5cm: {9D: 2.25, 6D: 4.57}
