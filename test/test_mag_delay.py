@@ -13,7 +13,7 @@ import pytest
 
 from scipy.spatial.transform import Rotation
 
-from orientation_estimator.core import EkfParams, make_filter, run_batch
+from orientation_estimator.core import EkfParams, Reject, make_filter, run_batch
 from orientation_estimator.core.magdelay import rotate_on
 from orientation_estimator.eval.metrics import error_angles
 from orientation_estimator.tools.sim import SimConfig, simulate
@@ -170,3 +170,17 @@ def test_fast_hand_held_motion_does_not_bias_the_estimate(delay):
     f, _ = run(rec)
     s = f.front.state
     assert abs(s.mag_delay - delay) < 5e-4 and s.delay_std < 5e-4, (s.mag_delay, s.delay_std)
+
+
+def test_repeated_readings_are_not_fused_again_nor_taken_for_a_delay():
+    # A driver that publishes a 67 Hz magnetometer at the 200 Hz IMU rate repeats each reading
+    # three times: the repeats are counted and skipped, so the delay estimate is the sensor's
+    # (none), not the repeats' mean age (5 ms), and the heading is that of the slower
+    # magnetometer alone.
+    held = simulate(dataclasses.replace(FAST, mag_hold=3))
+    f, r = run(held)
+    s = f.front.state
+    assert s.counters[Reject.MAG_REPEATED] == pytest.approx(2 / 3 * len(held.t), abs=2)
+    assert abs(s.mag_delay) < 1e-3 and s.delay_std < 2e-3, (s.mag_delay, s.delay_std)
+    _, slow = run(simulate(FAST), every=3)
+    assert heading_rms(held, r, 30.0) < 1.1 * heading_rms(held, slow, 30.0) + 0.02

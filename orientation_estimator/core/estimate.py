@@ -39,6 +39,7 @@ class Reject(enum.IntEnum):
     MAG_BEFORE_ALIGNED = 9
     MAG_HOLD = 10
     NUMERICAL = 11
+    MAG_REPEATED = 12
 
 
 @dataclass(slots=True)

@@ -53,6 +53,7 @@ class FrontState:
     mag_ref_dip: float = math.nan
     mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     mag_ref_ok: bool = False
+    mag_last: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # T, raw, the last
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
@@ -61,7 +62,7 @@ class FrontState:
     mag_delay: float = 0.0                   # s, the delay in use (parameter or estimate)
     delay_est: float = math.nan              # s, the online estimate once usable
     delay_std: float = math.inf              # s, standard error of the online estimate
-    # t, field, rate (low-passed), the time of the last restart
+    # t, the last raw field and rate, the time of the last restart, the low-passed r and g
     delay_lp: list[float] = field(default_factory=lambda: [math.nan] * 14)
     delay_off: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the iron offset of delay_lp
     # the block's r·g, g·g, time; over the blocks: Σw, Σw·d, Σw·d², count (w = g·g)
@@ -286,6 +287,14 @@ class FrontEnd:
         if not math.isfinite(mx + my + mz):
             s.counters[Reject.NON_FINITE] += 1
             return False
+        if mx == s.mag_last[0] and my == s.mag_last[1] and mz == s.mag_last[2]:
+            # A value bit-identical to the previous one is no new measurement: a driver that
+            # publishes a slower magnetometer at the IMU rate repeats its last reading (BROAD:
+            # 29 % of the samples). Fused again it would count twice and, in motion, be stale
+            # by its age, which the delay estimate would then fold into the delay.
+            s.counters[Reject.MAG_REPEATED] += 1
+            return False
+        s.mag_last = (mx, my, mz)
         if self.mag_cal is not None:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
         iron = self.hard_iron

@@ -77,6 +77,9 @@ class SimConfig:
     vibration_frequency: float = 27.0  # Hz
     vibration_burst: float = 0.0      # s on, s off; 0 = throughout
     mag_delay: float = 0.0            # s, the magnetometer measures this long before its stamp
+    # Each magnetometer reading published for this many samples (a driver that sends a slower
+    # magnetometer at the IMU rate and repeats its last reading); 1 = a fresh one every sample.
+    mag_hold: int = 1
 
 
 @dataclass
@@ -378,6 +381,8 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     gyr += rng.normal(scale=cfg.gyro_noise, size=gyr.shape)
     acc += np.asarray(cfg.acc_bias) + rng.normal(scale=cfg.acc_noise, size=acc.shape)
     mag += rng.normal(scale=cfg.mag_noise, size=mag.shape)
+    if cfg.mag_hold > 1:
+        mag = mag[(np.arange(n) // cfg.mag_hold) * cfg.mag_hold]
     return SimRecording(t=t, gyr=gyr, acc=acc, mag=mag, q_true=q, omega_true=omega,
                         at_rest=rest, config=cfg, p_true=p, v_true=v, a_true=a_w,
                         mag_disturbed=disturbed)

@@ -176,6 +176,9 @@ def add_disturbance_args(ap: argparse.ArgumentParser) -> None:
     g.add_argument('--mag-spike-amplitude', type=float, default=d.mag_spike_amplitude, help='T')
     g.add_argument('--mag-delay', type=float, default=d.mag_delay,
                    help='s by which the magnetometer lags its stamps')
+    g.add_argument('--mag-hold', type=int, default=d.mag_hold,
+                   help='samples each magnetometer reading is published for (a driver that '
+                   'repeats a slower magnetometer at the IMU rate; 1 = fresh every sample)')
     g.add_argument('--lever-arm', type=float, nargs=3, default=d.lever_arm,
                    metavar=('X', 'Y', 'Z'),
                    help="m, body frame: the sensor's offset from the translating point (a "
@@ -201,6 +204,8 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
             raise ValueError(f'--{name.replace("_", "-")} must be > 0')
     if not 0.0 <= a.mag_delay <= 1.0:
         raise ValueError(f'--mag-delay must be in [0, 1] s, got {a.mag_delay}')
+    if not 1 <= a.mag_hold <= 1000:
+        raise ValueError(f'--mag-hold must be in [1, 1000] samples, got {a.mag_hold}')
     if not all(math.isfinite(x) and abs(x) <= 10.0 for x in a.lever_arm):
         raise ValueError(f'--lever-arm must be finite and within ±10 m, got {a.lever_arm}')
     return dict(motion_ramp=a.motion_ramp, gyro_bias_walk=a.gyro_bias_walk,
@@ -213,7 +218,7 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
                 vibration_gyro_amplitude=a.vibration_gyro_amplitude,
                 vibration_frequency=a.vibration_frequency,
                 vibration_burst=a.vibration_burst, mag_delay=a.mag_delay,
-                lever_arm=tuple(a.lever_arm))
+                mag_hold=a.mag_hold, lever_arm=tuple(a.lever_arm))
 
 
 def main(argv: list[str] | None = None) -> int:
