@@ -157,8 +157,16 @@
     #   default 0.08726646259971647, range [0.001, 3.14159]
     mag_dip_tolerance: 0.08726646259971647
     # largest heading innovation fused (or 3σ of the heading if larger), rad; 0 = off
-    #   default 0.3490658503988659, range [0, 3.14159]
-    mag_heading_gate: 0.3490658503988659
+    #   default 0.17453292519943295, range [0, 3.14159]
+    #   why: chosen by bench/accuracy.py --cv (issue 15, fifth session, once repeated magnetometer
+    #   readings were skipped): 10° instead of 20° in 8 of 9 folds and on all 17 trials, in-sample
+    #   9D 1.464° → 1.423°, out of fold 1.490°. On BROAD the gain is on the attached magnets (34:
+    #   1.27° → 1.02°, 36: 2.04° → 1.54°; the fold that leaves them out does not choose it), 21 and
+    #   26 lose 0.03°; in simulation (bench/robustness.py) the same physics on other classes: a
+    #   magnet appearing 1.33° → 0.50°, attached throughout 10.75° → 10.55°, a field disturbed
+    #   throughout 2.25° → 2.20°, field spikes 0.96° → 0.90°, the rest unchanged. The gate widens
+    #   to 3σ of the heading when that is larger, and opens after mag_gate_timeout
+    mag_heading_gate: 0.17453292519943295
     # after this long without a fused heading the gate opens, s
     #   default 20.0, range [0, 3600]
     mag_gate_timeout: 20.0

@@ -164,7 +164,8 @@ def test_learning_stops_once_the_estimate_is_final(late):
 def test_fast_hand_held_motion_does_not_bias_the_estimate(delay):
     # Up to 12 rad/s per axis (RMS 6.6 rad/s), the sensor 12 cm off the wrist. With field and
     # rate low-passed before ω × b was formed, the low-pass of a product is not the product of
-    # the low-passes: the estimate read -1.5 ms for a magnetometer on time and 18.5 ms for 20.
+    # the low-passes: with this seed the estimate read -1.2 ms for a magnetometer on time and
+    # 18.9 ms for 20.
     rec = simulate(SimConfig(duration=60.0, seed=2, max_rate=12.0, lever_arm=(0.10, 0.03, 0.06),
                              mag_delay=delay))
     f, _ = run(rec)

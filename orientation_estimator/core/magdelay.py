@@ -105,7 +105,8 @@ def learn_delay(s: FrontState, p: EkfParams, omega: list[float], t: float, mx: f
     g2 = lp[13] + a * (e0 * b1 - e1 * b0 - lp[13])
     lp[:] = [t, mx, my, mz, w0, w1, w2, lp[7], r0, r1, r2, g0, g1, g2]
     if t - lp[7] < 4.0 * DELAY_LP_TAU:
-        # Both low-passes start at zero: nothing is summed until they have settled.
+        # Both low-passes start at zero, so r = d g holds from the first sample (the same
+        # linear filter on both); the wait is conservative, and costs 0.12 s a restart.
         return
     sm = s.delay_sums
     sm[0] += r0 * g0 + r1 * g1 + r2 * g2

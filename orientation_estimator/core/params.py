@@ -35,7 +35,7 @@ class EkfParams:
     mag_noise_density: float = 2e-6            # T/√Hz, incl. small unmodelled disturbances
     mag_norm_tolerance: float = 0.08           # relative, reject mag when ||m|/ref - 1| exceeds it
     mag_dip_tolerance: float = 5.0 * _DEG      # rad, reject mag when |dip - ref| exceeds it
-    mag_heading_gate: float = 20.0 * _DEG      # rad, largest heading innovation fused, 0 = off
+    mag_heading_gate: float = 10.0 * _DEG      # rad, largest heading innovation fused, 0 = off
     mag_gate_timeout: float = 20.0             # s without a fused heading: open the gate
     mag_disturbance_hold: float = 0.0          # s after a norm/dip rejection without fusing
     mag_reference_norm: float = 0.0            # T, 0 = learn during alignment

@@ -303,6 +303,16 @@ WHY: dict[str, str] = {
         'rad/s, 20 s of mag_gate_timeout: 0.0002-0.004), and that drift does not track the '
         'rate across trials. In simulation the gyro-error class gains 0.01°, the appearing '
         'magnet loses 0.05°',
+    'mag_heading_gate':
+        'chosen by bench/accuracy.py --cv (issue 15, fifth session, once repeated magnetometer '
+        'readings were skipped): 10° instead of 20° in 8 of 9 folds and on all 17 trials, '
+        'in-sample 9D 1.464° → 1.423°, out of fold 1.490°. On BROAD the gain is on the '
+        'attached magnets (34: 1.27° → 1.02°, 36: 2.04° → 1.54°; the fold that leaves them out '
+        'does not choose it), 21 and 26 lose 0.03°; in simulation (bench/robustness.py) the '
+        'same physics on other classes: a magnet appearing 1.33° → 0.50°, attached throughout '
+        '10.75° → 10.55°, a field disturbed throughout 2.25° → 2.20°, field spikes 0.96° → '
+        '0.90°, the rest unchanged. The gate widens to 3σ of the heading when that is larger, '
+        'and opens after mag_gate_timeout',
     'acc_noise_density':
         "the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the "
         'unmodelled linear acceleration of hand-held motion, which also sets the published '
