@@ -311,8 +311,9 @@ WHY: dict[str, str] = {
         'does not choose it), 21 and 26 lose 0.03°; in simulation (bench/robustness.py) the '
         'same physics on other classes: a magnet appearing 1.33° → 0.50°, attached throughout '
         '10.75° → 10.55°, a field disturbed throughout 2.25° → 2.20°, field spikes 0.96° → '
-        '0.90°, the rest unchanged. The gate widens to 3σ of the heading when that is larger, '
-        'and opens after mag_gate_timeout',
+        '0.90°, the rest unchanged (rigid_body loses on the spikes, 3.09° → 4.44°: a seed '
+        'whose early spikes enter its reference). The gate widens to 3σ of the heading when '
+        'that is larger, and opens after mag_gate_timeout',
     'acc_noise_density':
         "the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the "
         'unmodelled linear acceleration of hand-held motion, which also sets the published '

@@ -25,39 +25,40 @@
 # orientation_rate 1.562 -> 1.448, rigid_body hand-held 1.815 -> 1.654, defaults 2.501 -> 2.307,
 # their limits re-set to these + 0.1.
 # Issue 15's fifth session: the magnetometer-delay estimate no longer low-passes field and
-# rate before forming ω × b (biased by -1.5 ms in fast simulated motion): BROAD's fast and
-# magnet trials now read 13-14 ms where 11-12.3 ms had been learnt, and lose: in-sample 9D
-# 1.460 -> 1.484, out of fold 1.490 -> 1.506 (6D unchanged); 21 2.12 -> 2.22, 28 2.20 -> 2.22,
-# 30 1.66 -> 1.91, 36 1.95 -> 2.00, their 9D limits re-set to these + 0.25; the mean limits to
-# the new means + 0.1 (orientation_rate 1.448 -> 1.473, rigid_body hand-held 1.654 -> 1.689,
-# defaults 2.307 -> 2.342).
-mean_total_9d_max: 1.58
+# rate before forming ω × b (biased by -1.5 ms in fast simulated motion); repeated (bit-
+# identical) magnetometer readings are skipped (BROAD: 29 %); mag_heading_gate 20° -> 10° (the
+# cross-validation's choice). In-sample 9D 1.460 -> 1.484 (the delay fix alone) -> 1.464
+# (with the repeats skipped) -> 1.423 (with the gate); out of fold 1.490 -> 1.506 -> 1.490 ->
+# 1.422; 6D unchanged. Every per-trial 9D limit re-set to the final figure + 0.25 (rounded
+# up); the mean limits to the final means + 0.1, rounded up: orientation 1.423,
+# orientation_rate 1.418, rigid_body hand-held 1.657, defaults 2.242.
+mean_total_9d_max: 1.53
 mean_total_6d_max: 2.25
 # The other models, 9D, when first set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
-# reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689. Now (fourth
-# session, see above): orientation_rate 1.448, rigid_body 1.654; limits these + 0.1.
-mean_total_9d_max_orientation_rate: 1.57
-mean_total_9d_max_rigid_body: 1.79
+# reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689. Now (fifth
+# session, see above): orientation_rate 1.418, rigid_body 1.657; limits these + 0.1.
+mean_total_9d_max_orientation_rate: 1.52
+mean_total_9d_max_rigid_body: 1.76
 # rigid_body with its shipped defaults (no preset), 9D, when first set: 2.238 (the former
 # defaults, now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials; 37.7
-# in the fourth session); now 2.307, limit + 0.1.
-mean_total_9d_max_rigid_body_defaults: 2.44
+# in the fourth session, 38.1 in the fifth); now 2.242, limit + 0.1.
+mean_total_9d_max_rigid_body_defaults: 2.35
 per_trial_total_max:
-  01_undisturbed_slow_rotation_A: {9D: 1.93, 6D: 5.08}
-  03_undisturbed_slow_rotation_C: {9D: 2.05, 6D: 1.59}
-  05_undisturbed_slow_rotation_with_breaks_B: {9D: 0.97, 6D: 0.83}
-  07_undisturbed_fast_rotation_B: {9D: 1.93, 6D: 1.80}
-  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.49, 6D: 1.42}
-  10_undisturbed_slow_translation_A: {9D: 2.07, 6D: 1.01}
-  12_undisturbed_slow_translation_C: {9D: 1.57, 6D: 1.59}
-  14_undisturbed_slow_translation_with_breaks_B: {9D: 0.92, 6D: 0.83}
-  16_undisturbed_fast_translation_B: {9D: 1.00, 6D: 0.91}
-  21_undisturbed_fast_combined: {9D: 2.47, 6D: 4.02}
-  24_disturbed_tapping_A: {9D: 1.43, 6D: 1.21}
-  26_disturbed_phone_vibration_A: {9D: 2.09, 6D: 1.31}
-  28_disturbed_stationary_magnet_A: {9D: 2.47, 6D: 3.94}
-  30_disturbed_stationary_magnet_C: {9D: 2.16, 6D: 5.51}
-  32_disturbed_attached_magnet_1cm: {9D: 1.26, 6D: 2.06}
-  34_disturbed_attached_magnet_3cm: {9D: 1.43, 6D: 3.85}
-  36_disturbed_attached_magnet_5cm: {9D: 2.25, 6D: 4.57}
+  01_undisturbed_slow_rotation_A: {9D: 1.92, 6D: 5.08}
+  03_undisturbed_slow_rotation_C: {9D: 2.03, 6D: 1.59}
+  05_undisturbed_slow_rotation_with_breaks_B: {9D: 1.01, 6D: 0.83}
+  07_undisturbed_fast_rotation_B: {9D: 1.96, 6D: 1.80}
+  09_undisturbed_fast_rotation_with_breaks_B: {9D: 1.50, 6D: 1.42}
+  10_undisturbed_slow_translation_A: {9D: 2.10, 6D: 1.01}
+  12_undisturbed_slow_translation_C: {9D: 1.64, 6D: 1.59}
+  14_undisturbed_slow_translation_with_breaks_B: {9D: 0.95, 6D: 0.83}
+  16_undisturbed_fast_translation_B: {9D: 1.03, 6D: 0.91}
+  21_undisturbed_fast_combined: {9D: 2.41, 6D: 4.02}
+  24_disturbed_tapping_A: {9D: 1.41, 6D: 1.21}
+  26_disturbed_phone_vibration_A: {9D: 1.87, 6D: 1.31}
+  28_disturbed_stationary_magnet_A: {9D: 2.38, 6D: 3.94}
+  30_disturbed_stationary_magnet_C: {9D: 1.98, 6D: 5.51}
+  32_disturbed_attached_magnet_1cm: {9D: 1.28, 6D: 2.06}
+  34_disturbed_attached_magnet_3cm: {9D: 1.27, 6D: 3.85}
+  36_disturbed_attached_magnet_5cm: {9D: 1.79, 6D: 4.57}
