@@ -122,7 +122,9 @@ def test_a_retune_keeps_the_learnt_offset_or_relearns_the_reference(change):
     # ros2 param set while running: retuning the online test keeps its offset; switching
     # it off drops the offset and learns the reference again from the raw field. Either way
     # the field goes on being fused (a rebuilt test had lost the offset with the reference
-    # still the corrected one: 81 of 6000 samples fused in the 30 s after).
+    # still the corrected one: 81 of 6000 samples fused in the 30 s after). Switched off, the
+    # magnet's offset is no longer removed, and the 10° heading gate holds off part of that
+    # field: 2545 of 6000 fused (with the former 20° gate over 3000).
     rec = simulate(dataclasses.replace(BASE, iron_start=0.0))
     p = EkfParams()
     f = make_filter(p)
@@ -134,7 +136,7 @@ def test_a_retune_keeps_the_learnt_offset_or_relearns_the_reference(change):
     late = ~half
     run_batch(f.params, rec.t[late], rec.gyr[late], rec.acc[late], rec.t[late], rec.mag[late],
               ekf=f)
-    assert f.front.state.mag_updates - used > 0.5 * late.sum()
+    assert f.front.state.mag_updates - used > 0.3 * late.sum()
     if f.front.hard_iron is not None:
         assert np.linalg.norm(np.array(f.front.hard_iron.offset) - HARD) < 1e-6
     else:

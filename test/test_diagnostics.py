@@ -1,6 +1,7 @@
 """The diagnostics window without ROS: the expected rate, OK again once a condition clears."""
 
-from bagtools import imu_raw
+from bagtools import imu_raw, mag_raw
+from orientation_estimator.core import Reject
 from orientation_estimator.ros.diagnostics import ERROR, OK, WARN, Diagnostics
 from orientation_estimator.ros.pipeline import Pipeline
 
@@ -63,3 +64,27 @@ def test_the_node_notes_inputs_at_its_ticks():
     d.note_inputs(3_000_000_000)                        # nothing new since
     r = d.report(3_000_000_000)
     assert r.level == ERROR and r.message == 'no IMU messages for 2.0 s', r
+
+
+def test_a_frozen_magnetometer_warns_and_is_not_fused():
+    # A driver that hangs and republishes its last reading while the IMU turns at 1 rad/s: the
+    # reading is skipped once the IMU has turned MAG_FROZEN_TURN (0.5 rad) without it changing,
+    # and the diagnostics say so; a field that changes again clears it.
+    p = Pipeline({})
+    d = Diagnostics(p, 0, mag_timeout=5.0)
+    for k in range(300):
+        t = T0 + k * 10_000_000
+        p.on_imu(imu_raw(t, 'imu', [0.0, 0.0, 1.0], [0.0, 0.0, 9.81]))
+        p.on_mag(mag_raw(t, 'imu', [2e-5, 0.0, -4e-5]))
+        d.imu_received(k * 10_000_000)
+        d.mag_received(k * 10_000_000)
+    r = d.report(3_000_000_000)
+    assert r.level == WARN and 'frozen' in r.message, r
+    h = p.ekf.health()
+    assert h.mag_frozen and h.mag_frozen_turn > 2.5
+    # 299 repeats: a few taken as new in the first 0.5 rad (every 0.1 s), none after
+    assert h.counters[Reject.MAG_REPEATED] > 285, h.counters[Reject.MAG_REPEATED]
+    for k in (300, 301):                      # the pipeline fuses a field after the IMU sample
+        p.on_mag(mag_raw(T0 + k * 10_000_000, 'imu', [2e-5 + k * 1e-8, 0.0, -4e-5]))
+        p.on_imu(imu_raw(T0 + k * 10_000_000, 'imu', [0.0, 0.0, 1.0], [0.0, 0.0, 9.81]))
+    assert not p.ekf.health().mag_frozen

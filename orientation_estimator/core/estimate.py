@@ -90,6 +90,8 @@ class Health:
     mag_delay: float = 0.0                        # s, in use (parameter or online estimate)
     mag_delay_estimate: float = math.nan          # s, the online estimate (NaN: none usable)
     mag_delay_std: float = math.inf               # s, the online estimate's standard error
+    mag_frozen_turn: float = 0.0                  # rad turned since the reading last changed
+    mag_frozen: bool = False                      # so far that the reading is not fused
     navigating: bool | None = None                # rigid_body: the position integrates
     acc_bias: tuple[float, float, float] | None = None    # m/s², rigid_body
     speed: float | None = None                    # m/s, rigid_body

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .estimate import Estimate, Health, Status
-from .frontend import FrontEnd
+from .frontend import MAG_FROZEN_TURN, FrontEnd
 from .params import EkfParams
 
 Array = NDArray[np.float64]
@@ -95,7 +95,8 @@ class Filter(ABC):
                       mag_nis_sum=s.mag_nis_sum, mag_updates=s.mag_updates,
                       mag_reference_norm=s.mag_ref_norm, mag_reference_dip=s.mag_ref_dip,
                       mag_delay=s.mag_delay, mag_delay_estimate=s.delay_est,
-                      mag_delay_std=s.delay_std)
+                      mag_delay_std=s.delay_std, mag_frozen_turn=s.mag_frozen_turn,
+                      mag_frozen=s.mag_frozen_turn > MAG_FROZEN_TURN)
 
     @property
     def counters(self) -> list[int]:

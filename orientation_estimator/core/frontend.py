@@ -29,6 +29,18 @@ MAG_GATE_TAU = 0.4
 _EYE = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
+MAG_REPEAT_WINDOW = 0.1
+"""Seconds for which a magnetometer reading bit-identical to the previous one is skipped as a
+repeat (a driver holds a slower magnetometer's reading for one of its periods: 10 Hz and
+faster). A reading unchanged for longer is taken as new: a field that is constant (a
+stationary sensor with a quantised or noiseless magnetometer, a simulator) is still measured."""
+
+MAG_FROZEN_TURN = 0.5
+"""Radians the body may turn while the magnetometer reading stays bit-identical before the
+reading is taken for a frozen driver and no longer fused (a real field turns with the body:
+45 µT over 0.5 rad is ~20 µT, thousands of quantisation steps); reported in the diagnostics."""
+
+
 @dataclass
 class FrontState:
     """What the front end keeps between samples (time, detectors, magnetometer reference)."""
@@ -54,6 +66,9 @@ class FrontState:
     mag_ref_sum: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     mag_ref_ok: bool = False
     mag_last: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # T, raw, the last
+    t_mag_fresh: float = -math.inf           # s, when mag_last was taken as a new reading
+    t_mag_seen: float = -math.inf            # s, the last magnetometer message
+    mag_frozen_turn: float = 0.0             # rad the body turned since the reading changed
     counters: list[int] = field(default_factory=lambda: [0] * len(Reject))
     acc_nis_sum: float = 0.0
     acc_updates: int = 0
@@ -291,10 +306,21 @@ class FrontEnd:
             # A value bit-identical to the previous one is no new measurement: a driver that
             # publishes a slower magnetometer at the IMU rate repeats its last reading (BROAD:
             # 29 % of the samples). Fused again it would count twice and, in motion, be stale
-            # by its age, which the delay estimate would then fold into the delay.
-            s.counters[Reject.MAG_REPEATED] += 1
-            return False
-        s.mag_last = (mx, my, mz)
+            # by its age, which the delay estimate would then fold into the delay. A field
+            # unchanged while the sensor turned is a frozen driver, not a field.
+            w = model.state.omega
+            dtm = t - s.t_mag_seen
+            if 0.0 < dtm <= self.params.max_dt:
+                s.mag_frozen_turn += math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dtm
+            s.t_mag_seen = t
+            if 0.0 <= t - s.t_mag_fresh < MAG_REPEAT_WINDOW or s.mag_frozen_turn > MAG_FROZEN_TURN:
+                s.counters[Reject.MAG_REPEATED] += 1
+                return False
+        else:
+            s.mag_last = (mx, my, mz)
+            s.mag_frozen_turn = 0.0
+            s.t_mag_seen = t
+        s.t_mag_fresh = t
         if self.mag_cal is not None:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
         iron = self.hard_iron

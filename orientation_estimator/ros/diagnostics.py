@@ -8,6 +8,7 @@ stale. No rclpy here: the node gives the clock readings and builds the message.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -109,7 +110,8 @@ class Diagnostics:
         expected = self.expected_rate or self._learned_rate
         dropped = {k: n for k, n in window.items() if k not in NOT_DROPS}
         stale = max(STALE_AFTER, 5.0 / expected) if expected else STALE_AFTER
-        status = pl.summary()['status']
+        summary = pl.summary()
+        status = summary['status']
         no_mag = self.no_mag_for(now_ns)
         level, msg = OK, 'running'
         if self.last_imu_ns is None:
@@ -121,6 +123,10 @@ class Diagnostics:
             level, msg = WARN, (f'9D (use_mag: true) but no magnetometer message on '
                                 f'{self.mag_topic} for {no_mag:.1f} s: heading cannot align; '
                                 'set use_mag: false for a 6-axis IMU')
+        elif summary['mag_frozen']:
+            level, msg = WARN, (f'magnetometer reading unchanged on {self.mag_topic} while the '
+                                f'IMU turned {math.degrees(summary["mag_frozen_turn"]):.0f}°: '
+                                'a frozen driver? Its readings are not fused')
         elif status != 'running':
             level, msg = WARN, f'{status} (orientation not yet valid)'
         elif window.get('mag_units'):

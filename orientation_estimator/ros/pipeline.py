@@ -462,6 +462,8 @@ class Pipeline:
             # in use; the online estimate (NaN until usable) and its standard error
             'mag_delay': h.mag_delay, 'mag_delay_estimate': h.mag_delay_estimate,
             'mag_delay_std': h.mag_delay_std,
+            # rad the IMU turned while the magnetometer reading stayed bit-identical
+            'mag_frozen_turn': h.mag_frozen_turn, 'mag_frozen': h.mag_frozen,
         }
         out['model'] = self.model
         if h.navigating is not None:

@@ -381,8 +381,11 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     gyr += rng.normal(scale=cfg.gyro_noise, size=gyr.shape)
     acc += np.asarray(cfg.acc_bias) + rng.normal(scale=cfg.acc_noise, size=acc.shape)
     mag += rng.normal(scale=cfg.mag_noise, size=mag.shape)
-    if cfg.mag_hold > 1:
-        mag = mag[(np.arange(n) // cfg.mag_hold) * cfg.mag_hold]
+    hold = int(cfg.mag_hold)
+    if hold != cfg.mag_hold or hold < 1:
+        raise ValueError(f'mag_hold must be a whole number of samples >= 1, got {cfg.mag_hold}')
+    if hold > 1:
+        mag = mag[(np.arange(n) // hold) * hold]
     return SimRecording(t=t, gyr=gyr, acc=acc, mag=mag, q_true=q, omega_true=omega,
                         at_rest=rest, config=cfg, p_true=p, v_true=v, a_true=a_w,
                         mag_disturbed=disturbed)

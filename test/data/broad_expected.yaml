@@ -28,8 +28,9 @@
 # rate before forming ω × b (biased by -1.5 ms in fast simulated motion); repeated (bit-
 # identical) magnetometer readings are skipped (BROAD: 29 %); mag_heading_gate 20° -> 10° (the
 # cross-validation's choice). In-sample 9D 1.460 -> 1.484 (the delay fix alone) -> 1.464
-# (with the repeats skipped) -> 1.423 (with the gate); out of fold 1.490 -> 1.506 -> 1.490 ->
-# 1.422; 6D unchanged. Every per-trial 9D limit re-set to the final figure + 0.25 (rounded
+# (with the repeats skipped) -> 1.423 (with the gate); out of fold 1.490 -> 1.506 -> 1.490
+# (that run's folds chose the gate; around the shipped defaults, whose gate was chosen on all
+# trials, the same cross-validation gives 1.422); 6D unchanged. Every per-trial 9D limit re-set to the final figure + 0.25 (rounded
 # up); the mean limits to the final means + 0.1, rounded up: orientation 1.423,
 # orientation_rate 1.418, rigid_body hand-held 1.657, defaults 2.242.
 mean_total_9d_max: 1.53
