@@ -37,6 +37,7 @@ def classes(seed: int) -> dict[str, dict]:
     """Return the disturbance classes: ``{name: SimConfig keywords}`` for one seed."""
     hard = (8e-6, -5e-6, 4e-6)                 # T, a small magnet a few cm away
     soft = (1.04, 0.02, 0.0, 0.02, 0.97, 0.01, 0.0, 0.01, 1.01)
+    soft_large = (1.15, 0.05, 0.0, 0.05, 0.90, 0.03, 0.0, 0.03, 1.02)
     # Hand-held motion at about BROAD's intensity (its gyro and ground truth, 17 trials, RMS
     # in motion): the sensor sits off the wrist, so rotation accelerates it (ω̇ × r +
     # ω × (ω × r)). Slow: |ω| 2.0 rad/s, linear acceleration 1.4 m/s² (BROAD's slow rotations:
@@ -48,6 +49,9 @@ def classes(seed: int) -> dict[str, dict]:
         'gyro_errors': dict(gyro_scale=(0.01, -0.008, 0.012), gyro_bias_walk=1e-4),
         'iron_appears': dict(hard_iron=hard, soft_iron=soft, iron_start=25.0),
         'iron_throughout': dict(hard_iron=hard, soft_iron=soft),
+        # An uncalibrated magnetometer: the same magnet with a soft iron of ±15 % (a sensor in
+        # a steel-rich housing, never ellipsoid-fitted).
+        'iron_uncalibrated': dict(hard_iron=hard, soft_iron=soft_large),
         'dipole_near_path': dict(translation=0.6, dipoles=((0.4, 0.2, 0.0, 0.0, 0.0, 2.0),)),
         'disturbed_throughout': dict(translation=0.6, dipoles=random_dipoles(seed)),
         'field_spikes': dict(mag_spike_rate=0.2, mag_spike_duration=0.5,
