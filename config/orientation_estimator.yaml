@@ -165,8 +165,10 @@
     #   26 lose 0.03°; in simulation (bench/robustness.py) the same physics on other classes: a
     #   magnet appearing 1.33° → 0.50°, attached throughout 10.75° → 10.55°, a field disturbed
     #   throughout 2.25° → 2.20°, field spikes 0.96° → 0.90°, the rest unchanged (rigid_body loses
-    #   on the spikes, 3.09° → 4.44°: a seed whose early spikes enter its reference). The gate
-    #   widens to 3σ of the heading when that is larger, and opens after mag_gate_timeout
+    #   on the spikes, 3.09° → 4.44°: a seed whose early spikes enter its reference); on an
+    #   uncalibrated magnetometer (±8 % or ±15 % soft iron, with and without the magnet; 3 seeds)
+    #   10° and 20° are within 0.5° either way. The gate widens to 3σ of the heading when that is
+    #   larger, and opens after mag_gate_timeout
     mag_heading_gate: 0.17453292519943295
     # after this long without a fused heading the gate opens, s
     #   default 20.0, range [0, 3600]

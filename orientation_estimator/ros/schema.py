@@ -312,8 +312,10 @@ WHY: dict[str, str] = {
         'same physics on other classes: a magnet appearing 1.33° → 0.50°, attached throughout '
         '10.75° → 10.55°, a field disturbed throughout 2.25° → 2.20°, field spikes 0.96° → '
         '0.90°, the rest unchanged (rigid_body loses on the spikes, 3.09° → 4.44°: a seed '
-        'whose early spikes enter its reference). The gate widens to 3σ of the heading when '
-        'that is larger, and opens after mag_gate_timeout',
+        'whose early spikes enter its reference); on an uncalibrated magnetometer (±8 % or ±15 '
+        '% soft iron, with and without the magnet; 3 seeds) 10° and 20° are within 0.5° either '
+        'way. The gate widens to 3σ of the heading when that is larger, and opens after '
+        'mag_gate_timeout',
     'acc_noise_density':
         "the sensor's white noise is 0.003 m/s²/√Hz (Allan, BROAD rests); the rest is the "
         'unmodelled linear acceleration of hand-held motion, which also sets the published '
