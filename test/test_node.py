@@ -375,7 +375,12 @@ def test_odometry_is_published_only_while_subscribed(tmp_path):
 @pytest.mark.slow
 def test_whole_broad_trial_live(colcon_install, broad_dir):
     bag = broad_dir / '01_undisturbed_slow_rotation_A'
-    _, live, params, out = run_live(colcon_install, bag, timeout=120)
+    # Reliable subscriptions (qos_overrides): best effort lost 4 of 56940 messages once on a
+    # loaded machine, and this test is about the node, not about DDS.
+    rel = [f'qos_overrides./imu/{t}.subscription.reliability:=reliable'
+           for t in ('data_raw', 'mag')]
+    _, live, params, out = run_live(colcon_install, bag, timeout=120,
+                                    extra=['-p', rel[0], '-p', rel[1]])
     assert len(live.imu_out) == live.imu_sent == 56940, out
     offline = replay_bag(bag, load_params_file(params))
     q_live = np.array([cdr.decode_imu_orientation(r)[1] for r in live.imu_out])
@@ -388,6 +393,23 @@ def test_whole_broad_trial_live(colcon_install, broad_dir):
         # replay does. Then equal to well within the noise, not to the last bit.
         diff = np.abs(np.abs(np.einsum('ij,ij->i', q_live, q_off)) - 1.0).max()
         assert diff < 1e-9, out
+
+
+def test_qos_overrides_apply():
+    # qos_overrides.* were accepted and ignored: now they set the QoS (here: a reliable IMU
+    # subscription, for a replay that must not lose a message), and the default stays best
+    # effort, as sensor data are.
+    from rclpy.qos import ReliabilityPolicy
+    ctx = Context()
+    override = 'qos_overrides./imu/data_raw.subscription.reliability:=reliable'
+    rclpy.init(context=ctx, args=['--ros-args', '-p', override])
+    try:
+        n = OrientationEstimatorNode(context=ctx)
+        assert n.sub_imu.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        assert n.sub_mag.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_namespace_and_remapping_apply_to_every_topic(tmp_path):

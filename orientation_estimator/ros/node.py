@@ -33,6 +33,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
@@ -85,11 +86,20 @@ class OrientationEstimatorNode(Node):
         self._tf = None
         self.pipeline = Pipeline(values, warn=self.get_logger().warning)
         v = self.pipeline.values
-        qin = QoSProfile(depth=QUEUE_DEPTH, reliability=qos_profile_sensor_data.reliability,
-                         durability=qos_profile_sensor_data.durability,
-                         history=qos_profile_sensor_data.history)
-        self.pub_imu = self.create_publisher(Imu, v['output_imu_topic'], QUEUE_DEPTH)
-        self.pub_odom = self.create_publisher(Odometry, v['odometry_topic'], QUEUE_DEPTH)
+
+        def qin() -> QoSProfile:
+            # A profile per subscription: rclpy applies a QoS override to the object it gets.
+            return QoSProfile(depth=QUEUE_DEPTH, reliability=qos_profile_sensor_data.reliability,
+                              durability=qos_profile_sensor_data.durability,
+                              history=qos_profile_sensor_data.history)
+
+        # ROS's QoS overrides apply (qos_overrides.<topic>.<publisher|subscription>.<policy>,
+        # e.g. reliability: reliable for a lossless replay), read once at start-up.
+        qov = QoSOverridingOptions.with_default_policies
+        self.pub_imu = self.create_publisher(Imu, v['output_imu_topic'], QUEUE_DEPTH,
+                                             qos_overriding_options=qov())
+        self.pub_odom = self.create_publisher(Odometry, v['odometry_topic'], QUEUE_DEPTH,
+                                              qos_overriding_options=qov())
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # The magnetometer subscription is made first: when both have messages waiting, the
         # executor takes the magnetometer's first, so a magnetometer sample is never fused
@@ -97,8 +107,10 @@ class OrientationEstimatorNode(Node):
         self.sub_mag = None
         if v['use_mag']:
             self.sub_mag = self.create_subscription(MagneticField, v['mag_topic'], self._on_mag,
-                                                    qin, raw=True)
-        self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, qin, raw=True)
+                                                    qin(), raw=True,
+                                                    qos_overriding_options=qov())
+        self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, qin(),
+                                                raw=True, qos_overriding_options=qov())
         self.srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diag = Diagnostics(self.pipeline, self.get_clock().now().nanoseconds,
