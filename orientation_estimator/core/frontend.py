@@ -302,24 +302,25 @@ class FrontEnd:
         if not math.isfinite(mx + my + mz):
             s.counters[Reject.NON_FINITE] += 1
             return False
-        if mx == s.mag_last[0] and my == s.mag_last[1] and mz == s.mag_last[2]:
-            # A value bit-identical to the previous one is no new measurement: a driver that
-            # publishes a slower magnetometer at the IMU rate repeats its last reading (BROAD:
-            # 29 % of the samples). Fused again it would count twice and, in motion, be stale
-            # by its age, which the delay estimate would then fold into the delay. A field
-            # unchanged while the sensor turned is a frozen driver, not a field.
+        # A value bit-identical to the previous one is no new measurement: a driver that
+        # publishes a slower magnetometer at the IMU rate repeats its last reading (BROAD: 29 %
+        # of the samples). Fused again it would count twice and, in motion, be stale by its age,
+        # which the delay estimate would then fold into the delay. A field unchanged while the
+        # sensor turned is a frozen driver, not a field.
+        repeat = mx == s.mag_last[0] and my == s.mag_last[1] and mz == s.mag_last[2]
+        if repeat:
             w = model.state.omega
             dtm = t - s.t_mag_seen
-            if 0.0 < dtm <= self.params.max_dt:
+            if 0.0 < dtm <= p.max_dt:
                 s.mag_frozen_turn += math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dtm
-            s.t_mag_seen = t
-            if 0.0 <= t - s.t_mag_fresh < MAG_REPEAT_WINDOW or s.mag_frozen_turn > MAG_FROZEN_TURN:
-                s.counters[Reject.MAG_REPEATED] += 1
-                return False
         else:
             s.mag_last = (mx, my, mz)
             s.mag_frozen_turn = 0.0
-            s.t_mag_seen = t
+        s.t_mag_seen = t
+        if repeat and (0.0 <= t - s.t_mag_fresh < MAG_REPEAT_WINDOW
+                       or s.mag_frozen_turn > MAG_FROZEN_TURN):
+            s.counters[Reject.MAG_REPEATED] += 1
+            return False
         s.t_mag_fresh = t
         if self.mag_cal is not None:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)

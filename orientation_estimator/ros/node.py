@@ -69,6 +69,16 @@ def _descriptor(p) -> ParameterDescriptor:
     return d
 
 
+def _sensor_qos() -> QoSProfile:
+    """Return the input subscriptions' QoS, sensor data's, at ``QUEUE_DEPTH``.
+
+    A new profile per subscription: rclpy applies a QoS override to the object it is given.
+    """
+    return QoSProfile(depth=QUEUE_DEPTH, reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability,
+                      history=qos_profile_sensor_data.history)
+
+
 class OrientationEstimatorNode(Node):
     """The estimator node; construct it after ``rclpy.init``.
 
@@ -86,13 +96,6 @@ class OrientationEstimatorNode(Node):
         self._tf = None
         self.pipeline = Pipeline(values, warn=self.get_logger().warning)
         v = self.pipeline.values
-
-        def qin() -> QoSProfile:
-            # A profile per subscription: rclpy applies a QoS override to the object it gets.
-            return QoSProfile(depth=QUEUE_DEPTH, reliability=qos_profile_sensor_data.reliability,
-                              durability=qos_profile_sensor_data.durability,
-                              history=qos_profile_sensor_data.history)
-
         # ROS's QoS overrides apply (qos_overrides.<topic>.<publisher|subscription>.<policy>,
         # e.g. reliability: reliable for a lossless replay), read once at start-up.
         qov = QoSOverridingOptions.with_default_policies
@@ -107,9 +110,9 @@ class OrientationEstimatorNode(Node):
         self.sub_mag = None
         if v['use_mag']:
             self.sub_mag = self.create_subscription(MagneticField, v['mag_topic'], self._on_mag,
-                                                    qin(), raw=True,
+                                                    _sensor_qos(), raw=True,
                                                     qos_overriding_options=qov())
-        self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, qin(),
+        self.sub_imu = self.create_subscription(Imu, v['imu_topic'], self._on_imu, _sensor_qos(),
                                                 raw=True, qos_overriding_options=qov())
         self.srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
