@@ -110,6 +110,7 @@ CV_GRID = {
     'mag_iron_window': (0.5, 2.0),
     'mag_iron_min_offset': (0.5, 2.0),
     'mag_hard_iron_online': (False,),
+    'mag_soft_iron_online': (False,),
 }
 """Keys searched by ``--cv`` and the factors applied to their shipped value (switches: the
 values tried instead)."""

@@ -1,4 +1,4 @@
-"""The online hard iron (BodyIronTest): applied for body-fixed offsets, not world-fixed ones."""
+"""The online iron (BodyIronTest, BodyEllipsoidTest): applied for body-fixed distortions only."""
 
 import dataclasses
 
@@ -75,7 +75,7 @@ def test_an_offset_present_when_the_reference_was_learnt_relearns_it(share_at_re
     appeared later: applied, reference kept), 1 (there from the start: applied at once, the
     reference re-learnt) or about half (the two hypotheses not told apart: not applied).
     """
-    from orientation_estimator.core.calibration import BodyIronTest
+    from orientation_estimator.core.iron import BodyIronTest
     b = np.array([10e-6, -6e-6, 5e-6])
     earth = np.array([0.0, 19e-6, -44e-6])
     iron = feed(BodyIronTest(window=10.0, norm_tolerance=0.2), b,
@@ -155,3 +155,78 @@ def test_a_zero_magnetometer_sample_is_counted_and_not_fitted():
     f.update_imu(t, rec.gyr[-1], rec.acc[-1])
     assert not f.update_mag(t, (0.0, 0.0, 0.0))
     assert iron.n == n and f.counters[Reject.ZERO_VECTOR] == zeros + 1
+
+
+# An uncalibrated magnetometer: the attached magnet with a soft iron of ±15 %
+# (bench/robustness.py's iron_uncalibrated).
+SOFT = (1.15, 0.05, 0.0, 0.05, 0.90, 0.03, 0.0, 0.03, 1.02)
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_an_uncalibrated_magnetometer_is_corrected_by_the_online_ellipsoid(seed):
+    rec = simulate(SimConfig(duration=90.0, seed=seed, hard_iron=tuple(HARD), soft_iron=SOFT))
+    late = rec.t > 50.0
+
+    def heading_rms(on):
+        p = EkfParams(mag_soft_iron_online=on)
+        f = make_filter(p)
+        r = run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+        h = np.degrees(error_angles(r.q[late], rec.q_true[late])[1])
+        return f, float(np.sqrt(np.mean(h ** 2)))
+    f, on = heading_rms(True)
+    _, off = heading_rms(False)
+    # Measured: 2.2°, 0.1°, 0.6° with it; 37°, 47°, 19° with the sphere alone.
+    assert on < 3.0 and off > 15.0
+    assert f.health().mag_online_ellipsoid
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_no_ellipsoid_for_a_calibrated_field_or_one_changed_in_the_world(seed):
+    for kw in ({}, dict(translation=0.6, dipoles=random_dipoles(seed)),
+               dict(translation=0.6, dipoles=((0.4, 0.2, 0.0, 0.0, 0.0, 2.0),))):
+        rec = simulate(SimConfig(duration=90.0, seed=seed, **kw))
+        p = EkfParams()
+        f = make_filter(p)
+        run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+        ell = f.front.ellipsoid
+        assert ell.accepted == 0 and ell.cal is None and ell.rejected > 10
+
+
+def test_switching_the_online_ellipsoid_off_drops_it_and_relearns_the_reference():
+    rec = simulate(SimConfig(duration=60.0, seed=2, hard_iron=tuple(HARD), soft_iron=SOFT))
+    p = EkfParams()
+    f = make_filter(p)
+    run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+    assert f.front.ellipsoid.cal is not None and f.front.state.mag_ref_ok
+    f.set_params(dataclasses.replace(p, mag_soft_iron_online=False))
+    assert f.front.ellipsoid is None and not f.front.state.mag_ref_ok
+    assert not f.health().mag_online_ellipsoid
+
+
+def test_the_ellipsoid_is_dropped_when_the_iron_is_removed():
+    """Tumbling (random attitudes, 10 per s): the soft iron for 60 s, then none for 60 s."""
+    from scipy.spatial.transform import Rotation
+
+    from orientation_estimator.core.iron import BodyEllipsoidTest
+    earth = np.array([0.0, 19e-6, -44e-6])
+    S = np.array(SOFT).reshape(3, 3)
+    n = 1200
+    R = Rotation.random(n, random_state=1).as_matrix()
+    m_w = np.einsum('nji,j->ni', R, earth) + np.random.default_rng(2).normal(
+        scale=0.3e-6, size=(n, 3))
+    m_b = np.where((np.arange(n) < n // 2)[:, None], m_w @ S.T + HARD, m_w)
+    ell = BodyEllipsoidTest()
+    ell.note_reference(tuple(m_b[0]))
+    changes = []
+    for k in range(n):
+        if ell.update(0.1 * k, tuple(m_b[k]), tuple(R[k, 2, :])):
+            changes.append((0.1 * k, ell.cal is not None))
+        if k == n // 2 - 1:
+            assert ell.cal is not None
+            assert np.linalg.norm(ell.cal[0] - HARD * 1e6) < 0.5       # µT
+            Si = np.linalg.inv(S)                  # raw = S m + b: A ∝ S⁻¹ (det A = 1)
+            assert np.abs(ell.cal[1] - Si / np.cbrt(np.linalg.det(Si))).max() < 0.01
+    assert ell.cal is None and ell.dropped == 1
+    # Applied once it could be (15 s of samples and a prediction), dropped once the last 15 s
+    # are raw.
+    assert changes[0][0] <= 25.0 and changes[-1][1] is False and 60.0 < changes[-1][0] <= 80.0

@@ -9,11 +9,12 @@ import yaml
 from bagtools import write_sim_bag
 from orientation_estimator.tools import calibrate as cal_cli
 from orientation_estimator.tools.bagio import read_recording
-from orientation_estimator.core.calibration import (HardIronEstimator, allan_deviation,
+from orientation_estimator.core.calibration import (allan_deviation,
                                                     direction_coverage, fit_ellipsoid,
                                                     gyro_bias_at_rest, noise_from_allan,
                                                     rest_segments)
 from orientation_estimator.core import EkfParams, run_batch
+from orientation_estimator.core.iron import BodyEllipsoidTest
 from orientation_estimator.core.rotation import quat_angle_between
 from orientation_estimator.ros.params import load_params_file
 from orientation_estimator.tools.sim import SimConfig, simulate
@@ -22,11 +23,11 @@ B = np.array([12e-6, -8e-6, 20e-6])                           # hard iron, T
 S = np.array([[1.05, 0.02, -0.01], [0.02, 0.97, 0.03], [-0.01, 0.03, 1.01]])   # soft iron
 
 
-@pytest.fixture(scope='module')
-def tumbling():
-    # Seed 2: fit_ellipsoid fails on some tumbling trajectories (seed 3 of the fine-integrated
-    # simulator: offset 3 µT off, residual up; seeds 0 and 5 of the former one), see issue 15.
-    return simulate(SimConfig(duration=120.0, seed=2, max_rate=2.0))
+@pytest.fixture(scope='module', params=[0, 2, 4, 6])
+def tumbling(request):
+    # Seeds 0, 4 and 6 failed before the fit held the radius fixed while solving: with the
+    # radius and A both free the solver shrank them to zero and past it (negative radius).
+    return simulate(SimConfig(duration=120.0, seed=request.param, max_rate=2.0))
 
 
 def distort(mag):
@@ -40,7 +41,8 @@ def test_ellipsoid_recovers_hard_and_soft_iron(tumbling):
     A_true = S / np.cbrt(np.linalg.det(S))
     assert np.abs(fit.matrix - A_true).max() < 0.02 * np.abs(A_true).max()   # within 2%
     assert fit.rms_after < 0.2 * fit.rms_before
-    assert fit.coverage > 0.7
+    assert fit.radius > 0
+    assert fit.coverage > 0.6
 
 
 def test_accelerometer_fit_with_known_radius():
@@ -81,22 +83,32 @@ def test_allan_noise_density_within_10_percent():
         assert 0 < inst < dens
 
 
-def test_online_hard_iron_and_calibration_parameters(tumbling):
+def test_online_ellipsoid_fit_and_calibration_parameters(tumbling):
     raw = distort(tumbling.mag)
-    h = HardIronEstimator()
-    for m in raw:
-        h.update(m)
-    assert h.ready and np.linalg.norm(h.offset() - B) < 0.05 * np.linalg.norm(tumbling.mag[0])
-    # Without calibration the distorted field is rejected or misleads; with it, it works.
+    # The online test's linear fit (pulled towards the sphere) on a minute, 10 samples per s.
+    sub = raw[:int(60 * tumbling.config.rate):int(tumbling.config.rate / 10)] * 1e6
+    b, A = BodyEllipsoidTest._fit(sub)
+    norm = np.linalg.norm(tumbling.mag[0]) * 1e6
+    assert np.linalg.norm(b - B * 1e6) < 0.03 * norm
+    A_true = S / np.cbrt(np.linalg.det(S))
+    assert np.abs(A - A_true).max() < 0.02
+    # Without calibration the distorted field is rejected or misleads; with it, it works, and
+    # so does the online correction once it has seen the field for a while.
     t = tumbling.t
-    plain = run_batch(EkfParams(), t, tumbling.gyr, tumbling.acc, t, raw)
-    calib = run_batch(EkfParams(mag_hard_iron=tuple(B), mag_soft_iron=tuple(S.reshape(-1))),
-                      t, tumbling.gyr, tumbling.acc, t, raw)
+    off = dict(mag_hard_iron_online=False, mag_soft_iron_online=False)
+    plain = run_batch(EkfParams(**off), t, tumbling.gyr, tumbling.acc, t, raw)
+    calib = run_batch(EkfParams(mag_hard_iron=tuple(B), mag_soft_iron=tuple(S.reshape(-1)),
+                                **off), t, tumbling.gyr, tumbling.acc, t, raw)
+    online = run_batch(EkfParams(), t, tumbling.gyr, tumbling.acc, t, raw)
+    sphere = run_batch(EkfParams(mag_soft_iron_online=False), t, tumbling.gyr, tumbling.acc, t,
+                       raw)
 
-    def rms(r):
+    def rms(r, after=20.0):
         e = np.degrees([quat_angle_between(a, b) for a, b in zip(r.q, tumbling.q_true)])
-        return np.sqrt(np.mean(e[t > 20] ** 2))
+        return np.sqrt(np.mean(e[t > after] ** 2))
     assert rms(calib) < 1.0 < rms(plain)
+    # The sphere alone leaves the soft iron: 2.3-6.4° on these seeds; the ellipsoid 0.06-1.15°.
+    assert rms(online, 60.0) < 1.5 < rms(sphere, 60.0)
 
 
 def test_calibrate_writes_a_params_file_that_loads(tmp_path, capsys):

@@ -96,7 +96,11 @@ class Filter(ABC):
                       mag_reference_norm=s.mag_ref_norm, mag_reference_dip=s.mag_ref_dip,
                       mag_delay=s.mag_delay, mag_delay_estimate=s.delay_est,
                       mag_delay_std=s.delay_std, mag_frozen_turn=s.mag_frozen_turn,
-                      mag_frozen=s.mag_frozen_turn > MAG_FROZEN_TURN)
+                      mag_frozen=s.mag_frozen_turn > MAG_FROZEN_TURN,
+                      mag_online_offset=(self.front.hard_iron.offset
+                                         if self.front.hard_iron is not None else (0.0, 0.0, 0.0)),
+                      mag_online_ellipsoid=(self.front.ellipsoid is not None
+                                            and self.front.ellipsoid.cal is not None))
 
     @property
     def counters(self) -> list[int]:
@@ -121,16 +125,18 @@ class Filter(ABC):
         """Replace the state with one from :meth:`get_state` (a copy is taken)."""
         self.state, self.front.state = copy.deepcopy(state)
 
-    def checkpoint(self) -> tuple[Any, Any, Any]:
+    def checkpoint(self) -> tuple[Any, Any, Any, Any]:
         """Return a copy of everything that decides the next outputs, for :meth:`restore`.
 
-        :meth:`get_state` and the online hard-iron test's sums and decisions.
+        :meth:`get_state` and the online iron tests' samples, sums and decisions.
         """
-        return copy.deepcopy((self.state, self.front.state, self.front.hard_iron))
+        f = self.front
+        return copy.deepcopy((self.state, f.state, f.hard_iron, f.ellipsoid))
 
-    def restore(self, checkpoint: tuple[Any, Any, Any]) -> None:
+    def restore(self, checkpoint: tuple[Any, Any, Any, Any]) -> None:
         """Go back to a :meth:`checkpoint` (a copy is taken)."""
-        self.state, self.front.state, self.front.hard_iron = copy.deepcopy(checkpoint)
+        f = self.front
+        self.state, f.state, f.hard_iron, f.ellipsoid = copy.deepcopy(checkpoint)
 
     # -- array views of the estimate -----------------------------------------------------------
 

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 from numpy.typing import ArrayLike
 
-from .calibration import BodyIronTest
 from .estimate import Reject, Status
+from .iron import BodyEllipsoidTest, BodyIronTest, apply_calibration, up_body
 from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
 from .params import EkfCoefficients, EkfParams
 
@@ -84,15 +84,6 @@ class FrontState:
     delay_sums: list[float] = field(default_factory=lambda: [0.0] * 7)
 
 
-def apply_calibration(cal: tuple[tuple[float, ...], tuple[float, ...]], x: float, y: float,
-                      z: float) -> tuple[float, float, float]:
-    """Return ``M @ (v - offset)`` for ``cal = (offset, M row-major)``."""
-    (o0, o1, o2), m = cal
-    x, y, z = x - o0, y - o1, z - o2
-    return (m[0] * x + m[1] * y + m[2] * z, m[3] * x + m[4] * y + m[5] * z,
-            m[6] * x + m[7] * y + m[8] * z)
-
-
 class FrontEnd:
     """The checks and detectors every model runs, with their state (:class:`FrontState`)."""
 
@@ -106,6 +97,7 @@ class FrontEnd:
         p = self.params
         self.state = s = FrontState()
         self.hard_iron = None
+        self.ellipsoid = None
         self.set_params(p)
         s.mag_ref_norm = p.mag_reference_norm
         s.mag_ref_dip = p.mag_reference_dip
@@ -119,17 +111,26 @@ class FrontEnd:
             any(p.acc_offset) or p.acc_matrix != _EYE) else None
         self.mag_cal = (p.mag_hard_iron, p.mag_soft_iron) if (
             any(p.mag_hard_iron) or p.mag_soft_iron != _EYE) else None
-        keep = getattr(self, 'hard_iron', None)
         relearn = False
+        ell = getattr(self, 'ellipsoid', None)
+        if not p.mag_soft_iron_online:
+            # A correction no longer applied: the reference was learnt with it.
+            relearn = ell is not None and ell.cal is not None
+            self.ellipsoid = None
+        elif ell is None:
+            self.ellipsoid = BodyEllipsoidTest()
+            relearn = self.state.mag_ref_ok     # it needs the reference samples
+        keep = getattr(self, 'hard_iron', None)
         if not p.mag_hard_iron_online:
             # An offset no longer applied: the reference was learnt with it.
-            relearn = keep is not None and (any(keep.offset) or bool(keep.ref_offset.any()))
+            relearn = relearn or (keep is not None and (any(keep.offset)
+                                                        or bool(keep.ref_offset.any())))
             self.hard_iron = None
         elif keep is None:
             # A new test needs the reference samples, which only its learning gives.
             self.hard_iron = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset,
                                           p.mag_norm_tolerance)
-            relearn = self.state.mag_ref_ok
+            relearn = relearn or self.state.mag_ref_ok
         elif (keep.window, keep.min_offset, keep.tol) != (
                 p.mag_iron_window, p.mag_iron_min_offset * 1e6, p.mag_norm_tolerance):
             # Retuned: keep what was learnt (offset, reference sample, pooled windows) and
@@ -324,18 +325,33 @@ class FrontEnd:
         s.t_mag_fresh = t
         if self.mag_cal is not None:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
+        raw = (mx, my, mz)
+        ell = self.ellipsoid
+        if ell is not None and mx * mx + my * my + mz * mz > 1e-18:
+            # A body-fixed ellipsoid (soft and hard iron), where evidenced (BodyEllipsoidTest);
+            # update() returns at once between its samples (10 per second).
+            if t >= ell.t_next and s.status != Status.UNINITIALISED:
+                if ell.update(t, raw, up_body(model.state.q)):
+                    s.delay_lp[0] = math.nan           # the field jumped: differentiate afresh
+                if ell.relearn > 0.0:
+                    # A new correction: the sphere test starts afresh on the corrected field
+                    # and the reference is learnt again from it.
+                    if self.hard_iron is not None:
+                        self.hard_iron = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset,
+                                                      p.mag_norm_tolerance)
+                    self._forget_reference(model, ell.relearn)
+            if ell.cal_rows is not None:
+                mx, my, mz = apply_calibration(ell.cal_rows, mx, my, mz)
+        iron_in = (mx, my, mz)
         iron = self.hard_iron
         if iron is not None and mx * mx + my * my + mz * mz > 1e-18:   # not a zero sample
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
             # Between its samples (20 per second) inside a window, update() returns at once.
             if not (t < iron.t_next and t < iron.t0 + iron.window):
-                q0, q1, q2, q3 = model.state.q
                 iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
-                            (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
-                             q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3))
+                            up_body(model.state.q))
                 if iron.relearn > 0.0:
-                    self._relearn_reference(model, iron)
-            raw = (mx, my, mz)
+                    self._forget_reference(model, iron.relearn)
             o = iron.offset
             mx, my, mz = mx - o[0], my - o[1], mz - o[2]
             if o != s.delay_off:
@@ -375,7 +391,9 @@ class FrontEnd:
                 return False
             self._learn_mag_reference(mn, dip)
             if iron is not None:
-                iron.note_reference(raw)
+                iron.note_reference(iron_in)
+            if ell is not None:
+                ell.note_reference(raw)
         elif abs(mn / s.mag_ref_norm - 1.0) > p.mag_norm_tolerance:
             s.counters[Reject.MAG_NORM] += 1
             s.t_mag_disturbed = t
@@ -441,17 +459,19 @@ class FrontEnd:
         s.dt_mag_last = dt
         return dt
 
-    def _relearn_reference(self, model: Filter, iron: BodyIronTest) -> None:
-        """Learn the reference again, corrected: it was learnt with an offset now found.
+    def _forget_reference(self, model: Filter, variance: float) -> None:
+        """Learn the reference again, corrected: it was learnt with a distortion now found.
 
-        The heading was aligned to the disturbed field: its variance is widened by the heading
-        change the offset can have caused (``iron.relearn``), so the corrected field is
-        followed at once instead of being gated as a disturbance.
+        The heading was aligned to the disturbed field: its variance is widened by
+        ``variance`` (rad²), the heading change the correction can have caused, so that the
+        corrected field is followed at once instead of being gated as a disturbance.
         """
         s = self.state
-        model.widen_heading(iron.relearn)
-        iron.relearn = 0.0
-        iron.ref_sum = [0.0, 0.0, 0.0, 0.0]
+        model.widen_heading(variance)
+        for test in (self.hard_iron, self.ellipsoid):
+            if test is not None:
+                test.relearn = 0.0
+                test.ref_sum = [0.0, 0.0, 0.0, 0.0]
         s.mag_ref_sum = [0.0, 0.0, 0.0]
         s.mag_ref_ok = False
 

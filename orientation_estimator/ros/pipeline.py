@@ -142,12 +142,13 @@ class Pipeline:
     def snapshot(self) -> dict[str, Any]:
         """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
 
-        The filter's model and front-end state, the online hard-iron test's, its estimate and
+        The filter's model and front-end state, the online iron tests', its estimate and
         health, the time base, the frame, the pending magnetometer samples; not the counts,
         totals or held messages.
         """
-        model, front, iron = self.ekf.checkpoint()
+        model, front, iron, ell = self.ekf.checkpoint()
         return {'model': model, 'front': front, 'hard_iron': None if iron is None else vars(iron),
+                'ellipsoid': None if ell is None else vars(ell),
                 'estimate': self.ekf.estimate(),
                 'health': self.ekf.health(), 'epoch_ns': self.epoch_ns,
                 'last_imu_ns': self.last_imu_ns, 'last_mag_ns': self.last_mag_ns,
@@ -464,6 +465,12 @@ class Pipeline:
             'mag_delay_std': h.mag_delay_std,
             # rad the IMU turned while the magnetometer reading stayed bit-identical
             'mag_frozen_turn': h.mag_frozen_turn, 'mag_frozen': h.mag_frozen,
+            # the online corrections: the sphere's offset (T, body) and whether an ellipsoid
+            # (soft iron) correction is applied
+            'mag_online_offset_x': h.mag_online_offset[0],
+            'mag_online_offset_y': h.mag_online_offset[1],
+            'mag_online_offset_z': h.mag_online_offset[2],
+            'mag_online_ellipsoid': h.mag_online_ellipsoid,
         }
         out['model'] = self.model
         if h.navigating is not None:

@@ -181,7 +181,7 @@ SCHEMA: tuple[Param, ...] = (
        -1e-3, 1e-3),
     _p('mag_soft_iron', list(_E.mag_soft_iron),
        'magnetometer soft-iron correction, 3×3 row-major', -10.0, 10.0),
-    # issue 15: the online hard iron (core/calibration.py BodyIronTest).
+    # issue 15: the online hard iron (core/iron.py BodyIronTest).
     _p('mag_hard_iron_online', _E.mag_hard_iron_online,
        'apply an online hard-iron offset where windowed sphere fits evidence a body-fixed '
        'field change (magnet attached to the sensor); needs the reference learnt, so it is '
@@ -191,6 +191,13 @@ SCHEMA: tuple[Param, ...] = (
     _p('mag_iron_min_offset', _E.mag_iron_min_offset,
        'online hard iron: smallest offset applied, T (the distortion of the sensor itself is '
        'smaller)', 1e-7, 1e-3),
+    # issue 15: the online soft iron (core/iron.py BodyEllipsoidTest).
+    _p('mag_soft_iron_online', _E.mag_soft_iron_online,
+       'apply an online ellipsoid (soft- and hard-iron) correction where the last 60 s of '
+       'the field fit a body-fixed ellipsoid better than a sphere, keep the vertical component '
+       'of the corrected field constant and predict the next samples (an uncalibrated '
+       'magnetometer; run calibrate for a lasting correction); diagnostics: '
+       'mag_online_ellipsoid'),
     # The magnetometer's delay (core/magdelay.py learn_delay, rotate_on).
     _p('mag_delay', _E.mag_delay,
        'time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, '
@@ -271,6 +278,7 @@ NOT_SEARCHED: dict[str, str] = {
     'gyro_bias_init': 'calibration (calibrate)', 'acc_offset': 'calibration (calibrate)',
     'acc_matrix': 'calibration (calibrate)', 'mag_hard_iron': 'calibration (calibrate)',
     'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
+    'mag_soft_iron_online': 'calibration',
     'mag_delay': 'a property of the sensor, estimated online (mag_delay_online)',
     'mag_delay_online': 'a sensor property learnt from the data, not a tuning choice',
 }
