@@ -263,7 +263,7 @@
     # magnetometer soft-iron correction, 3×3 row-major
     #   default [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], range [-10, 10]
     mag_soft_iron: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-    # apply an online hard-iron offset where windowed sphere fits evidence a body-fixed field change (magnet attached to the sensor); needs the reference learnt, so it is inactive when both mag_reference_norm and mag_reference_dip are given
+    # apply an online hard-iron offset where windowed sphere fits evidence a body-fixed field change (magnet attached to the sensor); needs the reference learnt, so it is inactive when both mag_reference_norm and mag_reference_dip are given (until an online ellipsoid correction is applied, on whose field its samples are then taken)
     #   default true
     mag_hard_iron_online: true
     # online hard iron: length of each sphere-fit window, s
@@ -272,7 +272,7 @@
     # online hard iron: smallest offset applied, T (the distortion of the sensor itself is smaller)
     #   default 3.0e-06, range [1e-07, 0.001]
     mag_iron_min_offset: 3.0e-06
-    # apply an online ellipsoid (soft- and hard-iron) correction where the last 60 s of the field fit a body-fixed ellipsoid better than a sphere, keep the vertical component of the corrected field constant and predict the next samples (an uncalibrated magnetometer; run calibrate for a lasting correction); diagnostics: mag_online_ellipsoid
+    # apply an online ellipsoid (soft- and hard-iron) correction where the last 60 s of the field fit a body-fixed ellipsoid clearly better than a sphere, the vertical component of the corrected field stays constant and the previous fit predicted the samples after it (an uncalibrated magnetometer; calibrate gives a lasting correction); diagnostics: mag_online_ellipsoid
     #   default true
     mag_soft_iron_online: true
     # time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, for a magnetometer stamped with the IMU): internal filtering, readout; s. The sample is rotated on by the body rate. With mag_delay_online, the value used until the estimate is known (setting it later has no effect then)

@@ -180,16 +180,20 @@ def test_an_uncalibrated_magnetometer_is_corrected_by_the_online_ellipsoid(seed)
     assert f.health().mag_online_ellipsoid
 
 
-@pytest.mark.parametrize('seed', [1, 2, 3])
+@pytest.mark.parametrize('seed', [1, 2, 3, 4])
 def test_no_ellipsoid_for_a_calibrated_field_or_one_changed_in_the_world(seed):
+    # Moving among dipoles, slowly and hand-held (with BETTER 0.5, seed 2 hand-held applied a
+    # correction at 20 s and the heading stayed 27° off: review19), or past one dipole.
     for kw in ({}, dict(translation=0.6, dipoles=random_dipoles(seed)),
+               dict(translation=0.6, dipoles=random_dipoles(seed), max_rate=3.0,
+                    lever_arm=(0.15, 0.05, 0.10)),
                dict(translation=0.6, dipoles=((0.4, 0.2, 0.0, 0.0, 0.0, 2.0),))):
         rec = simulate(SimConfig(duration=90.0, seed=seed, **kw))
         p = EkfParams()
         f = make_filter(p)
         run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
         ell = f.front.ellipsoid
-        assert ell.accepted == 0 and ell.cal is None and ell.rejected > 10
+        assert ell.accepted == 0 and ell.cal is None and ell.rejected > 10, kw
 
 
 def test_switching_the_online_ellipsoid_off_drops_it_and_relearns_the_reference():
@@ -198,28 +202,48 @@ def test_switching_the_online_ellipsoid_off_drops_it_and_relearns_the_reference(
     f = make_filter(p)
     run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
     assert f.front.ellipsoid.cal is not None and f.front.state.mag_ref_ok
+    assert f.front.hard_iron.ref_sum[3] > 0
     f.set_params(dataclasses.replace(p, mag_soft_iron_online=False))
     assert f.front.ellipsoid is None and not f.front.state.mag_ref_ok
     assert not f.health().mag_online_ellipsoid
+    # The sphere test's samples and sums were in the corrected frame: it starts afresh.
+    hard = f.front.hard_iron
+    assert hard.ref_sum[3] == 0 and hard.offset == (0.0, 0.0, 0.0)
+    assert hard.n == 0 and hard.accepted == 0 and hard.pool is None
 
 
-def test_the_ellipsoid_is_dropped_when_the_iron_is_removed():
-    """Tumbling (random attitudes, 10 per s): the soft iron for 60 s, then none for 60 s."""
+def tumble_with_iron(after, spikes=0.0, n=1200):
+    """Random attitudes at 10 per s (T, q_wb): the magnet with the soft iron for the first
+    half, then ``after`` ('none': nothing; 'magnet': the magnet alone); ``spikes`` of the
+    samples get a 20 µT (per axis) spike."""
     from scipy.spatial.transform import Rotation
-
-    from orientation_estimator.core.iron import BodyEllipsoidTest
     earth = np.array([0.0, 19e-6, -44e-6])
     S = np.array(SOFT).reshape(3, 3)
-    n = 1200
-    R = Rotation.random(n, random_state=1).as_matrix()
-    m_w = np.einsum('nji,j->ni', R, earth) + np.random.default_rng(2).normal(
-        scale=0.3e-6, size=(n, 3))
-    m_b = np.where((np.arange(n) < n // 2)[:, None], m_w @ S.T + HARD, m_w)
+    rot = Rotation.random(n, random_state=1)
+    R, q = rot.as_matrix(), rot.as_quat()[:, [3, 0, 1, 2]]        # R_wb; q_wb (w, x, y, z)
+    rng = np.random.default_rng(2)
+    m_w = np.einsum('nji,j->ni', R, earth) + rng.normal(scale=0.3e-6, size=(n, 3))
+    late = {'none': m_w, 'magnet': m_w + HARD}[after]
+    m_b = np.where((np.arange(n) < n // 2)[:, None], m_w @ S.T + HARD, late)
+    hit = rng.random(n) < spikes
+    m_b[hit] += rng.normal(scale=20e-6, size=(int(hit.sum()), 3))
+    return m_b, q
+
+
+@pytest.mark.parametrize('after', ['none', 'magnet'])
+def test_the_ellipsoid_is_dropped_when_the_soft_iron_is_removed(after):
+    """Dropped once the raw field, or the raw field less a sphere's offset (a magnet left
+    behind: the sphere test's case), explains the last 15 s (the second did not drop before
+    review19)."""
+    from orientation_estimator.core.soft_iron import BodyEllipsoidTest
+    m_b, q = tumble_with_iron(after)
+    n = len(m_b)
+    S = np.array(SOFT).reshape(3, 3)
     ell = BodyEllipsoidTest()
     ell.note_reference(tuple(m_b[0]))
     changes = []
     for k in range(n):
-        if ell.update(0.1 * k, tuple(m_b[k]), tuple(R[k, 2, :])):
+        if ell.update(0.1 * k, tuple(m_b[k]), tuple(q[k])):
             changes.append((0.1 * k, ell.cal is not None))
         if k == n // 2 - 1:
             assert ell.cal is not None
@@ -228,5 +252,17 @@ def test_the_ellipsoid_is_dropped_when_the_iron_is_removed():
             assert np.abs(ell.cal[1] - Si / np.cbrt(np.linalg.det(Si))).max() < 0.01
     assert ell.cal is None and ell.dropped == 1
     # Applied once it could be (15 s of samples and a prediction), dropped once the last 15 s
-    # are raw.
+    # are without it.
     assert changes[0][0] <= 25.0 and changes[-1][1] is False and 60.0 < changes[-1][0] <= 80.0
+
+
+def test_the_ellipsoid_is_found_through_field_spikes():
+    """10 % of the samples spiked: the fit is refitted without the samples it leaves far off
+    (without that refit, none of the 9 fits was applied)."""
+    from orientation_estimator.core.soft_iron import BodyEllipsoidTest
+    m_b, q = tumble_with_iron('none', spikes=0.1, n=600)
+    ell = BodyEllipsoidTest()
+    ell.note_reference(tuple(m_b[0]))
+    for k in range(len(m_b)):
+        ell.update(0.1 * k, tuple(m_b[k]), tuple(q[k]))
+    assert ell.accepted >= 1 and np.linalg.norm(ell.cal[0] - HARD * 1e6) < 1.0

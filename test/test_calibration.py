@@ -14,7 +14,7 @@ from orientation_estimator.core.calibration import (allan_deviation,
                                                     gyro_bias_at_rest, noise_from_allan,
                                                     rest_segments)
 from orientation_estimator.core import EkfParams, run_batch
-from orientation_estimator.core.iron import BodyEllipsoidTest
+from orientation_estimator.core.soft_iron import BodyEllipsoidTest
 from orientation_estimator.core.rotation import quat_angle_between
 from orientation_estimator.ros.params import load_params_file
 from orientation_estimator.tools.sim import SimConfig, simulate

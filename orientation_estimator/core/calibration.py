@@ -87,8 +87,10 @@ def fit_ellipsoid(y: ArrayLike, radius: float | None = None) -> EllipsoidFit:
     p0[3:9] *= r_fix / r0
     sol = least_squares(residual, p0, method='lm', xtol=1e-12, ftol=1e-12)
     b, A = sol.x[:3], _sym(sol.x[3:9])
-    if np.trace(A) < 0:                  # |A (y - b)| is the same for -A: A is the positive one
-        A = -A
+    # |A (y - b)| is the same for A's polar factor V |Λ| Vᵀ (a sign flip of any eigenvalue is a
+    # reflection, which the norm does not see): the correction is that positive definite one.
+    w, V = np.linalg.eigh(A)
+    A = V @ np.diag(np.abs(w)) @ V.T
     r = float(r_fix)
     if radius is None:                                   # fix the scale: det(A) = 1
         s = np.cbrt(np.linalg.det(A))

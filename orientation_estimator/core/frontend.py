@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 from numpy.typing import ArrayLike
 
 from .estimate import Reject, Status
-from .iron import BodyEllipsoidTest, BodyIronTest, apply_calibration, up_body
+from .iron import BodyIronTest, apply_calibration, online_iron_tests, up_body
 from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
 from .params import EkfCoefficients, EkfParams
 
@@ -111,37 +111,18 @@ class FrontEnd:
             any(p.acc_offset) or p.acc_matrix != _EYE) else None
         self.mag_cal = (p.mag_hard_iron, p.mag_soft_iron) if (
             any(p.mag_hard_iron) or p.mag_soft_iron != _EYE) else None
-        relearn = False
-        ell = getattr(self, 'ellipsoid', None)
-        if not p.mag_soft_iron_online:
-            # A correction no longer applied: the reference was learnt with it.
-            relearn = ell is not None and ell.cal is not None
-            self.ellipsoid = None
-        elif ell is None:
-            self.ellipsoid = BodyEllipsoidTest()
-            relearn = self.state.mag_ref_ok     # it needs the reference samples
-        keep = getattr(self, 'hard_iron', None)
-        if not p.mag_hard_iron_online:
-            # An offset no longer applied: the reference was learnt with it.
-            relearn = relearn or (keep is not None and (any(keep.offset)
-                                                        or bool(keep.ref_offset.any())))
-            self.hard_iron = None
-        elif keep is None:
-            # A new test needs the reference samples, which only its learning gives.
-            self.hard_iron = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset,
-                                          p.mag_norm_tolerance)
-            relearn = relearn or self.state.mag_ref_ok
-        elif (keep.window, keep.min_offset, keep.tol) != (
-                p.mag_iron_window, p.mag_iron_min_offset * 1e6, p.mag_norm_tolerance):
-            # Retuned: keep what was learnt (offset, reference sample, pooled windows) and
-            # start the current window again with the new settings.
-            keep.retune(p.mag_iron_window, p.mag_iron_min_offset, p.mag_norm_tolerance)
+        self.hard_iron, self.ellipsoid, relearn = online_iron_tests(
+            p, getattr(self, 'hard_iron', None), getattr(self, 'ellipsoid', None),
+            self.state.mag_ref_ok)
         s = self.state
         s.mag_delay = (s.delay_est if p.mag_delay_online and not math.isnan(s.delay_est)
                        else p.mag_delay)
         if relearn and (p.mag_reference_norm <= 0 or math.isnan(p.mag_reference_dip)):
             s.mag_ref_sum = [0.0, 0.0, 0.0]
             s.mag_ref_ok = False
+            for test in (self.hard_iron, self.ellipsoid):     # their samples are learnt anew
+                if test is not None:
+                    test.ref_sum = [0.0, 0.0, 0.0, 0.0]
 
     # -- IMU -----------------------------------------------------------------------------------
 
@@ -331,7 +312,7 @@ class FrontEnd:
             # A body-fixed ellipsoid (soft and hard iron), where evidenced (BodyEllipsoidTest);
             # update() returns at once between its samples (10 per second).
             if t >= ell.t_next and s.status != Status.UNINITIALISED:
-                if ell.update(t, raw, up_body(model.state.q)):
+                if ell.update(t, raw, model.state.q):
                     s.delay_lp[0] = math.nan           # the field jumped: differentiate afresh
                 if ell.relearn > 0.0:
                     # A new correction: the sphere test starts afresh on the corrected field
@@ -348,8 +329,12 @@ class FrontEnd:
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
             # Between its samples (20 per second) inside a window, update() returns at once.
             if not (t < iron.t_next and t < iron.t0 + iron.window):
+                o = iron.offset
                 iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
                             up_body(model.state.q))
+                if (iron.offset != o and any(iron.offset) and ell is not None
+                        and not ell.supports(iron.offset)):
+                    iron = self.hard_iron = iron.fresh()   # not evidenced beside the ellipsoid
                 if iron.relearn > 0.0:
                     self._forget_reference(model, iron.relearn)
             o = iron.offset

@@ -3,9 +3,9 @@ r"""The magnetometer's online iron corrections, applied only where the data evid
 * :class:`BodyIronTest`: windowed sphere fits, an offset applied only when a body-fixed field
   change is evidenced (a magnet attached to the sensor: the filter's online hard iron).
 * :func:`apply_calibration` (an offset and a matrix, on the hot path) and :func:`up_body`.
-* :class:`BodyEllipsoidTest`: ellipsoid fits of the last minute of the field, a soft- and
-  hard-iron correction applied only when a body-fixed ellipsoid is evidenced (an uncalibrated
-  magnetometer: the filter's online soft iron).
+* :class:`.soft_iron.BodyEllipsoidTest`: ellipsoid fits of the last minute of the field, a
+  soft- and hard-iron correction applied only when a body-fixed ellipsoid is evidenced (an
+  uncalibrated magnetometer: the filter's online soft iron).
 
 :func:`.calibration.fit_ellipsoid` is the offline fit (``calibrate``).
 """
@@ -17,6 +17,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .params import EkfParams
+from .soft_iron import BodyEllipsoidTest
 
 Array = NDArray[np.float64]
 
@@ -35,222 +38,6 @@ def up_body(q: tuple[float, ...] | list[float]) -> tuple[float, float, float]:
     q0, q1, q2, q3 = q
     return (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
             q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
-
-
-class BodyEllipsoidTest:
-    r"""Online soft and hard iron, applied only where a body-fixed ellipsoid is evidenced.
-
-    Iron fixed to the sensor that a field magnetises (a steel housing, a motor's stator) scales
-    and skews the field as well as offsetting it: the samples lie on an ellipsoid
-    :math:`\|A (m - b)\| = r`, not on a sphere (the slides' ellipse fitting; ``calibrate`` does it
-    offline with :func:`fit_ellipsoid`). :class:`BodyIronTest`'s spheres do not explain such a
-    field, and fitted on the part of it a window covers they find offsets that differ from
-    window to window (on the uncalibrated class of ``bench/robustness.py``, 18 µT apart), each
-    of which re-learns the reference and turns the heading.
-
-    The samples of the last :data:`SPAN` seconds (10 per second) are fitted every
-    :data:`WINDOW` seconds by an algebraic quadric (linear least squares, pulled towards the
-    sphere by :data:`REG`); the fit is applied when every test holds:
-
-    * an ellipsoid, near a sphere: positive definite, axes within :data:`AXIS_RATIO_MAX` of each
-      other (soft iron changes the field by tens of per cent at most);
-    * it explains the samples: geometric RMS residual below :data:`RESIDUAL_MAX`;
-    * the attitude agrees: corrected, the field's vertical component ``u·A(m - b)`` (``u`` the
-      body-frame up from the filter's tilt) is constant within :data:`VERTICAL_MAX` RMS. A
-      field changed in the world fits some quadric too, but not this;
-    * it explains them better than the sphere (:class:`BodyIronTest`'s hypothesis, fitted to
-      the same samples): the sum of the squared residual and vertical RMS is at most
-      :data:`BETTER` of the sphere's, and the sphere's above :data:`SPHERE_MIN`. The residual
-      alone does not tell them apart: over a partial view of a ±5 % soft iron, the sphere's
-      residual was 0.4-0.9 µT against the ellipsoid's 0.3 µT, while its offset was 3.7 µT off
-      and the heading 5-10° (the vertical: 0.6-1.1 µT against 0.3 µT);
-    * it predicts: the candidate of the previous fit explains the samples that came after it,
-      with the same residual and vertical bounds (a fit to a partial view of the ellipsoid does
-      not extrapolate).
-
-    ``A`` is scaled to ``det A = 1`` (the shape; the norm stays the sensor's). :attr:`relearn`
-    is then the heading variance (rad²) the new correction can cause, for the front end to
-    re-learn the reference and widen the heading. Field in µT internally.
-    """
-
-    SPAN = 60.0              # s, the samples fitted
-    MIN_SPAN = 15.0          # s, the least span of samples to fit
-    RESIDUAL_MAX = 1.5       # µT, geometric RMS residual of the ellipsoid (as the sphere's)
-    SPHERE_MIN = 0.5         # µT, the sphere's residual and vertical (root sum of squares)
-    BETTER = 0.5             # ... and the ellipsoid's at most this share of it (squares)
-    VERTICAL_MAX = 2.0       # µT, RMS of the corrected field's vertical component about its mean
-    AXIS_RATIO_MAX = 1.5     # largest ratio of the ellipsoid's axes
-    AGREE_MAX = 2.0          # µT, a change of the corrected reference field that is none
-    WINDOW = 5.0             # s, between fits
-    # Per sample, the pull of the quadric's shape towards the sphere. On the uncalibrated class
-    # (3 seeds × 60 s) 1e-3 gives usable fits from 5 s of motion instead of 25 s (9D 20.4° ->
-    # 18.8°); 1e-2 pulls so hard that the sphere's residual stays (21.8°), 1e-1 applies none.
-    REG = 1e-3
-
-    def __init__(self) -> None:
-        self.n_max = int(self.SPAN * 10) + 1
-        self.buf = np.zeros((self.n_max, 7))     # t, m (µT), up (body)
-        self.n = 0                               # samples held (ring: newest at n % n_max)
-        self.t_next = -math.inf
-        self.t_fit = math.nan
-        self.candidate: tuple[Array, Array] | None = None   # (b, A) of the previous fit
-        self.t_candidate = -math.inf
-        self.cal: tuple[Array, Array] | None = None         # (b µT, A) applied
-        self.cal_rows: tuple[tuple[float, ...], tuple[float, ...]] | None = None   # T, hot path
-        self.relearn = 0.0
-        self.ref_sum = [0.0, 0.0, 0.0, 0.0]
-        self.accepted = self.rejected = self.dropped = 0
-
-    def note_reference(self, m: tuple[float, float, float]) -> None:
-        """Add a sample (T, body, before any online correction) of the reference learning."""
-        self.relearn = 0.0
-        s = self.ref_sum
-        s[0] += m[0] * 1e6
-        s[1] += m[1] * 1e6
-        s[2] += m[2] * 1e6
-        s[3] += 1.0
-
-    def update(self, t: float, m: tuple[float, float, float],
-               up_b: tuple[float, float, float]) -> bool:
-        """Feed one sample (T, body, before any online correction) at ``t``.
-
-        ``up_b`` is the world vertical in the body frame at the current estimate. Returns
-        whether the correction (:attr:`cal`) changed.
-        """
-        if t < self.t_next:
-            return False
-        self.t_next = t + 0.1
-        k = self.n % self.n_max
-        self.buf[k] = (t, m[0] * 1e6, m[1] * 1e6, m[2] * 1e6, up_b[0], up_b[1], up_b[2])
-        self.n += 1
-        if math.isnan(self.t_fit):
-            self.t_fit = t + self.WINDOW
-        if t < self.t_fit:
-            return False
-        self.t_fit = t + self.WINDOW
-        c = self.ref_sum
-        return self._decide(t, np.array(c[:3]) / c[3] if c[3] else None)
-
-    def _samples(self, t0: float = -math.inf) -> Array:
-        b = self.buf[:min(self.n, self.n_max)]
-        return b[b[:, 0] >= t0]
-
-    @staticmethod
-    def _fit(m: Array) -> tuple[Array, Array] | None:
-        """Return ``(b, A)`` (``det A = 1``) of the algebraic quadric of ``m``, or None.
-
-        Centred on the sphere fit, and pulled towards that sphere by ``REG`` (per sample) in
-        its shape terms: what a partial view of the ellipsoid leaves undetermined stays
-        spherical instead of being fitted to noise.
-        """
-        scale = float(np.median(np.linalg.norm(m, axis=1)))
-        y = m / scale
-        try:
-            th = np.linalg.lstsq(np.column_stack((2 * y, np.ones(len(y)))),
-                                 np.einsum('ij,ij->i', y, y), rcond=None)[0]
-            cs = th[:3]
-            r2 = th[3] + cs @ cs
-            if not r2 > 0:
-                return None
-            u = y - cs
-            x, yy, z = u.T
-            D = np.column_stack((x * x, yy * yy, z * z, 2 * x * yy, 2 * x * z, 2 * yy * z,
-                                 2 * x, 2 * yy, 2 * z))
-            lam = BodyEllipsoidTest.REG * len(y)
-            W = np.diag([lam] * 6 + [0.0] * 3)
-            v0 = np.array([1 / r2] * 3 + [0.0] * 6)
-            v = np.linalg.solve(D.T @ D + W, D.T @ np.ones(len(y)) + W @ v0)
-            M = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
-            c = cs - np.linalg.solve(M, v[6:9])
-            w, V = np.linalg.eigh(M)
-        except np.linalg.LinAlgError:
-            return None
-        if not np.all(w > 0) or not np.all(np.isfinite(c)):
-            return None
-        a = np.sqrt(w)
-        if a.max() / a.min() > BodyEllipsoidTest.AXIS_RATIO_MAX:
-            return None
-        A = V @ np.diag(a / np.cbrt(a.prod())) @ V.T
-        return c * scale, A
-
-    def _explains(self, cal: tuple[Array, Array], s: Array) -> tuple[float, float]:
-        """Return the RMS residual of the norm and of the vertical, ``s`` corrected by ``cal``."""
-        b, A = cal
-        c = (s[:, 1:4] - b) @ A.T
-        n = np.linalg.norm(c, axis=1)
-        v = np.einsum('ij,ij->i', c, s[:, 4:7])
-        return float(np.std(n)), float(np.std(v))
-
-    def _decide(self, t: float, m_ref: Array | None) -> bool:
-        """Fit the samples; apply the fit if every test holds (returns whether it did)."""
-        s = self._samples(t - self.SPAN)
-        if len(s) < 20 or t - float(s[:, 0].min()) < self.MIN_SPAN:
-            return False
-        if self.cal is not None:
-            # The distortion gone (the iron removed): the raw field explains the samples of
-            # the last MIN_SPAN better than the correction (over one WINDOW, a raw patch of
-            # the ellipsoid did, once on each seed of the uncalibrated class). Not if neither
-            # does (a field disturbed in the world for a while): the correction stays.
-            new = s[s[:, 0] > t - self.MIN_SPAN]
-            if len(new) >= 20:
-                cr, cv = self._explains(self.cal, new)
-                rr, rv = self._explains((np.zeros(3), np.eye(3)), new)
-                if rr ** 2 + rv ** 2 < self.BETTER * (cr ** 2 + cv ** 2):
-                    self.dropped += 1
-                    self._apply(None, m_ref)
-                    return True
-        fit = self._fit(s[:, 1:4])
-        cand, t_cand = self.candidate, self.t_candidate
-        self.candidate, self.t_candidate = fit, t
-        if fit is None:
-            self.rejected += 1
-            return False
-        res, vert = self._explains(fit, s)
-        # The sphere's (linear least squares, |m - b|² = r²), to compare.
-        mm = s[:, 1:4]
-        th = np.linalg.lstsq(np.column_stack((2 * mm, np.ones(len(mm)))),
-                             np.einsum('ij,ij->i', mm, mm), rcond=None)[0]
-        res_s, vert_s = self._explains((th[:3], np.eye(3)), s)
-        sphere = res_s ** 2 + vert_s ** 2
-        ok = (res <= self.RESIDUAL_MAX and vert <= self.VERTICAL_MAX
-              and sphere > max(self.SPHERE_MIN ** 2, (res ** 2 + vert ** 2) / self.BETTER))
-        if ok and cand is not None:
-            new = s[s[:, 0] > t_cand]
-            if len(new) >= 20:
-                res_n, vert_n = self._explains(cand, new)
-                ok = res_n <= self.RESIDUAL_MAX and vert_n <= self.VERTICAL_MAX
-            else:
-                ok = False
-        else:
-            ok = False
-        if not ok:
-            self.rejected += 1
-            return False
-        self.accepted += 1
-        self._apply(fit, m_ref)
-        return True
-
-    def _apply(self, fit: tuple[Array, Array] | None, m_ref: Array | None) -> None:
-        """Apply ``fit`` (None: none); re-learn the reference unless it corrects ``m_ref`` alike.
-
-        ``m_ref`` (µT) is the raw field the reference was learnt on; :attr:`relearn` is set to
-        the heading variance the change can have caused there: the change of that field's
-        direction (both scaled to one norm), ×3 for the horizontal part of a field dipping ~70°.
-        """
-        ident = (np.zeros(3), np.eye(3))
-        old_cal, new_cal = self.cal or ident, fit or ident
-        self.cal = fit
-        self.cal_rows = None if fit is None else (tuple(fit[0] * 1e-6), tuple(fit[1].ravel()))
-        if m_ref is None:
-            self.relearn = 0.25
-            return
-        old = (m_ref - old_cal[0]) @ old_cal[1].T
-        new = (m_ref - new_cal[0]) @ new_cal[1].T
-        if float(np.linalg.norm(new - old)) < self.AGREE_MAX:
-            return                               # the same correction, refined: no re-learning
-        no, nn = float(np.linalg.norm(old)), float(np.linalg.norm(new))
-        d = float(np.linalg.norm(new / nn - old / no)) if no > 0 and nn > 0 else 1.0
-        self.relearn = max(min(9.0 * d * d, 1.0), 1e-4)
 
 
 class _Fit(NamedTuple):
@@ -324,6 +111,12 @@ class BodyIronTest:
         self.ref_offset = np.zeros(3)           # µT, the offset applied to the reference sample
         self.pool: list[Array] | None = None    # sums of the windows behind the offset
         self.retune(window, min_offset, norm_tolerance)
+
+    def fresh(self) -> BodyIronTest:
+        """Return a new test with these settings and reference samples, nothing else kept."""
+        new = BodyIronTest(self.window, self.min_offset * 1e-6, self.tol)
+        new.ref_sum = list(self.ref_sum)
+        return new
 
     def retune(self, window: float, min_offset: float, norm_tolerance: float) -> None:
         """Take new settings, keeping what was learnt; the current window starts again."""
@@ -497,3 +290,37 @@ class BodyIronTest:
         else:
             self.pool = [self.S.copy(), self.Sy.copy()]
         self.offset = (float(b[0]) * 1e-6, float(b[1]) * 1e-6, float(b[2]) * 1e-6)
+
+
+def online_iron_tests(p: EkfParams, hard: BodyIronTest | None, ell: BodyEllipsoidTest | None,
+                      ref_ok: bool) -> tuple[BodyIronTest | None, BodyEllipsoidTest | None, bool]:
+    """Return the online iron tests for parameters ``p`` and whether to re-learn the reference.
+
+    ``hard`` and ``ell`` are the tests so far (None: none), ``ref_ok`` whether the reference is
+    learnt. A test switched on needs the reference samples, which only their learning gives; a
+    correction no longer applied leaves a reference learnt with it; retuned, the sphere test
+    keeps what it learnt.
+    """
+    relearn = False
+    if not p.mag_soft_iron_online:
+        # The sphere test's sums and reference samples are in the dropped correction's frame.
+        relearn = ell is not None and ell.cal is not None
+        if relearn and hard is not None:
+            hard = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset, p.mag_norm_tolerance)
+        ell = None
+    elif ell is None:
+        ell = BodyEllipsoidTest()
+        relearn = ref_ok
+    if not p.mag_hard_iron_online:
+        relearn = relearn or (hard is not None and (any(hard.offset)
+                                                    or bool(hard.ref_offset.any())))
+        hard = None
+    elif hard is None:
+        hard = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset, p.mag_norm_tolerance)
+        relearn = relearn or ref_ok
+    elif (hard.window, hard.min_offset, hard.tol) != (
+            p.mag_iron_window, p.mag_iron_min_offset * 1e6, p.mag_norm_tolerance):
+        # Retuned: keep what was learnt (offset, reference sample, pooled windows) and start
+        # the current window again with the new settings.
+        hard.retune(p.mag_iron_window, p.mag_iron_min_offset, p.mag_norm_tolerance)
+    return hard, ell, relearn

@@ -75,7 +75,7 @@ class EkfParams:
     mag_hard_iron_online: bool = True          # online hard iron where evidenced (BodyIronTest)
     mag_iron_window: float = 10.0              # s, window of each online sphere fit
     mag_iron_min_offset: float = 3e-6          # T, smallest online offset applied
-    mag_soft_iron_online: bool = True          # online ellipsoid where evidenced (iron.py)
+    mag_soft_iron_online: bool = True          # online ellipsoid where evidenced (soft_iron.py)
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> 'EkfParams':

@@ -185,19 +185,20 @@ SCHEMA: tuple[Param, ...] = (
     _p('mag_hard_iron_online', _E.mag_hard_iron_online,
        'apply an online hard-iron offset where windowed sphere fits evidence a body-fixed '
        'field change (magnet attached to the sensor); needs the reference learnt, so it is '
-       'inactive when both mag_reference_norm and mag_reference_dip are given'),
+       'inactive when both mag_reference_norm and mag_reference_dip are given (until an '
+       'online ellipsoid correction is applied, on whose field its samples are then taken)'),
     _p('mag_iron_window', _E.mag_iron_window,
        'online hard iron: length of each sphere-fit window, s', 1.0, 600.0),
     _p('mag_iron_min_offset', _E.mag_iron_min_offset,
        'online hard iron: smallest offset applied, T (the distortion of the sensor itself is '
        'smaller)', 1e-7, 1e-3),
-    # issue 15: the online soft iron (core/iron.py BodyEllipsoidTest).
+    # issue 15: the online soft iron (core/soft_iron.py BodyEllipsoidTest).
     _p('mag_soft_iron_online', _E.mag_soft_iron_online,
        'apply an online ellipsoid (soft- and hard-iron) correction where the last 60 s of '
-       'the field fit a body-fixed ellipsoid better than a sphere, keep the vertical component '
-       'of the corrected field constant and predict the next samples (an uncalibrated '
-       'magnetometer; run calibrate for a lasting correction); diagnostics: '
-       'mag_online_ellipsoid'),
+       'the field fit a body-fixed ellipsoid clearly better than a sphere, the vertical '
+       'component of the corrected field stays constant and the previous fit predicted the '
+       'samples after it (an uncalibrated magnetometer; calibrate gives a lasting correction); '
+       'diagnostics: mag_online_ellipsoid'),
     # The magnetometer's delay (core/magdelay.py learn_delay, rotate_on).
     _p('mag_delay', _E.mag_delay,
        'time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, '

@@ -28,7 +28,7 @@ from ..core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gy
 from ..ros.params import _yaml_value
 
 MIN_COVERAGE = 0.5
-"""Share of direction bins below which a fit is warned about (mag) or skipped (acc)."""
+"""Share of direction bins below which a fit is skipped, with a warning (mag and acc)."""
 
 
 def quasi_static(rec: ImuRecording, window: float = 0.3, acc_std: float = 0.15,
@@ -62,12 +62,16 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print) -> dict[s
             warn(f'the magnetometer samples do not lie on one ellipsoid (residual RMS '
                  f'{fm.rms_before * 1e6:.3g} → {fm.rms_after * 1e6:.3g} µT): a disturbance '
                  'during the recording? Magnetometer calibration skipped')
+        elif fm.coverage < MIN_COVERAGE:
+            # A partial view fits many ellipsoids (until the fit held its radius, this one
+            # was mostly refused by the residual test above, which failed for the fit's own
+            # reason, not for the coverage).
+            warn(f'magnetometer directions cover only {100 * fm.coverage:.0f}% of the sphere: '
+                 'the fit is poorly constrained; magnetometer calibration skipped (turn the '
+                 'sensor through more orientations)')
         else:
             out['params']['mag_hard_iron'] = fm.offset.tolist()
             out['params']['mag_soft_iron'] = fm.matrix.reshape(-1).tolist()
-        if fm.coverage < MIN_COVERAGE:
-            warn(f'magnetometer directions cover only {100 * fm.coverage:.0f}% of the sphere: '
-                 'the fit is poorly constrained; turn the sensor through more orientations')
     qs = quasi_static(rec)
     if qs.sum() >= 50:
         fa = fit_ellipsoid(rec.acc[qs], radius=gravity)
