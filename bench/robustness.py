@@ -20,6 +20,7 @@ from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -106,12 +107,12 @@ def main() -> int:
     ap.add_argument('--models', default=','.join(MODELS))
     ap.add_argument('--params-file', default=None, help='default: the shipped YAML')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
-                    help='override a parameter (numbers only)')
+                    help='override a parameter (a YAML scalar: 0.5, true, ...)')
     ap.add_argument('--processes', type=int, default=2)
     ap.add_argument('--json', help='also write the JSON here')
     a = ap.parse_args()
     values = load_params_file(a.params_file or shipped_params_file())
-    values.update({k: float(v) for k, v in (x.split(':=', 1) for x in a.param)})
+    values.update({k: yaml.safe_load(v) for k, v in (x.split(':=', 1) for x in a.param)})
     models = [m for m in a.models.split(',') if m]
     try:
         import vqf  # noqa: F401
