@@ -213,9 +213,11 @@ def test_switching_the_online_ellipsoid_off_drops_it_and_relearns_the_reference(
 
 
 def tumble_with_iron(after, spikes=0.0, n=1200):
-    """Random attitudes at 10 per s (T, q_wb): the magnet with the soft iron for the first
-    half, then ``after`` ('none': nothing; 'magnet': the magnet alone); ``spikes`` of the
-    samples get a 20 µT (per axis) spike."""
+    """Return a tumbling body's field (T) and attitudes ``q_wb``, 10 per s.
+
+    The magnet with the soft iron for the first half, then ``after`` ('none': nothing;
+    'magnet': the magnet alone); a share ``spikes`` of the samples gets a 20 µT spike per axis.
+    """
     from scipy.spatial.transform import Rotation
     earth = np.array([0.0, 19e-6, -44e-6])
     S = np.array(SOFT).reshape(3, 3)
@@ -232,9 +234,11 @@ def tumble_with_iron(after, spikes=0.0, n=1200):
 
 @pytest.mark.parametrize('after', ['none', 'magnet'])
 def test_the_ellipsoid_is_dropped_when_the_soft_iron_is_removed(after):
-    """Dropped once the raw field, or the raw field less a sphere's offset (a magnet left
-    behind: the sphere test's case), explains the last 15 s (the second did not drop before
-    review19)."""
+    """Drop the correction once the soft iron (and maybe the magnet) is gone.
+
+    Once the raw field, or the raw field less a sphere's offset (a magnet left behind: the
+    sphere test's case), explains the last 15 s; the second did not drop before review19.
+    """
     from orientation_estimator.core.soft_iron import BodyEllipsoidTest
     m_b, q = tumble_with_iron(after)
     n = len(m_b)
@@ -257,8 +261,11 @@ def test_the_ellipsoid_is_dropped_when_the_soft_iron_is_removed(after):
 
 
 def test_the_ellipsoid_is_found_through_field_spikes():
-    """10 % of the samples spiked: the fit is refitted without the samples it leaves far off
-    (without that refit, none of the 9 fits was applied)."""
+    """Find the soft iron though 10 % of the samples are spiked.
+
+    The fit is refitted without the samples it leaves far off; without that refit none of the
+    9 fits was applied.
+    """
     from orientation_estimator.core.soft_iron import BodyEllipsoidTest
     m_b, q = tumble_with_iron('none', spikes=0.1, n=600)
     ell = BodyEllipsoidTest()
