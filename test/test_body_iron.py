@@ -180,10 +180,11 @@ def test_an_uncalibrated_magnetometer_is_corrected_by_the_online_ellipsoid(seed)
     assert f.health().mag_online_ellipsoid
 
 
-@pytest.mark.parametrize('seed', [1, 2, 3, 4])
+@pytest.mark.parametrize('seed', [1, 2, 3, 4, 11])
 def test_no_ellipsoid_for_a_calibrated_field_or_one_changed_in_the_world(seed):
     # Moving among dipoles, slowly and hand-held (with BETTER 0.5, seed 2 hand-held applied a
-    # correction at 20 s and the heading stayed 27° off: review19), or past one dipole.
+    # correction at 20 s and the heading stayed 27° off: review19), or past one dipole (seed
+    # 11 applied one while the refit trimmed down to 1 µT: review19b).
     for kw in ({}, dict(translation=0.6, dipoles=random_dipoles(seed)),
                dict(translation=0.6, dipoles=random_dipoles(seed), max_rate=3.0,
                     lever_arm=(0.15, 0.05, 0.10)),
@@ -212,11 +213,16 @@ def test_switching_the_online_ellipsoid_off_drops_it_and_relearns_the_reference(
     assert hard.n == 0 and hard.accepted == 0 and hard.pool is None
 
 
+MORE = np.array([12e-6, -4e-6, 6e-6])             # T, a second magnet
+
+
 def tumble_with_iron(after, spikes=0.0, n=1200):
     """Return a tumbling body's field (T) and attitudes ``q_wb``, 10 per s.
 
     The magnet with the soft iron for the first half, then ``after`` ('none': nothing;
-    'magnet': the magnet alone); a share ``spikes`` of the samples gets a 20 µT spike per axis.
+    'magnet': the magnet alone; 'more': a second magnet added; 'world': as before, moving
+    through a field changed in the world); a share ``spikes`` of the samples gets a 20 µT
+    spike per axis.
     """
     from scipy.spatial.transform import Rotation
     earth = np.array([0.0, 19e-6, -44e-6])
@@ -225,7 +231,13 @@ def tumble_with_iron(after, spikes=0.0, n=1200):
     R, q = rot.as_matrix(), rot.as_quat()[:, [3, 0, 1, 2]]        # R_wb; q_wb (w, x, y, z)
     rng = np.random.default_rng(2)
     m_w = np.einsum('nji,j->ni', R, earth) + rng.normal(scale=0.3e-6, size=(n, 3))
-    late = {'none': m_w, 'magnet': m_w + HARD}[after]
+    t = 0.1 * np.arange(n)
+    world = 15e-6 * np.stack((np.sin(0.3 * t), np.cos(0.2 * t), 0 * t), axis=1)
+    late = {'none': m_w, 'magnet': m_w + HARD,
+            # a second magnet added to the uncalibrated sensor
+            'more': m_w @ S.T + HARD + MORE,
+            # the iron stays, the sensor moves through a field changed in the world
+            'world': (m_w + np.einsum('nji,nj->ni', R, world)) @ S.T + HARD}[after]
     m_b = np.where((np.arange(n) < n // 2)[:, None], m_w @ S.T + HARD, late)
     hit = rng.random(n) < spikes
     m_b[hit] += rng.normal(scale=20e-6, size=(int(hit.sum()), 3))
@@ -254,7 +266,7 @@ def test_the_ellipsoid_is_dropped_when_the_soft_iron_is_removed(after):
             assert np.linalg.norm(ell.cal[0] - HARD * 1e6) < 0.5       # µT
             Si = np.linalg.inv(S)                  # raw = S m + b: A ∝ S⁻¹ (det A = 1)
             assert np.abs(ell.cal[1] - Si / np.cbrt(np.linalg.det(Si))).max() < 0.01
-    assert ell.cal is None and ell.dropped == 1
+    assert ell.cal is None and ell.dropped == 1 and ell.relearn > 0    # the reference anew
     # Applied once it could be (15 s of samples and a prediction), dropped once the last 15 s
     # are without it.
     assert changes[0][0] <= 25.0 and changes[-1][1] is False and 60.0 < changes[-1][0] <= 80.0
@@ -273,3 +285,52 @@ def test_the_ellipsoid_is_found_through_field_spikes():
     for k in range(len(m_b)):
         ell.update(0.1 * k, tuple(m_b[k]), tuple(q[k]))
     assert ell.accepted >= 1 and np.linalg.norm(ell.cal[0] - HARD * 1e6) < 1.0
+
+
+@pytest.mark.parametrize('after', ['more', 'world'])
+def test_the_ellipsoid_stays_for_an_added_magnet_or_a_field_changed_in_the_world(after):
+    """Keep the correction while the iron stays.
+
+    A magnet added is the sphere test's offset on the corrected field (dropping the correction
+    for the raw field left the heading 100-120° off for 10 s: review19b); a field changed in
+    the world explains neither hypothesis.
+    """
+    from orientation_estimator.core.soft_iron import BodyEllipsoidTest
+    m_b, q = tumble_with_iron(after)
+    ell = BodyEllipsoidTest()
+    ell.note_reference(tuple(m_b[0]))
+    for k in range(len(m_b)):
+        ell.update(0.1 * k, tuple(m_b[k]), tuple(q[k]))
+        if k == len(m_b) // 2 - 1:
+            assert ell.cal is not None
+    assert ell.dropped == 0 and ell.cal is not None
+
+
+def test_a_sphere_offset_on_the_corrected_field_needs_the_field_to_show_it():
+    """Take an offset beside the ellipsoid only where the field has it (``supports``)."""
+    from orientation_estimator.core.soft_iron import BodyEllipsoidTest
+    m_b, q = tumble_with_iron('more', n=700)          # the second magnet from 35 s
+    ell = BodyEllipsoidTest()
+    ell.note_reference(tuple(m_b[0]))
+    for k in range(len(m_b)):
+        ell.update(0.1 * k, tuple(m_b[k]), tuple(q[k]))
+        if k == 340:                                  # 34 s: corrected, no second magnet yet
+            b, A = ell.cal
+            o = tuple(A @ MORE)                       # the second magnet, corrected
+            assert not ell.supports(o) and not ell.supports((3e-6, 0.0, 0.0))
+    assert ell.supports(o) and not ell.supports((3e-6, 0.0, 0.0))
+
+
+@pytest.mark.parametrize('seed', [2, 3])
+def test_a_magnet_added_to_an_uncalibrated_sensor_keeps_the_heading(seed):
+    # The uncalibrated sensor, corrected; a second magnet from 90 s. Dropping the correction
+    # for the raw field there (before review19b) gave 68.6° and 55.7° over 90-135 s; kept, the
+    # sphere test finds the magnet on the corrected field: 2.8° and 0.1°.
+    rec = simulate(SimConfig(duration=180.0, seed=seed, hard_iron=tuple(HARD), soft_iron=SOFT))
+    mag = rec.mag + np.where((rec.t >= 90.0)[:, None], MORE, 0.0)
+    p = EkfParams()
+    f = make_filter(p)
+    r = run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, mag, ekf=f)
+    after = (rec.t >= 90.0) & (rec.t < 135.0)
+    h = np.degrees(error_angles(r.q[after], rec.q_true[after])[1])
+    assert f.front.ellipsoid.dropped == 0 and np.sqrt(np.mean(h ** 2)) < 5.0

@@ -11,6 +11,7 @@ from orientation_estimator.tools import calibrate as cal_cli
 from orientation_estimator.tools.bagio import read_recording
 from orientation_estimator.core.calibration import (allan_deviation,
                                                     direction_coverage, fit_ellipsoid,
+                                                    positive_factor,
                                                     gyro_bias_at_rest, noise_from_allan,
                                                     rest_segments)
 from orientation_estimator.core import EkfParams, run_batch
@@ -151,3 +152,14 @@ def test_calibrate_on_broad(broad_dir, tmp_path, capsys):
                          '--output', str(out2)]) == 0
     assert 'do not lie on one ellipsoid' in capsys.readouterr().err
     assert 'mag_hard_iron' not in load_params_file(out2)
+
+
+def test_an_indefinite_solution_is_taken_as_its_positive_factor():
+    # The old fit ended on such matrices (eigenvalues -1.07, -0.87, 1.07: review19).
+    rng = np.random.default_rng(3)
+    V = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    A = V @ np.diag([-1.07, -0.87, 1.07]) @ V.T
+    P = positive_factor(A)
+    v = rng.normal(size=(50, 3))
+    assert np.all(np.linalg.eigvalsh(P) > 0)
+    assert np.allclose(np.linalg.norm(v @ P.T, axis=1), np.linalg.norm(v @ A.T, axis=1))

@@ -51,6 +51,16 @@ def _sym(p: Array) -> Array:
     return np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
 
 
+def positive_factor(A: Array) -> Array:
+    """Return the positive definite polar factor ``V |Λ| Vᵀ`` of a symmetric ``A``.
+
+    ``|A v|`` is the same for both (a sign flip of an eigenvalue is a reflection, which the
+    norm does not see): of the corrections a norm fit cannot tell apart, the one without it.
+    """
+    w, V = np.linalg.eigh(A)
+    return V @ np.diag(np.abs(w)) @ V.T
+
+
 def fit_ellipsoid(y: ArrayLike, radius: float | None = None) -> EllipsoidFit:
     """Fit ``|A (y - b)| = radius`` to samples ``y`` (N, 3); ``radius`` None keeps the scale.
 
@@ -86,11 +96,7 @@ def fit_ellipsoid(y: ArrayLike, radius: float | None = None) -> EllipsoidFit:
     p0 = np.concatenate((c0, [A0[0, 0], A0[1, 1], A0[2, 2], A0[0, 1], A0[0, 2], A0[1, 2]]))
     p0[3:9] *= r_fix / r0
     sol = least_squares(residual, p0, method='lm', xtol=1e-12, ftol=1e-12)
-    b, A = sol.x[:3], _sym(sol.x[3:9])
-    # |A (y - b)| is the same for A's polar factor V |Λ| Vᵀ (a sign flip of any eigenvalue is a
-    # reflection, which the norm does not see): the correction is that positive definite one.
-    w, V = np.linalg.eigh(A)
-    A = V @ np.diag(np.abs(w)) @ V.T
+    b, A = sol.x[:3], positive_factor(_sym(sol.x[3:9]))
     r = float(r_fix)
     if radius is None:                                   # fix the scale: det(A) = 1
         s = np.cbrt(np.linalg.det(A))

@@ -329,12 +329,14 @@ class FrontEnd:
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
             # Between its samples (20 per second) inside a window, update() returns at once.
             if not (t < iron.t_next and t < iron.t0 + iron.window):
-                o = iron.offset
+                o, ro = iron.offset, iron.ref_offset
                 iron.update(t, (mx, my, mz), s.mag_ref_norm if s.mag_ref_ok else 0.0,
                             up_body(model.state.q))
                 if (iron.offset != o and any(iron.offset) and ell is not None
                         and not ell.supports(iron.offset)):
-                    iron = self.hard_iron = iron.fresh()   # not evidenced beside the ellipsoid
+                    # Not evidenced beside the ellipsoid: the offset before it stays.
+                    iron = self.hard_iron = iron.fresh()
+                    iron.offset, iron.ref_offset = o, ro
                 if iron.relearn > 0.0:
                     self._forget_reference(model, iron.relearn)
             o = iron.offset

@@ -226,21 +226,31 @@ class BodyEllipsoidTest:
             # while): the correction stays.
             new = s[s[:, 0] > t - self.MIN_SPAN]
             if len(new) >= 20:
+                b0, A0 = self.cal
                 cr, cv = self._explains(self.cal, new)
-                for alt in ((np.zeros(3), np.eye(3)), self._sphere(new[:, 1:4])):
+                cur = cr ** 2 + cv ** 2
+                # The correction with its offset refitted (a magnet added to the soft iron:
+                # the sphere test's case on the corrected field, not a reason to drop; review19b
+                # saw the heading 100-120° off for 10 s when it was one).
+                oc = self._sphere((new[:, 1:4] - b0) @ A0.T)[0]
+                kr, kv = self._explains((b0 + np.linalg.solve(A0, oc), A0), new)
+                for alt, base in (((np.zeros(3), np.eye(3)), cur),
+                                  (self._sphere(new[:, 1:4]), min(cur, kr ** 2 + kv ** 2))):
                     ar, av = self._explains(alt, new)
                     if (ar <= self.RESIDUAL_MAX and av <= self.VERTICAL_MAX
-                            and ar ** 2 + av ** 2 < self.BETTER * (cr ** 2 + cv ** 2)):
+                            and ar ** 2 + av ** 2 < self.BETTER * base):
                         self.dropped += 1
                         self._apply(None, m_ref)
                         return True
         fit = self._fit(s[:, 1:4])
         if fit is not None:
-            # Refitted without the samples the fit leaves far off (a transient spike, a
-            # passing magnet): beyond 3 robust standard deviations of its residual, or 1 µT.
+            # Refitted without the samples the fit leaves far off (a transient spike): beyond
+            # 3 robust standard deviations of its residual and 5 µT. With 1 µT, trimming a
+            # field disturbed in the world made it look like an ellipsoid (1 of 72 runs,
+            # review19b); spikes are tens of µT.
             n = np.linalg.norm((s[:, 1:4] - fit[0]) @ fit[1].T, axis=1)
             e = np.abs(n - np.median(n))
-            keep = e <= max(3.0 * 1.4826 * float(np.median(e)), 1.0)
+            keep = e <= max(3.0 * 1.4826 * float(np.median(e)), 5.0)
             if 20 <= keep.sum() < len(s):
                 s = s[keep]
                 fit = self._fit(s[:, 1:4])
