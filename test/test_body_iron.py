@@ -334,3 +334,33 @@ def test_a_magnet_added_to_an_uncalibrated_sensor_keeps_the_heading(seed):
     after = (rec.t >= 90.0) & (rec.t < 135.0)
     h = np.degrees(error_angles(r.q[after], rec.q_true[after])[1])
     assert f.front.ellipsoid.dropped == 0 and np.sqrt(np.mean(h ** 2)) < 5.0
+
+
+def test_a_creeping_correction_relearns_the_reference():
+    """Re-learn the reference once refinements, each within 2 µT, add up.
+
+    They are compared with the correction the reference was learnt under; compared step by
+    step (before review19) they never re-learnt.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from orientation_estimator.core.soft_iron import BodyEllipsoidTest
+    earth = np.array([0.0, 19e-6, -44e-6])
+    S = np.array(SOFT).reshape(3, 3)
+    n = 2400
+    rot = Rotation.random(n, random_state=1)
+    R, q = rot.as_matrix(), rot.as_quat()[:, [3, 0, 1, 2]]
+    t = 0.1 * np.arange(n)
+    creep = np.clip((t - 60.0) / 120.0, 0.0, 1.0)[:, None] * np.array([6e-6, 0.0, 0.0])
+    m_b = ((np.einsum('nji,j->ni', R, earth) + np.random.default_rng(2).normal(
+        scale=0.3e-6, size=(n, 3))) @ S.T + HARD + creep)
+    ell = BodyEllipsoidTest()
+    ell.note_reference(tuple(m_b[0]))
+    relearnt = []
+    for k in range(n):
+        if ell.update(t[k], tuple(m_b[k]), tuple(q[k])) and ell.relearn > 0:
+            relearnt.append(t[k])
+            ell.relearn, ell.ref_sum = 0.0, [0.0, 0.0, 0.0, 0.0]   # as the front end does
+            ell.note_reference(tuple(m_b[k]))
+    assert relearnt[0] < 30.0                       # the first correction
+    assert any(60.0 < x for x in relearnt[1:])      # the creep, 6 µT over 120 s
