@@ -175,7 +175,7 @@ def test_an_uncalibrated_magnetometer_is_corrected_by_the_online_ellipsoid(seed)
         return f, float(np.sqrt(np.mean(h ** 2)))
     f, on = heading_rms(True)
     _, off = heading_rms(False)
-    # Measured: 2.2°, 0.1°, 0.6° with it; 37°, 47°, 19° with the sphere alone.
+    # Measured: 1.1°, 0.1°, 0.6° with it; 37°, 47°, 19° with the sphere alone.
     assert on < 3.0 and off > 15.0
     assert f.health().mag_online_ellipsoid
 

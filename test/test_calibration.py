@@ -108,7 +108,7 @@ def test_online_ellipsoid_fit_and_calibration_parameters(tumbling):
         e = np.degrees([quat_angle_between(a, b) for a, b in zip(r.q, tumbling.q_true)])
         return np.sqrt(np.mean(e[t > after] ** 2))
     assert rms(calib) < 1.0 < rms(plain)
-    # The sphere alone leaves the soft iron: 2.3-6.4° on these seeds; the ellipsoid 0.06-1.15°.
+    # The sphere alone leaves the soft iron: 2.3-6.4° on these seeds; the ellipsoid 0.21-1.38°.
     assert rms(online, 60.0) < 1.5 < rms(sphere, 60.0)
 
 
