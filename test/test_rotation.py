@@ -192,6 +192,9 @@ def test_scalar_and_batch_forms_equal_the_reference(rng):
     assert np.allclose(qm.zoh_step(q, *w, 0.01), qm.quat_zoh_step(q, w, 0.01), atol=1e-15)
     assert np.allclose(np.reshape(qm.rotation_rows(*q), (3, 3)), qm.quat_to_matrix(q),
                        atol=1e-15)
+    assert np.allclose(qm.up_body(q), qm.quat_to_matrix(q)[2], atol=1e-15)
+    assert np.allclose(np.array(qm.up_body(np.array([p, q]).T)).T,     # elementwise on arrays
+                       [qm.quat_to_matrix(p)[2], qm.quat_to_matrix(q)[2]], atol=1e-15)
     P, Q = np.array([p, q, -p]), np.array([q, p, q])
     assert np.allclose(qm.quat_mul_batch(P, Q), [qm.quat_mul(a, b) for a, b in zip(P, Q)],
                        atol=1e-16)

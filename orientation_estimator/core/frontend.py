@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING
 from numpy.typing import ArrayLike
 
 from .estimate import Reject, Status
-from .iron import BodyIronTest, apply_calibration, online_iron_tests, up_body
+from .iron import apply_calibration, online_iron_tests
 from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
 from .params import EkfCoefficients, EkfParams
+from .rotation import up_body
 
 if TYPE_CHECKING:                                  # only for the annotations
     from .filter import Filter
@@ -118,11 +119,7 @@ class FrontEnd:
         s.mag_delay = (s.delay_est if p.mag_delay_online and not math.isnan(s.delay_est)
                        else p.mag_delay)
         if relearn and (p.mag_reference_norm <= 0 or math.isnan(p.mag_reference_dip)):
-            s.mag_ref_sum = [0.0, 0.0, 0.0]
-            s.mag_ref_ok = False
-            for test in (self.hard_iron, self.ellipsoid):     # their samples are learnt anew
-                if test is not None:
-                    test.ref_sum = [0.0, 0.0, 0.0, 0.0]
+            self._clear_reference()
 
     # -- IMU -----------------------------------------------------------------------------------
 
@@ -308,7 +305,8 @@ class FrontEnd:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
         raw = (mx, my, mz)
         ell = self.ellipsoid
-        if ell is not None and mx * mx + my * my + mz * mz > 1e-18:
+        nonzero = mx * mx + my * my + mz * mz > 1e-18     # the iron tests skip a zero sample
+        if ell is not None and nonzero:
             # A body-fixed ellipsoid (soft and hard iron), where evidenced (BodyEllipsoidTest);
             # update() returns at once between its samples (10 per second).
             if t >= ell.t_next and s.status != Status.UNINITIALISED:
@@ -318,14 +316,13 @@ class FrontEnd:
                     # A new correction: the sphere test starts afresh on the corrected field
                     # and the reference is learnt again from it.
                     if self.hard_iron is not None:
-                        self.hard_iron = BodyIronTest(p.mag_iron_window, p.mag_iron_min_offset,
-                                                      p.mag_norm_tolerance)
+                        self.hard_iron = self.hard_iron.fresh()
                     self._forget_reference(model, ell.relearn)
             if ell.cal_rows is not None:
                 mx, my, mz = apply_calibration(ell.cal_rows, mx, my, mz)
         iron_in = (mx, my, mz)
         iron = self.hard_iron
-        if iron is not None and mx * mx + my * my + mz * mz > 1e-18:   # not a zero sample
+        if iron is not None and nonzero:
             # A body-fixed offset, where the windowed sphere fits evidence one (BodyIronTest).
             # Between its samples (20 per second) inside a window, update() returns at once.
             if not (t < iron.t_next and t < iron.t0 + iron.window):
@@ -453,8 +450,12 @@ class FrontEnd:
         ``variance`` (rad²), the heading change the correction can have caused, so that the
         corrected field is followed at once instead of being gated as a disturbance.
         """
-        s = self.state
         model.widen_heading(variance)
+        self._clear_reference()
+
+    def _clear_reference(self) -> None:
+        """Forget the reference and the iron tests' samples of it (learnt anew from the next)."""
+        s = self.state
         for test in (self.hard_iron, self.ellipsoid):
             if test is not None:
                 test.relearn = 0.0

@@ -2,7 +2,7 @@ r"""The magnetometer's online iron corrections, applied only where the data evid
 
 * :class:`BodyIronTest`: windowed sphere fits, an offset applied only when a body-fixed field
   change is evidenced (a magnet attached to the sensor: the filter's online hard iron).
-* :func:`apply_calibration` (an offset and a matrix, on the hot path) and :func:`up_body`.
+* :func:`apply_calibration`: an offset and a matrix, on the hot path.
 * :class:`.soft_iron.BodyEllipsoidTest`: ellipsoid fits of the last minute of the field, a
   soft- and hard-iron correction applied only when a body-fixed ellipsoid is evidenced (an
   uncalibrated magnetometer: the filter's online soft iron).
@@ -31,13 +31,6 @@ def apply_calibration(cal: tuple[tuple[float, ...], tuple[float, ...]], x: float
     x, y, z = x - o0, y - o1, z - o2
     return (m[0] * x + m[1] * y + m[2] * z, m[3] * x + m[4] * y + m[5] * z,
             m[6] * x + m[7] * y + m[8] * z)
-
-
-def up_body(q: tuple[float, ...] | list[float]) -> tuple[float, float, float]:
-    """Return the world vertical in the body frame, the last row of ``R_wb(q)``."""
-    q0, q1, q2, q3 = q
-    return (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
-            q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
 
 
 class _Fit(NamedTuple):

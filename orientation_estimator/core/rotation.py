@@ -2,9 +2,9 @@ r"""The one quaternion module: Hamilton, scalar-first ``[w, x, y, z]`` (see :mod
 
 Three forms of the same algebra: the reference functions on numpy arrays of shape (4,) and (3,)
 (``quat_*``), the scalar forms on Python floats that the filters' hot paths call (:func:`inject`,
-:func:`zoh_step`, :func:`rotation_rows`, :func:`mul`), and row-wise forms on (N, 4) arrays
-(``*_batch``). Where a hot path writes a formula out inline instead, ``test_rotation.py`` holds
-that copy against this module.
+:func:`zoh_step`, :func:`rotation_rows`, :func:`up_body`, :func:`mul`), and row-wise forms on
+(N, 4) arrays (``*_batch``). Where a hot path writes a formula out inline instead,
+``test_rotation.py`` holds that copy against this module.
 """
 
 from __future__ import annotations
@@ -281,6 +281,16 @@ def rotation_rows(q0: float, q1: float, q2: float, q3: float) -> tuple[float, ..
             2 * (q1 * q3 + q0 * q2), 2 * (q1 * q2 + q0 * q3),
             q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
             2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
+            q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+
+
+def up_body(q: Sequence[float]) -> tuple[float, float, float]:
+    """Return the world vertical in the body frame, the last row of ``R_wb(q)``.
+
+    Elementwise, so ``q`` may also be four arrays (one sample per element).
+    """
+    q0, q1, q2, q3 = q
+    return (2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
             q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
 
 

@@ -11,7 +11,15 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from .rotation import up_body
+
 Array = NDArray[np.float64]
+
+
+def _sphere_lsq(m: Array) -> Array:
+    """Return ``(b, r² - |b|²)`` of the linear sphere fit ``2 m·b + c = |m|²`` of ``m``."""
+    return np.linalg.lstsq(np.column_stack((2 * m, np.ones(len(m)))),
+                           np.einsum('ij,ij->i', m, m), rcond=None)[0]
 
 
 class BodyEllipsoidTest:
@@ -138,8 +146,7 @@ class BodyEllipsoidTest:
         scale = float(np.median(np.linalg.norm(m, axis=1)))
         y = m / scale
         try:
-            th = np.linalg.lstsq(np.column_stack((2 * y, np.ones(len(y)))),
-                                 np.einsum('ij,ij->i', y, y), rcond=None)[0]
+            th = _sphere_lsq(y)
             cs = th[:3]
             r2 = th[3] + cs @ cs
             if not r2 > 0:
@@ -166,24 +173,16 @@ class BodyEllipsoidTest:
         return c * scale, A
 
     def _explains(self, cal: tuple[Array, Array], s: Array) -> tuple[float, float]:
-        """Return the RMS residual of the norm and the world field's, ``s`` corrected by ``cal``.
+        """Return the RMS about the mean of the corrected field's norm and vertical part (µT).
 
-        The world field is the corrected field rotated by the filter's attitude: constant for a
-        body-fixed distortion rightly corrected (up to the attitude's errors), varying with
-        position for a field changed in the world.
+        ``s`` are buffer rows corrected by ``cal``; each sample's vertical is taken with the
+        filter's tilt then.
         """
         b, A = cal
         c = (s[:, 1:4] - b) @ A.T
-        n = np.linalg.norm(c, axis=1)
-        q0, q1, q2, q3 = s[:, 4], s[:, 5], s[:, 6], s[:, 7]
-        x, y, z = c[:, 0], c[:, 1], c[:, 2]
-        w = np.stack(((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * x + 2 * (q1 * q2 - q0 * q3) * y
-                      + 2 * (q1 * q3 + q0 * q2) * z,
-                      2 * (q1 * q2 + q0 * q3) * x + (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * y
-                      + 2 * (q2 * q3 - q0 * q1) * z,
-                      2 * (q1 * q3 - q0 * q2) * x + 2 * (q2 * q3 + q0 * q1) * y
-                      + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * z), axis=1)
-        return float(np.std(n)), float(np.std(w[:, 2]))
+        ux, uy, uz = up_body(s[:, 4:8].T)
+        return (float(np.std(np.linalg.norm(c, axis=1))),
+                float(np.std(ux * c[:, 0] + uy * c[:, 1] + uz * c[:, 2])))
 
     def supports(self, offset: tuple[float, float, float]) -> bool:
         """Whether an offset (T) on the corrected field explains the last 10 s clearly better.
@@ -208,9 +207,7 @@ class BodyEllipsoidTest:
     @staticmethod
     def _sphere(m: Array) -> tuple[Array, Array]:
         """Return the sphere fit of ``m`` (µT) as a correction ``(centre, I)``."""
-        th = np.linalg.lstsq(np.column_stack((2 * m, np.ones(len(m)))),
-                             np.einsum('ij,ij->i', m, m), rcond=None)[0]
-        return th[:3], np.eye(3)
+        return _sphere_lsq(m)[:3], np.eye(3)
 
     def _decide(self, t: float, m_ref: Array | None) -> bool:
         """Fit the samples; apply the fit if every test holds (returns whether it did)."""
