@@ -6,7 +6,7 @@ import pytest
 
 from bagtools import write_sim_bag
 from orientation_estimator.tools.replay import main as replay_main
-from orientation_estimator.tools.sim import SimConfig
+from orientation_estimator.tools.sim import SimConfig, simulate
 from conftest import import_rclpy
 
 REPO = Path(__file__).resolve().parents[1]
@@ -69,3 +69,21 @@ def test_a_missing_rclpy_fails_in_ci_and_skips_elsewhere(ci):
     r = subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True, text=True,
                        env={**os.environ, 'CI': ci}, timeout=60)
     assert r.stdout.startswith('error' if ci else 'skipped'), r.stdout + r.stderr
+
+
+@pytest.mark.parametrize('hard_iron', [(0.0, 0.0, 0.0), (5e-6, -3e-6, 2e-6)])
+def test_a_zero_magnetometer_reading_is_counted_as_one_with_a_calibration(hard_iron):
+    # With mag_hard_iron set, a zero reading used to become -M b after the calibration: it was
+    # then rejected by the norm test (or, before the reference was learnt, learnt into it).
+    import numpy as np
+    from orientation_estimator.core import EkfParams, make_filter
+    from orientation_estimator.core.estimate import Reject
+    rec = simulate(SimConfig(duration=10.0, seed=1))
+    f = make_filter(EkfParams(mag_hard_iron=hard_iron))
+    zeros = 0
+    for k in range(len(rec.t)):
+        f.update_imu(rec.t[k], rec.gyr[k], rec.acc[k])
+        zero = k % 50 == 0
+        zeros += zero
+        assert not f.update_mag(rec.t[k], np.zeros(3) if zero else rec.mag[k]) or not zero
+    assert f.counters[Reject.ZERO_VECTOR] == zeros

@@ -281,6 +281,12 @@ class FrontEnd:
         if not math.isfinite(mx + my + mz):
             s.counters[Reject.NON_FINITE] += 1
             return False
+        if mx * mx + my * my + mz * mz < 1e-18:
+            # A zero reading is a sensor or driver fault, tested before the calibration and the
+            # online corrections turn it into their offset (-M b: then counted by the norm test,
+            # or before the reference was learnt, learnt into it), and before the repeat test.
+            s.counters[Reject.ZERO_VECTOR] += 1
+            return False
         # A value bit-identical to the previous one is no new measurement: a driver that
         # publishes a slower magnetometer at the IMU rate repeats its last reading (BROAD: 29 %
         # of the samples). Fused again it would count twice and, in motion, be stale by its age,
