@@ -221,8 +221,9 @@ def tumble_with_iron(after, spikes=0.0, n=1200):
 
     The magnet with the soft iron for the first half, then ``after`` ('none': nothing;
     'magnet': the magnet alone; 'more': a second magnet added; 'world': as before, moving
-    through a field changed in the world); a share ``spikes`` of the samples gets a 20 µT
-    spike per axis.
+    through a field changed in the world; 'gone_world': the iron removed, moving through a
+    field changed in the world by 4 µT, vertically too; 'world_4': the iron stays, in that
+    field); a share ``spikes`` of the samples gets a 20 µT spike per axis.
     """
     from scipy.spatial.transform import Rotation
     earth = np.array([0.0, 19e-6, -44e-6])
@@ -233,23 +234,28 @@ def tumble_with_iron(after, spikes=0.0, n=1200):
     m_w = np.einsum('nji,j->ni', R, earth) + rng.normal(scale=0.3e-6, size=(n, 3))
     t = 0.1 * np.arange(n)
     world = 15e-6 * np.stack((np.sin(0.3 * t), np.cos(0.2 * t), 0 * t), axis=1)
+    mild = 4e-6 * np.stack((np.sin(0.3 * t), np.cos(0.2 * t), np.sin(0.5 * t)), axis=1)
+    m_mild = m_w + np.einsum('nji,nj->ni', R, mild)
     late = {'none': m_w, 'magnet': m_w + HARD,
             # a second magnet added to the uncalibrated sensor
             'more': m_w @ S.T + HARD + MORE,
             # the iron stays, the sensor moves through a field changed in the world
-            'world': (m_w + np.einsum('nji,nj->ni', R, world)) @ S.T + HARD}[after]
+            'world': (m_w + np.einsum('nji,nj->ni', R, world)) @ S.T + HARD,
+            'gone_world': m_mild, 'world_4': m_mild @ S.T + HARD}[after]
     m_b = np.where((np.arange(n) < n // 2)[:, None], m_w @ S.T + HARD, late)
     hit = rng.random(n) < spikes
     m_b[hit] += rng.normal(scale=20e-6, size=(int(hit.sum()), 3))
     return m_b, q
 
 
-@pytest.mark.parametrize('after', ['none', 'magnet'])
+@pytest.mark.parametrize('after', ['none', 'magnet', 'gone_world'])
 def test_the_ellipsoid_is_dropped_when_the_soft_iron_is_removed(after):
     """Drop the correction once the soft iron (and maybe the magnet) is gone.
 
     Once the raw field, or the raw field less a sphere's offset (a magnet left behind: the
-    sphere test's case), explains the last 15 s; the second did not drop before review19.
+    sphere test's case), explains the last 15 s; the second did not drop before review19, the
+    third (a field disturbed in the world as well) not while the raw field also had to meet
+    the ellipsoid's residual and vertical bounds.
     """
     from orientation_estimator.core.soft_iron import BodyEllipsoidTest
     m_b, q = tumble_with_iron(after)
@@ -287,7 +293,7 @@ def test_the_ellipsoid_is_found_through_field_spikes():
     assert ell.accepted >= 1 and np.linalg.norm(ell.cal[0] - HARD * 1e6) < 1.0
 
 
-@pytest.mark.parametrize('after', ['more', 'world'])
+@pytest.mark.parametrize('after', ['more', 'world', 'world_4'])
 def test_the_ellipsoid_stays_for_an_added_magnet_or_a_field_changed_in_the_world(after):
     """Keep the correction while the iron stays.
 

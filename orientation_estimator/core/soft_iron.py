@@ -57,8 +57,8 @@ class BodyEllipsoidTest:
     Each fit is refitted once without the samples it leaves beyond 3 robust standard
     deviations (a spike, a passing magnet). The correction is dropped when the raw field, or
     the raw field less a sphere's offset (a magnet left behind), explains the last
-    :data:`MIN_SPAN` within the bounds and by :data:`BETTER`; while neither does (a field
-    disturbed in the world), it stays.
+    :data:`MIN_SPAN` by :data:`BETTER` better than it; a field disturbed in the world makes
+    both worse alike, so the correction stays there.
 
     ``A`` is scaled to ``det A = 1`` (the shape; the norm stays the sensor's). :attr:`relearn`
     is then the heading variance (rad²) the new correction can cause, for the front end to
@@ -217,10 +217,11 @@ class BodyEllipsoidTest:
         if self.cal is not None:
             # The distortion gone (the soft iron, or all iron, removed): the raw field, or the
             # raw field less a sphere's offset (BodyIronTest's hypothesis), explains the samples
-            # of the last MIN_SPAN within the bounds and clearly better than the correction
-            # (over one WINDOW, a raw patch of the ellipsoid did, once on each seed of the
-            # uncalibrated class). Not if neither does (a field disturbed in the world for a
-            # while): the correction stays.
+            # of the last MIN_SPAN clearly better than the correction (over one WINDOW, a raw
+            # patch of the ellipsoid did, once on each seed of the uncalibrated class). Not
+            # bounded by RESIDUAL_MAX and VERTICAL_MAX as well: a correct correction in a field
+            # disturbed in the world was never dropped without them (48 runs), and with them an
+            # iron removed in a field disturbed by 3-5 µT kept its wrong correction for good.
             new = s[s[:, 0] > t - self.MIN_SPAN]
             if len(new) >= 20:
                 b0, A0 = self.cal
@@ -234,8 +235,7 @@ class BodyEllipsoidTest:
                 for alt, base in (((np.zeros(3), np.eye(3)), cur),
                                   (self._sphere(new[:, 1:4]), min(cur, kr ** 2 + kv ** 2))):
                     ar, av = self._explains(alt, new)
-                    if (ar <= self.RESIDUAL_MAX and av <= self.VERTICAL_MAX
-                            and ar ** 2 + av ** 2 < self.BETTER * base):
+                    if ar ** 2 + av ** 2 < self.BETTER * base:
                         self.dropped += 1
                         self._apply(None, m_ref)
                         return True
