@@ -272,7 +272,7 @@
     # online hard iron: smallest offset applied, T (the distortion of the sensor itself is smaller)
     #   default 3.0e-06, range [1e-07, 0.001]
     mag_iron_min_offset: 3.0e-06
-    # apply an online ellipsoid (soft- and hard-iron) correction where the last 60 s of the field fit a body-fixed ellipsoid clearly better than a sphere, the vertical component of the corrected field stays constant and the previous fit predicted the samples after it (an uncalibrated magnetometer; calibrate gives a lasting correction); diagnostics: mag_online_ellipsoid
+    # apply an online ellipsoid (soft- and hard-iron) correction where the last 60 s of the field fit a body-fixed ellipsoid clearly better than a sphere, the vertical component of the corrected field stays constant and the previous fit predicted the samples after it (an uncalibrated magnetometer; calibrate gives a lasting correction); diagnostics: mag_online_ellipsoid, and mag_online_calibration, the calibration in use as the parameters mag_hard_iron and mag_soft_iron
     #   default true
     mag_soft_iron_online: true
     # time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, for a magnetometer stamped with the IMU): internal filtering, readout; s. The sample is rotated on by the body rate. With mag_delay_online, the value used until the estimate is known (setting it later has no effect then)

@@ -19,7 +19,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .estimate import Estimate, Health, Status
-from .frontend import MAG_FROZEN_TURN, FrontEnd
+from .frontend import _EYE, MAG_FROZEN_TURN, FrontEnd
+from .iron import compose_calibration
 from .params import EkfParams
 
 Array = NDArray[np.float64]
@@ -101,6 +102,21 @@ class Filter(ABC):
                                          if self.front.hard_iron is not None else (0.0, 0.0, 0.0)),
                       mag_online_ellipsoid=(self.front.ellipsoid is not None
                                             and self.front.ellipsoid.cal is not None))
+
+    def mag_calibration(self) -> tuple[tuple[float, float, float], tuple[float, ...]] | None:
+        """Return the magnetometer calibration in use, online corrections included, or None.
+
+        ``(mag_hard_iron, mag_soft_iron)`` (T, row-major): set as parameters with the online
+        corrections off, they correct the field as the parameters and the online corrections
+        do now. None while no online correction applies.
+        """
+        fe = self.front
+        ell, iron = fe.ellipsoid, fe.hard_iron
+        online = [c for c in (ell and ell.cal_rows,
+                              iron and any(iron.offset) and (iron.offset, _EYE)) if c]
+        if not online:
+            return None
+        return compose_calibration(([fe.mag_cal] if fe.mag_cal else []) + online)
 
     @property
     def counters(self) -> list[int]:

@@ -83,6 +83,7 @@ class FrontState:
     delay_off: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the iron offset of delay_lp
     # the block's r·g, g·g, time; over the blocks: Σw, Σw·d, Σw·d², count (w = g·g)
     delay_sums: list[float] = field(default_factory=lambda: [0.0] * 7)
+    mag_online_changes: int = 0              # online iron corrections applied, changed, dropped
 
 
 class FrontEnd:
@@ -120,6 +121,7 @@ class FrontEnd:
                        else p.mag_delay)
         if relearn and (p.mag_reference_norm <= 0 or math.isnan(p.mag_reference_dip)):
             self._clear_reference()
+        s.mag_online_changes += 1
 
     # -- IMU -----------------------------------------------------------------------------------
 
@@ -318,6 +320,7 @@ class FrontEnd:
             if t >= ell.t_next and s.status != Status.UNINITIALISED:
                 if ell.update(t, raw, model.state.q):
                     s.delay_lp[0] = math.nan           # the field jumped: differentiate afresh
+                    s.mag_online_changes += 1
                 if ell.relearn > 0.0:
                     # A new correction: the sphere test starts afresh on the corrected field
                     # and the reference is learnt again from it.
@@ -346,6 +349,7 @@ class FrontEnd:
             mx, my, mz = mx - o[0], my - o[1], mz - o[2]
             if o != s.delay_off:
                 s.delay_off = (o[0], o[1], o[2])
+                s.mag_online_changes += 1
                 s.delay_lp[0] = math.nan           # the field jumped: differentiate afresh
         if (p.mag_delay_online and s.delay_std >= DELAY_STD_DONE
                 and s.status != Status.UNINITIALISED):

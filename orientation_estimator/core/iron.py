@@ -2,7 +2,9 @@ r"""The magnetometer's online iron corrections, applied only where the data evid
 
 * :class:`BodyIronTest`: windowed sphere fits, an offset applied only when a body-fixed field
   change is evidenced (a magnet attached to the sensor: the filter's online hard iron).
-* :func:`apply_calibration`: an offset and a matrix, on the hot path.
+* :func:`apply_calibration`: an offset and a matrix, on the hot path;
+  :func:`compose_calibration`: several of them as one; :func:`calibration_notice`: what to
+  tell the user of a change.
 * :class:`.soft_iron.BodyEllipsoidTest`: ellipsoid fits of the last minute of the field, a
   soft- and hard-iron correction applied only when a body-fixed ellipsoid is evidenced (an
   uncalibrated magnetometer: the filter's online soft iron).
@@ -31,6 +33,44 @@ def apply_calibration(cal: tuple[tuple[float, ...], tuple[float, ...]], x: float
     x, y, z = x - o0, y - o1, z - o2
     return (m[0] * x + m[1] * y + m[2] * z, m[3] * x + m[4] * y + m[5] * z,
             m[6] * x + m[7] * y + m[8] * z)
+
+
+def compose_calibration(cals) -> tuple[tuple[float, float, float], tuple[float, ...]]:
+    """Return the one ``(offset, M row-major)`` that applies the calibrations ``cals`` in turn.
+
+    Each is ``(b, M)`` as in :func:`apply_calibration`; ``M₂ (M₁ (m - b₁) - b₂)`` is
+    ``M₂ M₁ (m - b₁ - M₁⁻¹ b₂)``.
+    """
+    b, M = np.zeros(3), np.eye(3)
+    for bi, Mi in cals:
+        b = b + np.linalg.solve(M, np.asarray(bi, dtype=float))
+        M = np.reshape(np.asarray(Mi, dtype=float), (3, 3)) @ M
+    return (float(b[0]), float(b[1]), float(b[2])), tuple(float(x) for x in M.ravel())
+
+
+def format_calibration(cal: tuple[tuple[float, ...], tuple[float, ...]] | None) -> str:
+    """Return ``cal`` (``(offset T, M row-major)``) as parameters; '' for None."""
+    if cal is None:
+        return ''
+    return (f"mag_hard_iron: [{', '.join(f'{x:.4g}' for x in cal[0])}], "
+            f"mag_soft_iron: [{', '.join(f'{x:.5g}' for x in cal[1])}]")
+
+
+def calibration_notice(before: tuple | None, cal: tuple | None) -> str | None:
+    """Return what to tell of a change of the calibration in use (None: nothing worth it).
+
+    ``before`` is the one told of last, ``cal`` the one now (``(offset T, M row-major)`` or
+    None without online corrections, as :meth:`.Filter.mag_calibration`). Refinements (the
+    offset within 1 µT, the matrix within 0.01) are not worth it.
+    """
+    if cal is None:
+        return None if before is None else 'the online magnetometer correction is dropped'
+    if before is not None and (max(abs(a - b) for a, b in zip(before[0], cal[0])) <= 1e-6
+                               and max(abs(a - b) for a, b in zip(before[1], cal[1])) <= 0.01):
+        return None
+    return ('the magnetometer looks uncalibrated: corrected online; to correct it from the '
+            f'start, set {format_calibration(cal)} (the diagnostics value '
+            'mag_online_calibration follows its refinements)')
 
 
 class _Fit(NamedTuple):

@@ -181,6 +181,8 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         pipe.frame_id = frame
     pipe.mag_pending = pend
     pipe.mag_used += mag_used
+    if f.front.state.mag_online_changes != pipe._online[0]:
+        pipe.note_online_calibration()
     pipe.imu_out += len(est)
     for key, n in counts.items():
         pipe.counts[key] += n

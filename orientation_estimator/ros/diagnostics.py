@@ -137,6 +137,9 @@ class Diagnostics:
                                 f'{dt:.1f} s: {what}')
         elif expected and imu_rate < RATE_LOW * expected:
             level, msg = WARN, f'IMU rate {imu_rate:.1f} Hz, expected {expected:.1f} Hz'
+        elif summary['mag_online_calibration']:
+            level, msg = WARN, ('magnetometer looks uncalibrated, corrected online: set '
+                                'mag_online_calibration as parameters to correct it at once')
         values: dict[str, Any] = {
             'imu_rate_hz': imu_rate, 'mag_rate_hz': mag_rate, 'expected_imu_rate_hz': expected,
             'window_s': dt, 'window_dropped': sum(dropped.values()),

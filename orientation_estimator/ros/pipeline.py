@@ -21,7 +21,8 @@ import numpy as np
 
 from . import cdr
 from .cdr import is_finite
-from ..core import Estimate, Reject, Status, make_filter, rotation
+from ..core import (Estimate, Reject, Status, calibration_notice, format_calibration,
+                    make_filter, rotation)
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
 from .world import rotate_cov, world_rotation
@@ -138,6 +139,7 @@ class Pipeline:
         self.held: list[cdr.ImuIn] = []
         self.period_ns: float | None = None            # learned from the fused stamps
         self._forward_ns = self._max_dt_ns
+        self._online = (0, None)        # the online changes seen, the calibration warned of
 
     def snapshot(self) -> dict[str, Any]:
         """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
@@ -187,6 +189,7 @@ class Pipeline:
         self.values = merged
         self._max_dt_ns = int(merged['max_dt'] * 1e9)
         self._forward_ns = forward_limit(self.period_ns, self._max_dt_ns)
+        self.note_online_calibration()
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -399,6 +402,16 @@ class Pipeline:
             self.mag_used += self.ekf.update_mag((ns - epoch) * 1e-9, mag)
             k += 1
         del pend[:k]
+        if self.ekf.front.state.mag_online_changes != self._online[0]:
+            self.note_online_calibration()
+
+    def note_online_calibration(self) -> None:
+        """Warn when an online magnetometer correction is applied, changed or dropped."""
+        cal, warned = self.ekf.mag_calibration(), self._online[1]
+        msg = calibration_notice(warned, cal)
+        self._online = (self.ekf.front.state.mag_online_changes, cal if msg else warned)
+        if msg:
+            self.warn('mag_online', msg)
 
     def _check_frame(self, frame: str) -> bool:
         """Return whether ``frame`` is the IMU frame (any frame until a message is fused)."""
@@ -465,12 +478,13 @@ class Pipeline:
             'mag_delay_std': h.mag_delay_std,
             # rad the IMU turned while the magnetometer reading stayed bit-identical
             'mag_frozen_turn': h.mag_frozen_turn, 'mag_frozen': h.mag_frozen,
-            # the online corrections: the sphere's offset (T, body) and whether an ellipsoid
-            # (soft iron) correction is applied
+            # the online corrections: the sphere's offset (T, body), whether an ellipsoid (soft
+            # iron) correction is applied, and all in use as parameters ('' without them)
             'mag_online_offset_x': h.mag_online_offset[0],
             'mag_online_offset_y': h.mag_online_offset[1],
             'mag_online_offset_z': h.mag_online_offset[2],
             'mag_online_ellipsoid': h.mag_online_ellipsoid,
+            'mag_online_calibration': format_calibration(self.ekf.mag_calibration()),
         }
         out['model'] = self.model
         if h.navigating is not None:

@@ -198,7 +198,8 @@ SCHEMA: tuple[Param, ...] = (
        'the field fit a body-fixed ellipsoid clearly better than a sphere, the vertical '
        'component of the corrected field stays constant and the previous fit predicted the '
        'samples after it (an uncalibrated magnetometer; calibrate gives a lasting correction); '
-       'diagnostics: mag_online_ellipsoid'),
+       'diagnostics: mag_online_ellipsoid, and mag_online_calibration, the calibration in use '
+       'as the parameters mag_hard_iron and mag_soft_iron'),
     # The magnetometer's delay (core/magdelay.py learn_delay, rotate_on).
     _p('mag_delay', _E.mag_delay,
        'time by which a magnetometer sample lags the IMU sample it is fused after (its stamp, '

@@ -314,7 +314,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               'mag_used': res.mag_used, 'wall_s': round(res.wall_s, 3),
               'bag_duration_s': round(res.bag_duration_s, 3),
               'speed_vs_real_time': round(rate, 1), 'metrics': res.metrics,
-              'status': res.summary.get('status')}
+              'status': res.summary.get('status'),
+              'mag_online_calibration': res.summary.get('mag_online_calibration', '')}
     if args.json:
         print(json.dumps(report, indent=1))
     else:
@@ -337,6 +338,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             m = res.metrics
             print(f'position error: RMS {m["position_rms_m"]:.2f} m, final '
                   f'{m["position_final_m"]:.2f} m')
+        if report['mag_online_calibration']:
+            print('the magnetometer was corrected online; to correct it from the start, set '
+                  + report['mag_online_calibration'])
         if args.output:
             print(f'wrote {args.output}')
     if args.summary:
