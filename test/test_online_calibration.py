@@ -4,12 +4,14 @@ import re
 
 import numpy as np
 import pytest
+import yaml
 
 from bagtools import imu_raw, mag_raw
 from orientation_estimator.core import EkfParams, make_filter, run_batch
-from orientation_estimator.core.iron import (apply_calibration, calibration_notice,
-                                             compose_calibration)
+from orientation_estimator.core.iron import (CalibrationNotices, apply_calibration,
+                                             compose_calibration, format_calibration)
 from orientation_estimator.eval.metrics import error_angles
+from orientation_estimator.ros import cdr
 from orientation_estimator.ros.batch import IMU, MAG, run_chunk
 from orientation_estimator.ros.diagnostics import OK, WARN, Diagnostics
 from orientation_estimator.ros.pipeline import Pipeline
@@ -50,37 +52,67 @@ def notices(stream, runs):
 
 
 def told(message):
-    """Return the ``mag_hard_iron`` and ``mag_soft_iron`` values a notice gives."""
-    hard, soft = re.search(r'mag_hard_iron: \[([^]]*)\], mag_soft_iron: \[([^]]*)\]',
-                           message).groups()
-    return [float(x) for x in hard.split(',')], [float(x) for x in soft.split(',')]
+    """Return the ``mag_hard_iron`` and ``mag_soft_iron`` a notice gives, read as YAML."""
+    values = yaml.safe_load(re.search(r'\{mag_hard_iron: [^}]*\}', message).group(0))
+    assert all(type(x) is float for v in values.values() for x in v)     # rcl: one type
+    return values['mag_hard_iron'], values['mag_soft_iron']
+
+
+def heading_rms(rec, **kw):
+    """Heading RMS (deg) after 5 s with parameters ``kw``."""
+    p = EkfParams(**kw)
+    r = run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
+    h = np.degrees(error_angles(r.q, rec.q_true)[1])[rec.t > 5.0]
+    return float(np.sqrt(np.mean(h ** 2)))
+
+
+def static(rec, message, online=False):
+    """Heading RMS with the values ``message`` tells set as parameters."""
+    hard, soft = told(message)
+    return heading_rms(rec, mag_hard_iron=tuple(hard), mag_soft_iron=tuple(soft),
+                       mag_hard_iron_online=online, mag_soft_iron_online=online)
 
 
 def test_the_told_calibration_corrects_the_field_from_the_start(uncalibrated):
     """Set as parameters, the calibration in use makes the heading right from the first second.
 
-    The warning tells it when the correction is applied (the node's path and replay's runs
-    alike); the diagnostics value, refined since, at the end. Measured (seed 1, heading RMS
-    after 5 s): online alone 18°; the warning's (the first fit, at 30 s) 8.1°; the end's 1.5°.
+    The notice tells it once the correction has held for 30 s, the same in the node's path and
+    replay's runs; the diagnostics value, refined since, at the end. Measured (heading RMS
+    after 5 s, seeds 1-4): online alone 16.2°, 5.3°, 17.4°, 28.6°; the notice's values set
+    0.7°, 1.5°, 1.9°, 1.7° (online corrections off; on: 0.7°, 1.7°, 1.9°, 1.7°); the end's
+    1.4°, 0.4°, 0.8°, 1.8°; neither 37-39°. This is seed 1.
     """
     rec, stream = uncalibrated
     p, said = notices(stream, runs=False)
-    assert said and 'looks uncalibrated' in said[0]
-    assert notices(stream, runs=True)[1][0] == said[0]
+    assert len(said) == 1 and 'looks uncalibrated' in said[0]
+    assert notices(stream, runs=True)[1] == said
+    online = heading_rms(rec)
+    assert static(rec, p.summary()['mag_online_calibration']) < 3.0 and online > 10.0
+    assert static(rec, said[0]) < 3.0 and static(rec, said[0], online=True) < 3.0
 
-    def heading_rms(**kw):
-        p = EkfParams(**kw)
-        r = run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
-        h = np.degrees(error_angles(r.q, rec.q_true)[1])[rec.t > 5.0]
-        return float(np.sqrt(np.mean(h ** 2)))
 
-    def static(message):
-        hard, soft = told(message)
-        return heading_rms(mag_hard_iron=tuple(hard), mag_soft_iron=tuple(soft),
-                           mag_hard_iron_online=False, mag_soft_iron_online=False)
-    online = heading_rms()
-    assert static(p.summary()['mag_online_calibration']) < 3.0 and online > 10.0
-    assert static(said[0]) < 0.6 * online
+def test_the_told_calibration_set_while_running_is_not_applied_twice(uncalibrated):
+    """Set at 60 s (ros2 param set), the online corrections start afresh on the new field.
+
+    Before, the ellipsoid fitted to the old field stayed applied on top (the calibration in use
+    then had 16 µT of offset for 7.7 µT, review20).
+    """
+    rec, stream = uncalibrated
+    p = Pipeline({})
+    half = len(stream) // 3 * 2                           # 60 s of 90
+    for kind, raw in stream[:half]:
+        p.on_mag(raw) if kind == MAG else p.on_imu(raw)
+    hard, soft = told(p.summary()['mag_online_calibration'])
+    p.set_tunables({'mag_hard_iron': hard, 'mag_soft_iron': soft})
+    assert p.ekf.mag_calibration() is None                # the online ones restarted
+    quats = []
+    for kind, raw in stream[half:]:
+        out = p.on_mag(raw) if kind == MAG else p.on_imu(raw)
+        if kind == IMU and out is not None:
+            quats.append(cdr.decode_imu_orientation(out[0])[1])        # w, x, y, z
+    late = rec.q_true[len(rec.t) - len(quats):]
+    h = np.degrees(error_angles(np.array(quats), late)[1])
+    assert float(np.sqrt(np.mean(h[len(h) // 3:] ** 2))) < 3.0
 
 
 def test_the_diagnostics_warn_while_a_correction_applies(uncalibrated):
@@ -96,14 +128,20 @@ def test_the_diagnostics_warn_while_a_correction_applies(uncalibrated):
             r = d.report(k * 2_500_000)
             levels.append((r.level, p.summary()['mag_online_calibration']))
     assert levels[1] == (OK, '')                          # 10 s: nothing applied yet
-    assert levels[-1][0] == WARN and levels[-1][1].startswith('mag_hard_iron: [')
+    assert levels[-1][0] == WARN and levels[-1][1].startswith('{mag_hard_iron: [')
     assert all((lv == WARN) == bool(cal) for lv, cal in levels[1:])
 
 
+@pytest.mark.parametrize('iron', ['ellipsoid', 'offset'])
 def test_the_calibration_in_use_composes_the_parameters_and_the_online_corrections(
-        uncalibrated):
-    """With half the offset given as a parameter, the online corrections add the rest."""
-    rec, _ = uncalibrated
+        uncalibrated, iron):
+    """With half the offset given as a parameter, the online corrections add the rest.
+
+    The uncalibrated magnetometer (an ellipsoid, and a sphere offset on it if any), or a magnet
+    alone (the sphere test's offset).
+    """
+    rec = uncalibrated[0] if iron == 'ellipsoid' else simulate(SimConfig(
+        duration=60.0, seed=1, hard_iron=HARD))
     p = EkfParams(mag_hard_iron=tuple(0.5 * np.array(HARD)))
     f = make_filter(p)
     assert f.mag_calibration() is None                      # nothing online yet
@@ -111,10 +149,12 @@ def test_the_calibration_in_use_composes_the_parameters_and_the_online_correctio
     b, M = f.mag_calibration()
     fe = f.front
     steps = [fe.mag_cal, fe.ellipsoid.cal_rows, (fe.hard_iron.offset, np.eye(3).ravel())]
+    assert (steps[1] is not None) == (iron == 'ellipsoid')
+    assert any(fe.hard_iron.offset) or iron == 'ellipsoid'
     for m in rec.mag[::997]:
         x = tuple(m)
         for cal in steps:
-            x = apply_calibration(cal, *x)
+            x = x if cal is None else apply_calibration(cal, *x)
         assert np.allclose(apply_calibration((b, M), *m), x, rtol=0, atol=1e-12)
 
 
@@ -131,13 +171,26 @@ def test_compose_calibration_applies_each_in_turn():
         assert np.allclose(apply_calibration(one, *m), x, rtol=0, atol=1e-12)
 
 
-def test_only_an_applied_changed_or_dropped_correction_is_told():
-    """Refinements (offset within 1 µT, matrix within 0.01) are not told; a drop is."""
+def test_only_a_correction_held_for_30_s_is_told_and_its_drop():
+    """A transient correction and refinements are not told; one held, and its drop, are once."""
     eye = tuple(np.eye(3).ravel())
     cal = ((8e-6, -5e-6, 4e-6), eye)
-    assert calibration_notice(None, None) is None
-    assert 'looks uncalibrated' in calibration_notice(None, cal)
-    assert calibration_notice(cal, ((8.9e-6, -5e-6, 4e-6), eye)) is None
-    assert calibration_notice(cal, ((9.1e-6, -5e-6, 4e-6), eye)) is not None
-    assert calibration_notice(cal, ((8e-6, -5e-6, 4e-6), (1.02,) + eye[1:])) is not None
-    assert 'dropped' in calibration_notice(cal, None)
+    n = CalibrationNotices()
+    assert n.check(0.0, None, False) is None
+    assert all(n.check(t, cal, False) is None for t in (10.0, 15.0, 20.0))
+    assert n.check(25.0, None, False) is None              # gone after 15 s: not told
+    assert n.check(30.0, cal, False) is None and n.pending
+    assert 'looks uncalibrated' in n.check(60.0, cal, False) and not n.pending
+    assert n.check(70.0, ((9e-6, -3e-6, 5e-6), eye), False) is None     # a refinement
+    assert n.check(80.0, cal, True) is None                 # an ellipsoid now: told at 110 s
+    assert 'looks uncalibrated' in n.check(110.0, cal, True)
+    assert n.check(120.0, None, False) is None
+    assert 'dropped' in n.check(150.0, None, False)
+
+
+def test_the_values_read_back_as_floats():
+    """Exact zeros, ones and 4e-06 read back as floats (rcl refuses lists of mixed types)."""
+    text = format_calibration(((4e-6, 0.0, -1e-5), (1.0, 0.0, 0.0) * 3))
+    values = yaml.safe_load(text)
+    assert values['mag_hard_iron'] == [4e-6, 0.0, -1e-5]
+    assert all(type(x) is float for v in values.values() for x in v)

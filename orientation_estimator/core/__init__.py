@@ -7,10 +7,10 @@ from . import conventions, rotation
 from .batch import BatchResult, run_batch
 from .estimate import Estimate, Health, Reject, Status
 from .filter import Filter
-from .iron import calibration_notice, format_calibration
+from .iron import CalibrationNotices, format_calibration
 from .models import FILTERS, make_filter
 from .params import MAG_DELAY_RANGE, MODELS, EkfParams
 
-__all__ = ['BatchResult', 'EkfParams', 'Estimate', 'FILTERS', 'Filter', 'Health',
-           'MAG_DELAY_RANGE', 'MODELS', 'Reject', 'Status', 'calibration_notice',
-           'conventions', 'format_calibration', 'make_filter', 'rotation', 'run_batch']
+__all__ = ['BatchResult', 'CalibrationNotices', 'EkfParams', 'Estimate', 'FILTERS', 'Filter',
+           'Health', 'MAG_DELAY_RANGE', 'MODELS', 'Reject', 'Status', 'conventions',
+           'format_calibration', 'make_filter', 'rotation', 'run_batch']

@@ -111,11 +111,16 @@ class FrontEnd:
         self.coef = EkfCoefficients.of(p)
         self.acc_cal = (p.acc_offset, p.acc_matrix) if (
             any(p.acc_offset) or p.acc_matrix != _EYE) else None
-        self.mag_cal = (p.mag_hard_iron, p.mag_soft_iron) if (
+        cal = (p.mag_hard_iron, p.mag_soft_iron) if (
             any(p.mag_hard_iron) or p.mag_soft_iron != _EYE) else None
+        # A new calibration: the online tests' samples and corrections, and the reference, were
+        # of the field the old one gave (its online correction, set as these parameters while
+        # applied, would otherwise apply twice).
+        new_cal, self.mag_cal = cal != getattr(self, 'mag_cal', cal), cal
         self.hard_iron, self.ellipsoid, relearn = online_iron_tests(
-            p, getattr(self, 'hard_iron', None), getattr(self, 'ellipsoid', None),
-            self.state.mag_ref_ok)
+            p, None if new_cal else getattr(self, 'hard_iron', None),
+            None if new_cal else getattr(self, 'ellipsoid', None), self.state.mag_ref_ok)
+        relearn = relearn or (new_cal and self.state.mag_ref_ok)
         s = self.state
         s.mag_delay = (s.delay_est if p.mag_delay_online and not math.isnan(s.delay_est)
                        else p.mag_delay)

@@ -3,8 +3,8 @@ r"""The magnetometer's online iron corrections, applied only where the data evid
 * :class:`BodyIronTest`: windowed sphere fits, an offset applied only when a body-fixed field
   change is evidenced (a magnet attached to the sensor: the filter's online hard iron).
 * :func:`apply_calibration`: an offset and a matrix, on the hot path;
-  :func:`compose_calibration`: several of them as one; :func:`calibration_notice`: what to
-  tell the user of a change.
+  :func:`compose_calibration`: several of them as one; :class:`CalibrationNotices`: when to
+  tell the user of them.
 * :class:`.soft_iron.BodyEllipsoidTest`: ellipsoid fits of the last minute of the field, a
   soft- and hard-iron correction applied only when a body-fixed ellipsoid is evidenced (an
   uncalibrated magnetometer: the filter's online soft iron).
@@ -49,28 +49,49 @@ def compose_calibration(cals) -> tuple[tuple[float, float, float], tuple[float, 
 
 
 def format_calibration(cal: tuple[tuple[float, ...], tuple[float, ...]] | None) -> str:
-    """Return ``cal`` (``(offset T, M row-major)``) as parameters; '' for None."""
-    if cal is None:
-        return ''
-    return (f"mag_hard_iron: [{', '.join(f'{x:.4g}' for x in cal[0])}], "
-            f"mag_soft_iron: [{', '.join(f'{x:.5g}' for x in cal[1])}]")
+    """Return ``cal`` (``(offset T, M row-major)``) as the parameters, a YAML mapping; '' for None.
 
-
-def calibration_notice(before: tuple | None, cal: tuple | None) -> str | None:
-    """Return what to tell of a change of the calibration in use (None: nothing worth it).
-
-    ``before`` is the one told of last, ``cal`` the one now (``(offset T, M row-major)`` or
-    None without online corrections, as :meth:`.Filter.mag_calibration`). Refinements (the
-    offset within 1 µT, the matrix within 0.01) are not worth it.
+    Every number has a point: rcl's parser refuses a list mixing 1 and 1.0, PyYAML reads 4e-06
+    as text.
     """
     if cal is None:
-        return None if before is None else 'the online magnetometer correction is dropped'
-    if before is not None and (max(abs(a - b) for a, b in zip(before[0], cal[0])) <= 1e-6
-                               and max(abs(a - b) for a, b in zip(before[1], cal[1])) <= 0.01):
-        return None
-    return ('the magnetometer looks uncalibrated: corrected online; to correct it from the '
-            f'start, set {format_calibration(cal)} (the diagnostics value '
-            'mag_online_calibration follows its refinements)')
+        return ''
+    return (f"{{mag_hard_iron: [{', '.join(f'{x:.4e}' for x in cal[0])}], "
+            f"mag_soft_iron: [{', '.join(f'{x:.5f}' for x in cal[1])}]}}")
+
+
+class CalibrationNotices:
+    """When to tell the user of the online corrections: applied, changed in kind or dropped.
+
+    Told once the new state has held for :data:`HOLD` s of data time (a sphere offset applied
+    for 10 s in a disturbed field, and dropped, is no calibration to advise); refinements are
+    not told (successive ellipsoid fits differ by 1-9 µT): the diagnostics follow them.
+    """
+
+    HOLD = 30.0
+
+    def __init__(self) -> None:
+        self.told: tuple[bool, bool] = (False, False)    # (applied, ellipsoid) last told
+        self.since: float | None = None                  # s, when the state first differed
+        self.pending = False                             # since is set: check again
+
+    def check(self, t: float, cal: tuple | None, ellipsoid: bool) -> str | None:
+        """Return the message to tell at ``t`` (s) for the calibration in use ``cal``, or None."""
+        state = (cal is not None, ellipsoid and cal is not None)
+        if state == self.told:
+            self.since, self.pending = None, False
+            return None
+        if self.since is None:
+            self.since, self.pending = t, True
+        if t - self.since < self.HOLD:
+            return None
+        self.told, self.since, self.pending = state, None, False
+        if cal is None:
+            return 'the online magnetometer correction is dropped: the raw field explains it'
+        return (f'the magnetometer looks uncalibrated: corrected online for {self.HOLD:.0f} s; '
+                f'to correct it from the start, set {format_calibration(cal)} (these replace '
+                'mag_hard_iron and mag_soft_iron, which they include; the diagnostics value '
+                'mag_online_calibration follows the refinements)')
 
 
 class _Fit(NamedTuple):

@@ -123,7 +123,7 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
     """Run the loop of :func:`run_chunk`: the pipeline's sequential checks, the filter calls."""
     f = pipe.ekf
     update_imu, update_mag, estimate = f.update_imu, f.update_mag, f.estimate
-    counters = f.counters
+    counters, fs = f.counters, f.front.state
     gyr, acc = fi[:, 13:16].tolist(), fi[:, 25:28].tolist()
     epoch, last, last_mag = pipe.epoch_ns, pipe.last_imu_ns, pipe.last_mag_ns
     period, fwd = pipe.period_ns, pipe._forward_ns
@@ -166,6 +166,8 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
                 mag_used += update_mag((mns - epoch) * 1e-9, mv)
                 n_done += 1
             del pend[:n_done]
+            if fs.mag_online_changes != pipe._online_seen or pipe.notices.pending:
+                pipe.note_online_calibration()      # as Pipeline._flush_mag, at the same sample
         gaps = counters[Reject.GAP]
         if not update_imu((ns - epoch) * 1e-9, gyr[i], acc[i]) or counters[Reject.GAP] != gaps:
             raise _Abort
@@ -181,8 +183,6 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         pipe.frame_id = frame
     pipe.mag_pending = pend
     pipe.mag_used += mag_used
-    if f.front.state.mag_online_changes != pipe._online[0]:
-        pipe.note_online_calibration()
     pipe.imu_out += len(est)
     for key, n in counts.items():
         pipe.counts[key] += n

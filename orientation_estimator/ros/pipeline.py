@@ -21,7 +21,7 @@ import numpy as np
 
 from . import cdr
 from .cdr import is_finite
-from ..core import (Estimate, Reject, Status, calibration_notice, format_calibration,
+from ..core import (CalibrationNotices, Estimate, Reject, Status, format_calibration,
                     make_filter, rotation)
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
@@ -139,7 +139,7 @@ class Pipeline:
         self.held: list[cdr.ImuIn] = []
         self.period_ns: float | None = None            # learned from the fused stamps
         self._forward_ns = self._max_dt_ns
-        self._online = (0, None)        # the online changes seen, the calibration warned of
+        self._online_seen, self.notices = 0, CalibrationNotices()   # online changes seen
 
     def snapshot(self) -> dict[str, Any]:
         """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
@@ -395,23 +395,23 @@ class Pipeline:
         deterministic and equal to ``replay`` and :func:`~..core.run_batch`.
         """
         pend = self.mag_pending
-        k = 0
-        epoch = self.epoch_ns or 0
+        k, epoch = 0, self.epoch_ns or 0
         while k < len(pend) and pend[k][0] < imu_ns:
             ns, mag = pend[k]
             self.mag_used += self.ekf.update_mag((ns - epoch) * 1e-9, mag)
             k += 1
         del pend[:k]
-        if self.ekf.front.state.mag_online_changes != self._online[0]:
+        if self.ekf.front.state.mag_online_changes != self._online_seen or self.notices.pending:
             self.note_online_calibration()
 
     def note_online_calibration(self) -> None:
-        """Warn when an online magnetometer correction is applied, changed or dropped."""
-        cal, warned = self.ekf.mag_calibration(), self._online[1]
-        msg = calibration_notice(warned, cal)
-        self._online = (self.ekf.front.state.mag_online_changes, cal if msg else warned)
-        if msg:
-            self.warn('mag_online', msg)
+        """Tell of an online magnetometer correction applied or dropped (not rate-limited)."""
+        fe = self.ekf.front
+        self._online_seen, t = fe.state.mag_online_changes, fe.state.t
+        msg = self.notices.check(0.0 if math.isnan(t) else t, self.ekf.mag_calibration(),
+                                 fe.ellipsoid is not None and fe.ellipsoid.cal is not None)
+        if msg and self._warn_cb is not None:
+            self._warn_cb(msg)
 
     def _check_frame(self, frame: str) -> bool:
         """Return whether ``frame`` is the IMU frame (any frame until a message is fused)."""
