@@ -1,5 +1,6 @@
 """The online magnetometer corrections told to the user as parameters that work from the start."""
 
+import dataclasses
 import re
 
 import numpy as np
@@ -79,8 +80,8 @@ def test_the_told_calibration_corrects_the_field_from_the_start(uncalibrated):
     The notice tells it once the correction has held for 30 s, the same in the node's path and
     replay's runs; the diagnostics value, refined since, at the end. Measured (heading RMS
     after 5 s, seeds 1-4): online alone 16.2°, 5.3°, 17.4°, 28.6°; the notice's values set
-    0.7°, 1.5°, 1.9°, 1.7° (online corrections off; on: 0.7°, 1.7°, 1.9°, 1.7°); the end's
-    1.4°, 0.4°, 0.8°, 1.8°; neither 37-39°. This is seed 1.
+    0.7°, 0.2°, 0.6°, 1.7° (with the online corrections off or on); the end's 1.4°, 0.4°,
+    0.8°, 1.8°; neither 37-39°. This is seed 1.
     """
     rec, stream = uncalibrated
     p, said = notices(stream, runs=False)
@@ -172,20 +173,26 @@ def test_compose_calibration_applies_each_in_turn():
 
 
 def test_only_a_correction_held_for_30_s_is_told_and_its_drop():
-    """A transient correction and refinements are not told; one held, and its drop, are once."""
+    """A transient correction and refinements are not told; one held 30 s, and its drop, are.
+
+    The hold starts at every change of state: an ellipsoid that follows a sphere offset is
+    held 30 s of its own (review20b: told after 13-16 s, as the offset's time counted).
+    """
     eye = tuple(np.eye(3).ravel())
     cal = ((8e-6, -5e-6, 4e-6), eye)
     n = CalibrationNotices()
-    assert n.check(0.0, None, False) is None
+    assert n.check(0.0, None, False) is None and not n.pending
     assert all(n.check(t, cal, False) is None for t in (10.0, 15.0, 20.0))
-    assert n.check(25.0, None, False) is None              # gone after 15 s: not told
+    assert n.check(25.0, None, False) is None and not n.pending     # gone after 15 s
     assert n.check(30.0, cal, False) is None and n.pending
-    assert 'looks uncalibrated' in n.check(60.0, cal, False) and not n.pending
-    assert n.check(70.0, ((9e-6, -3e-6, 5e-6), eye), False) is None     # a refinement
-    assert n.check(80.0, cal, True) is None                 # an ellipsoid now: told at 110 s
-    assert 'looks uncalibrated' in n.check(110.0, cal, True)
+    assert n.check(45.0, cal, True) is None                 # an ellipsoid at 45 s ...
+    assert n.check(65.0, cal, True) is None                 # ... not held 30 s yet
+    assert 'looks uncalibrated' in n.check(75.0, cal, True) and not n.pending
+    assert n.check(80.0, ((9e-6, -3e-6, 5e-6), eye), True) is None      # a refinement
+    assert n.check(90.0, cal, False) is None                # an offset alone for 1 s ...
+    assert n.check(91.0, cal, True) is None and not n.pending          # ... is not told
     assert n.check(120.0, None, False) is None
-    assert 'dropped' in n.check(150.0, None, False)
+    assert 'no longer applied' in n.check(150.0, None, False)
 
 
 def test_the_values_read_back_as_floats():
@@ -194,3 +201,16 @@ def test_the_values_read_back_as_floats():
     values = yaml.safe_load(text)
     assert values['mag_hard_iron'] == [4e-6, 0.0, -1e-5]
     assert all(type(x) is float for v in values.values() for x in v)
+
+
+def test_a_new_calibration_relearns_the_reference_the_same_one_does_not():
+    """The reference was of the old calibration's field: learnt anew (the online ones off too)."""
+    rec = simulate(SimConfig(duration=10.0, seed=1))
+    p = EkfParams(mag_hard_iron_online=False, mag_soft_iron_online=False)
+    f = make_filter(p)
+    run_batch(p, rec.t, rec.gyr, rec.acc, rec.t, rec.mag, ekf=f)
+    assert f.front.state.mag_ref_ok
+    f.set_params(dataclasses.replace(p, gyro_noise_density=0.005))            # not the field
+    assert f.front.state.mag_ref_ok
+    f.set_params(dataclasses.replace(p, mag_hard_iron=(1e-6, 0.0, 0.0)))
+    assert not f.front.state.mag_ref_ok

@@ -111,8 +111,8 @@ class FrontEnd:
         self.coef = EkfCoefficients.of(p)
         self.acc_cal = (p.acc_offset, p.acc_matrix) if (
             any(p.acc_offset) or p.acc_matrix != _EYE) else None
-        cal = (p.mag_hard_iron, p.mag_soft_iron) if (
-            any(p.mag_hard_iron) or p.mag_soft_iron != _EYE) else None
+        cal = (tuple(p.mag_hard_iron), tuple(p.mag_soft_iron)) if (
+            any(p.mag_hard_iron) or tuple(p.mag_soft_iron) != _EYE) else None
         # A new calibration: the online tests' samples and corrections, and the reference, were
         # of the field the old one gave (its online correction, set as these parameters while
         # applied, would otherwise apply twice).

@@ -72,22 +72,21 @@ class CalibrationNotices:
 
     def __init__(self) -> None:
         self.told: tuple[bool, bool] = (False, False)    # (applied, ellipsoid) last told
-        self.since: float | None = None                  # s, when the state first differed
-        self.pending = False                             # since is set: check again
+        self.seen = self.told                            # the state now, held since `since`
+        self.since = 0.0                                 # s
+        self.pending = False                             # seen is not told: check again
 
     def check(self, t: float, cal: tuple | None, ellipsoid: bool) -> str | None:
         """Return the message to tell at ``t`` (s) for the calibration in use ``cal``, or None."""
         state = (cal is not None, ellipsoid and cal is not None)
-        if state == self.told:
-            self.since, self.pending = None, False
+        if state != self.seen:                       # the hold starts at every change
+            self.seen, self.since = state, t
+        self.pending = state != self.told
+        if not self.pending or t - self.since < self.HOLD:
             return None
-        if self.since is None:
-            self.since, self.pending = t, True
-        if t - self.since < self.HOLD:
-            return None
-        self.told, self.since, self.pending = state, None, False
+        self.told, self.pending = state, False
         if cal is None:
-            return 'the online magnetometer correction is dropped: the raw field explains it'
+            return 'the online magnetometer correction is no longer applied'
         return (f'the magnetometer looks uncalibrated: corrected online for {self.HOLD:.0f} s; '
                 f'to correct it from the start, set {format_calibration(cal)} (these replace '
                 'mag_hard_iron and mag_soft_iron, which they include; the diagnostics value '

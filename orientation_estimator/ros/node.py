@@ -321,19 +321,22 @@ def make_executor(kind: str, context: Context) -> Executor:
     return SingleThreadedExecutor(context=context)
 
 
-def spin(node: Node, kind: str) -> None:
-    """Spin ``node`` on a :func:`make_executor` of ``kind`` until its context shuts down."""
+def spin(node: Node, kind: str, stop: Sequence[int] = ()) -> None:
+    """Spin ``node`` on a :func:`make_executor` of ``kind`` until ``stop`` fills or shutdown.
+
+    ``stop`` is the signals :func:`main` has received (its handlers append to it).
+    """
     executor = make_executor(kind, node.context)
     executor.add_node(node)
     node.get_logger().info(f'spinning on the {kind} executor ({type(executor).__name__})')
     try:
-        while node.context.ok():
+        while node.context.ok() and not stop:
             try:
                 executor.spin_once(timeout_sec=0.1)
             except Exception:                        # noqa: B902
-                # A signal shut the context down between the check and the wait: the
-                # EventsExecutor then raises RCLError ("context is not valid"), not
-                # ExternalShutdownException. That is a clean stop; anything else is not.
+                # The context shut down between the check and the wait (rclpy.shutdown from
+                # elsewhere): the EventsExecutor then raises RCLError ("context is not valid"),
+                # not ExternalShutdownException. That is a clean stop; anything else is not.
                 if node.context.ok():
                     raise
     finally:
@@ -343,12 +346,21 @@ def spin(node: Node, kind: str) -> None:
 def main(args: list[str] | None = None) -> int:
     """Run the node until Ctrl-C or shutdown; exit code 1 when the parameters are unusable."""
     rclpy.init(args=args)
+    # SIGINT and SIGTERM only stop the spin loop (rclpy's handlers, which shut the context down
+    # as the signal came, replaced): the executor is torn down while the context is valid, then
+    # the node and the context. With rclpy's, the EventsExecutor's teardown failed at times
+    # ("Destroying callback manager with callbacks remaining", abort, exit code -6: 3 of 83
+    # runs of the SIGTERM test on a loaded machine, and 2 of 2 full test runs on one day). A
+    # callback that hangs is then left to launch's SIGKILL.
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
     node = None
     code = 0
     try:
         node = OrientationEstimatorNode(
             params_files=ros_params_files(sys.argv if args is None else args))
-        spin(node, node.pipeline.values['executor'])
+        spin(node, node.pipeline.values['executor'], stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
