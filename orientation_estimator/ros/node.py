@@ -349,7 +349,7 @@ def main(args: list[str] | None = None) -> int:
     # SIGINT and SIGTERM only stop the spin loop (rclpy's handlers, which shut the context down
     # as the signal came, replaced): the executor is torn down while the context is valid, then
     # the node and the context. With rclpy's, the EventsExecutor's teardown failed at times
-    # ("Destroying callback manager with callbacks remaining", abort, exit code -6: 3 of 83
+    # ("Destroying callback manager with callbacks remaining", abort, exit code -6: 3 of 113
     # runs of the SIGTERM test on a loaded machine, and 2 of 2 full test runs on one day). A
     # callback that hangs is then left to launch's SIGKILL.
     stop: list[int] = []
