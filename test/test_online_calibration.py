@@ -172,6 +172,11 @@ def test_compose_calibration_applies_each_in_turn():
         assert np.allclose(apply_calibration(one, *m), x, rtol=0, atol=1e-12)
 
 
+def check(n, t, cal, ellipsoid):
+    """``n.check`` at ``t`` with the calibration in use ``cal`` (None: none)."""
+    return n.check(t, (cal is not None, ellipsoid and cal is not None), lambda: cal)
+
+
 def test_only_a_correction_held_for_30_s_is_told_and_its_drop():
     """A transient correction and refinements are not told; one held 30 s, and its drop, are.
 
@@ -181,18 +186,18 @@ def test_only_a_correction_held_for_30_s_is_told_and_its_drop():
     eye = tuple(np.eye(3).ravel())
     cal = ((8e-6, -5e-6, 4e-6), eye)
     n = CalibrationNotices()
-    assert n.check(0.0, None, False) is None and not n.pending
-    assert all(n.check(t, cal, False) is None for t in (10.0, 15.0, 20.0))
-    assert n.check(25.0, None, False) is None and not n.pending     # gone after 15 s
-    assert n.check(30.0, cal, False) is None and n.pending
-    assert n.check(45.0, cal, True) is None                 # an ellipsoid at 45 s ...
-    assert n.check(65.0, cal, True) is None                 # ... not held 30 s yet
-    assert 'looks uncalibrated' in n.check(75.0, cal, True) and not n.pending
-    assert n.check(80.0, ((9e-6, -3e-6, 5e-6), eye), True) is None      # a refinement
-    assert n.check(90.0, cal, False) is None                # an offset alone for 1 s ...
-    assert n.check(91.0, cal, True) is None and not n.pending          # ... is not told
-    assert n.check(120.0, None, False) is None
-    assert 'no longer applied' in n.check(150.0, None, False)
+    assert check(n, 0.0, None, False) is None and not n.pending
+    assert all(check(n, t, cal, False) is None for t in (10.0, 15.0, 20.0))
+    assert check(n, 25.0, None, False) is None and not n.pending     # gone after 15 s
+    assert check(n, 30.0, cal, False) is None and n.pending
+    assert check(n, 45.0, cal, True) is None                 # an ellipsoid at 45 s ...
+    assert check(n, 65.0, cal, True) is None                 # ... not held 30 s yet
+    assert 'looks uncalibrated' in check(n, 75.0, cal, True) and not n.pending
+    assert check(n, 80.0, ((9e-6, -3e-6, 5e-6), eye), True) is None      # a refinement
+    assert check(n, 90.0, cal, False) is None                # an offset alone for 1 s ...
+    assert check(n, 91.0, cal, True) is None and not n.pending          # ... is not told
+    assert check(n, 120.0, None, False) is None
+    assert 'no longer applied' in check(n, 150.0, None, False)
 
 
 def test_the_values_read_back_as_floats():

@@ -21,6 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
+from .soft_iron import quadric_design, sym3
+
 Array = NDArray[np.float64]
 
 
@@ -38,17 +40,10 @@ class EllipsoidFit:
 
 def _quadric_fit(y: Array) -> tuple[Array, Array]:
     """Return the centre and shape matrix of the algebraic least-squares quadric."""
-    x, yy, z = y.T
-    D = np.column_stack((x * x, yy * yy, z * z, 2 * x * yy, 2 * x * z, 2 * yy * z,
-                         2 * x, 2 * yy, 2 * z))
-    v = np.linalg.lstsq(D, np.ones(len(y)), rcond=None)[0]
-    M = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
+    v = np.linalg.lstsq(quadric_design(y), np.ones(len(y)), rcond=None)[0]
+    M = sym3(v)
     c = -np.linalg.solve(M, v[6:9])
     return c, M
-
-
-def _sym(p: Array) -> Array:
-    return np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
 
 
 def positive_factor(A: Array) -> Array:
@@ -91,12 +86,12 @@ def fit_ellipsoid(y: ArrayLike, radius: float | None = None) -> EllipsoidFit:
     r_fix = radius if radius is not None else r0
 
     def residual(p: Array) -> Array:
-        return np.linalg.norm((y - p[:3]) @ _sym(p[3:9]).T, axis=1) - r_fix
+        return np.linalg.norm((y - p[:3]) @ sym3(p[3:9]).T, axis=1) - r_fix
 
     p0 = np.concatenate((c0, [A0[0, 0], A0[1, 1], A0[2, 2], A0[0, 1], A0[0, 2], A0[1, 2]]))
     p0[3:9] *= r_fix / r0
     sol = least_squares(residual, p0, method='lm', xtol=1e-12, ftol=1e-12)
-    b, A = sol.x[:3], positive_factor(_sym(sol.x[3:9]))
+    b, A = sol.x[:3], positive_factor(sym3(sol.x[3:9]))
     r = float(r_fix)
     if radius is None:                                   # fix the scale: det(A) = 1
         s = np.cbrt(np.linalg.det(A))

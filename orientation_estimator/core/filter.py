@@ -100,8 +100,7 @@ class Filter(ABC):
                       mag_frozen=s.mag_frozen_turn > MAG_FROZEN_TURN,
                       mag_online_offset=(self.front.hard_iron.offset
                                          if self.front.hard_iron is not None else (0.0, 0.0, 0.0)),
-                      mag_online_ellipsoid=(self.front.ellipsoid is not None
-                                            and self.front.ellipsoid.cal is not None))
+                      mag_online_ellipsoid=self.mag_online_state()[1])
 
     def mag_calibration(self) -> tuple[tuple[float, float, float], tuple[float, ...]] | None:
         """Return the magnetometer calibration in use, online corrections included, or None.
@@ -110,13 +109,22 @@ class Filter(ABC):
         corrections off, they correct the field as the parameters and the online corrections
         do now. None while no online correction applies.
         """
-        fe = self.front
-        ell, iron = fe.ellipsoid, fe.hard_iron
-        online = [c for c in (ell and ell.cal_rows,
-                              iron and any(iron.offset) and (iron.offset, _EYE)) if c]
+        online = self._mag_online()
         if not online:
             return None
-        return compose_calibration(([fe.mag_cal] if fe.mag_cal else []) + online)
+        mag_cal = self.front.mag_cal
+        return compose_calibration(([mag_cal] if mag_cal else []) + online)
+
+    def mag_online_state(self) -> tuple[bool, bool]:
+        """Return whether an online correction applies, and whether the ellipsoid does."""
+        ell = self.front.ellipsoid
+        return bool(self._mag_online()), ell is not None and ell.cal_rows is not None
+
+    def _mag_online(self) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+        """Return the online corrections that apply, in the order applied (T, row-major)."""
+        ell, iron = self.front.ellipsoid, self.front.hard_iron
+        return [c for c in (ell and ell.cal_rows,
+                            iron and any(iron.offset) and (iron.offset, _EYE)) if c]
 
     @property
     def counters(self) -> list[int]:

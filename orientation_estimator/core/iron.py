@@ -76,15 +76,20 @@ class CalibrationNotices:
         self.since = 0.0                                 # s
         self.pending = False                             # seen is not told: check again
 
-    def check(self, t: float, cal: tuple | None, ellipsoid: bool) -> str | None:
-        """Return the message to tell at ``t`` (s) for the calibration in use ``cal``, or None."""
-        state = (cal is not None, ellipsoid and cal is not None)
+    def check(self, t: float, state: tuple[bool, bool], calibration) -> str | None:
+        """Return the message to tell at ``t`` (s), or None.
+
+        ``state`` is (an online correction applies, the ellipsoid applies); ``calibration()``
+        returns the calibration in use, asked for only when told (it is composed with numpy:
+        not for every sample of a hold).
+        """
         if state != self.seen:                       # the hold starts at every change
             self.seen, self.since = state, t
         self.pending = state != self.told
         if not self.pending or t - self.since < self.HOLD:
             return None
         self.told, self.pending = state, False
+        cal = calibration() if state[0] else None
         if cal is None:
             return 'the online magnetometer correction is no longer applied'
         return (f'the magnetometer looks uncalibrated: corrected online for {self.HOLD:.0f} s; '

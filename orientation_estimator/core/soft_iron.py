@@ -16,6 +16,21 @@ from .rotation import up_body
 Array = NDArray[np.float64]
 
 
+def quadric_design(u: Array) -> Array:
+    """Return the rows ``x², y², z², 2xy, 2xz, 2yz, 2x, 2y, 2z`` of the algebraic quadric of ``u``.
+
+    ``v`` solving ``D v ≈ 1`` is the quadric ``uᵀ M u + 2 v[6:9]·u = 1``, ``M`` = ``sym3(v)``.
+    """
+    x, y, z = u.T
+    return np.column_stack((x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z,
+                            2 * x, 2 * y, 2 * z))
+
+
+def sym3(p: Array) -> Array:
+    """Return the symmetric 3×3 matrix of ``p = (m00, m11, m22, m01, m02, m12, ...)``."""
+    return np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
+
+
 def _sphere_lsq(m: Array) -> Array:
     """Return ``(b, r² - |b|²)`` of the linear sphere fit ``2 m·b + c = |m|²`` of ``m``."""
     return np.linalg.lstsq(np.column_stack((2 * m, np.ones(len(m)))),
@@ -151,15 +166,12 @@ class BodyEllipsoidTest:
             r2 = th[3] + cs @ cs
             if not r2 > 0:
                 return None
-            u = y - cs
-            x, yy, z = u.T
-            D = np.column_stack((x * x, yy * yy, z * z, 2 * x * yy, 2 * x * z, 2 * yy * z,
-                                 2 * x, 2 * yy, 2 * z))
+            D = quadric_design(y - cs)
             lam = BodyEllipsoidTest.REG * len(y)
             W = np.diag([lam] * 6 + [0.0] * 3)
             v0 = np.array([1 / r2] * 3 + [0.0] * 6)
             v = np.linalg.solve(D.T @ D + W, D.T @ np.ones(len(y)) + W @ v0)
-            M = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
+            M = sym3(v)
             c = cs - np.linalg.solve(M, v[6:9])
             w, V = np.linalg.eigh(M)
         except np.linalg.LinAlgError:

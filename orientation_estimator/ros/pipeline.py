@@ -406,10 +406,10 @@ class Pipeline:
 
     def note_online_calibration(self) -> None:
         """Tell of an online magnetometer correction applied or dropped (not rate-limited)."""
-        fe = self.ekf.front
-        self._online_seen, t = fe.state.mag_online_changes, fe.state.t
-        msg = self.notices.check(0.0 if math.isnan(t) else t, self.ekf.mag_calibration(),
-                                 fe.ellipsoid is not None and fe.ellipsoid.cal is not None)
+        f = self.ekf
+        self._online_seen, t = f.front.state.mag_online_changes, f.front.state.t
+        msg = self.notices.check(0.0 if math.isnan(t) else t, f.mag_online_state(),
+                                 f.mag_calibration)
         if msg and self._warn_cb is not None:
             self._warn_cb(msg)
 
