@@ -19,9 +19,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .estimate import Estimate, Health, Status
-from .frontend import _EYE, MAG_FROZEN_TURN, FrontEnd
+from .frontend import MAG_FROZEN_TURN, FrontEnd
 from .iron import compose_calibration
-from .params import EkfParams
+from .params import IDENTITY3, EkfParams
 
 Array = NDArray[np.float64]
 
@@ -124,7 +124,7 @@ class Filter(ABC):
         """Return the online corrections that apply, in the order applied (T, row-major)."""
         ell, iron = self.front.ellipsoid, self.front.hard_iron
         return [c for c in (ell and ell.cal_rows,
-                            iron and any(iron.offset) and (iron.offset, _EYE)) if c]
+                            iron and any(iron.offset) and (iron.offset, IDENTITY3)) if c]
 
     @property
     def counters(self) -> list[int]:

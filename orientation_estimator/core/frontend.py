@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 from .estimate import Reject, Status
 from .iron import apply_calibration, online_iron_tests
 from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
-from .params import EkfCoefficients, EkfParams
+from .params import IDENTITY3, EkfCoefficients, EkfParams
 from .rotation import up_body
 
 if TYPE_CHECKING:                                  # only for the annotations
@@ -26,9 +26,6 @@ if TYPE_CHECKING:                                  # only for the annotations
 
 MAG_GATE_TAU = 0.4
 """Time constant (s) of the low-passed heading innovation that the magnetometer gate tests."""
-
-_EYE = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
 
 MAG_REPEAT_WINDOW = 0.1
 """Seconds for which a magnetometer reading bit-identical to the previous one is skipped as a
@@ -110,9 +107,9 @@ class FrontEnd:
         self.params = p
         self.coef = EkfCoefficients.of(p)
         self.acc_cal = (p.acc_offset, p.acc_matrix) if (
-            any(p.acc_offset) or p.acc_matrix != _EYE) else None
+            any(p.acc_offset) or p.acc_matrix != IDENTITY3) else None
         cal = (tuple(p.mag_hard_iron), tuple(p.mag_soft_iron)) if (
-            any(p.mag_hard_iron) or tuple(p.mag_soft_iron) != _EYE) else None
+            any(p.mag_hard_iron) or tuple(p.mag_soft_iron) != IDENTITY3) else None
         # A new calibration: the online tests' samples and corrections, and the reference, were
         # of the field the old one gave (its online correction, set as these parameters while
         # applied, would otherwise apply twice).

@@ -15,6 +15,9 @@ _DEG = math.pi / 180.0
 MAG_DELAY_RANGE = (-0.05, 0.25)
 """Plausible magnetometer delays (s) behind the IMU stamp; an online estimate outside is unused."""
 
+IDENTITY3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+"""The 3×3 identity, row-major (the default calibration matrices)."""
+
 
 @dataclass
 class EkfParams:
@@ -69,9 +72,9 @@ class EkfParams:
     # Calibration (from `calibrate`): corrected = matrix @ (raw - offset); matrices row-major.
     gyro_bias_init: tuple[float, ...] = (0.0, 0.0, 0.0)                   # rad/s
     acc_offset: tuple[float, ...] = (0.0, 0.0, 0.0)                       # m/s²
-    acc_matrix: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    acc_matrix: tuple[float, ...] = IDENTITY3
     mag_hard_iron: tuple[float, ...] = (0.0, 0.0, 0.0)                    # T
-    mag_soft_iron: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    mag_soft_iron: tuple[float, ...] = IDENTITY3
     mag_hard_iron_online: bool = True          # online hard iron where evidenced (BodyIronTest)
     mag_iron_window: float = 10.0              # s, window of each online sphere fit
     mag_iron_min_offset: float = 3e-6          # T, smallest online offset applied
