@@ -387,3 +387,25 @@ def test_heading_scale_noise_widens_the_heading_alone_by_its_rate(model):
     expected = 0.01 ** 2 * float(w @ w) * dt * n
     assert abs(extra[2] / expected - 1.0) < 0.02          # the rate models' ω settles first
     assert np.all(np.abs(extra[:2]) < 1e-6 * expected)
+
+
+def test_rate_model_low_pass_averages_linear_acceleration_out_at_low_rates():
+    """``orientation_rate``'s gyroscope rows complete the step its held rate began; the tilt
+    low-pass must not lose those corrections from its memory. Fast hand-held motion (the lever
+    arm accelerates the sensor) at 100 Hz and 40 Hz, 6D: before the fix the rate model's
+    inclination error here was 3.0 and 6.2 times the default model's, its 2σ covering 47 % of
+    the tilt errors at 40 Hz (now 1.08 and 2.4 times, 97 %)."""
+    from orientation_estimator.eval.metrics import broad_metrics, inclination_within_2sigma
+    for rate, ratio in ((100.0, 1.3), (40.0, 3.0)):
+        rec = simulate(SimConfig(duration=40.0, seed=1, rate=rate, lever_arm=(0.10, 0.03, 0.06),
+                                 max_rate=8.0))
+        moving = ~rec.at_rest
+        incl = {}
+        for model in ('orientation', 'orientation_rate'):
+            r = run_batch(EkfParams(model=model, use_mag=False), rec.t, rec.gyr, rec.acc)
+            incl[model] = broad_metrics(r.q, rec.q_true, moving, remove_heading=True)[
+                'inclination']
+            if model == 'orientation_rate':
+                cover = inclination_within_2sigma(r.q, rec.q_true, r.cov[:, :2, :2], moving)
+        assert incl['orientation_rate'] < ratio * incl['orientation'], (rate, incl)
+        assert cover > 0.9, (rate, cover)

@@ -38,8 +38,10 @@ mean_total_6d_max: 2.25
 # The other models, 9D, when first set: orientation_rate 1.783, rigid_body (with
 # config/rigid_body_handheld.yaml) 1.718; limits +0.1. With the heading Jacobian taken at the
 # reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689. Now (fifth
-# session, see above): orientation_rate 1.418, rigid_body 1.657; limits these + 0.1.
-mean_total_9d_max_orientation_rate: 1.52
+# session, see above): orientation_rate 1.418, rigid_body 1.657; limits these + 0.1. Eighth
+# session: orientation_rate's tilt low-pass keeps its gyroscope corrections (1.418 -> 1.400,
+# 6D 2.232 -> 2.221); its limit re-set to 1.400 + 0.1.
+mean_total_9d_max_orientation_rate: 1.50
 mean_total_9d_max_rigid_body: 1.76
 # rigid_body with its shipped defaults (no preset), 9D, when first set: 2.238 (the former
 # defaults, now config/rigid_body_navigation.yaml, gave 38.2 on these hand-held trials; 37.7

@@ -220,6 +220,16 @@ class OrientationRateEKF(Filter):
             # The heading's rate-proportional process noise (see heading_scale_noise); added
             # after the gyroscope rows, which do not involve it (the same P results).
             P = (*P[:_H22], P[_H22] + co.heading_scale_var * nw2 * dt, *P[_H22 + 1:])
+        # The tilt low-pass holds the tilt error relative to the last corrected attitude. The
+        # gyroscope rows complete the step the held rate began (by T times the rate's change):
+        # relative to the attitude the held rate predicted, where the new sample is taken, that
+        # error is larger by their correction, so the low-pass takes it before the sample, and
+        # every correction of the step at the end. (Moved by every correction alone, the
+        # low-pass lost each step's gyroscope correction from its memory: at 40 Hz in fast
+        # motion it no longer averaged the linear acceleration out.)
+        lp_on = fs.tilt_lp_ok and fs.status == Status.RUNNING and p.acc_lowpass_tau > 0.0
+        if lp_on:
+            fe.tilt_lowpass_correct(-D[0], -D[1])
         zt = fe.tilt_innovation(dt, acc is None, an2, ax, ay, az, *Rw)
         if zt is not None:
             ra = co.acc_var_g2 / dt
@@ -240,7 +250,7 @@ class OrientationRateEKF(Filter):
         s.q = list(inject(q0, q1, q2, q3, D[0], D[1], D[2]))
         s.omega = [wx + D[3], wy + D[4], wz + D[5]]
         s.b = [b0 + D[6], b1 + D[7], b2 + D[8]]
-        if zt is not None and zt[2]:
+        if lp_on or (zt is not None and zt[2]):
             fe.tilt_lowpass_correct(D[0], D[1])
         cand = rest_candidate(self, gx, gy, gz, dt)
         if cand is not None:
