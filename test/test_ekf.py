@@ -389,23 +389,30 @@ def test_heading_scale_noise_widens_the_heading_alone_by_its_rate(model):
     assert np.all(np.abs(extra[:2]) < 1e-6 * expected)
 
 
-def test_rate_model_low_pass_averages_linear_acceleration_out_at_low_rates():
-    """``orientation_rate``'s gyroscope rows complete the step its held rate began; the tilt
-    low-pass must not lose those corrections from its memory. Fast hand-held motion (the lever
-    arm accelerates the sensor) at 100 Hz and 40 Hz, 6D: before the fix the rate model's
-    inclination error here was 3.0 and 6.2 times the default model's, its 2σ covering 47 % of
-    the tilt errors at 40 Hz (now 1.08 and 2.4 times, 97 %)."""
+def test_rate_models_hold_up_in_fast_motion_at_low_rates():
+    """The rate-state models in fast hand-held motion (8 rad/s; the lever arm accelerates the
+    sensor) at 100 Hz and 40 Hz, and in fast rotation alone at 40 Hz, 6D, against the default
+    model (gyroscope as input). Two things made them fall behind (the ratios of inclination
+    errors here before and after; 2σ coverage of the tilt errors):
+
+    - ``orientation_rate``'s tilt low-pass lost each step's gyroscope correction from its
+      memory (3.0, 6.2 and 4.0 times; 47 % inside 2σ at 40 Hz);
+    - then ``F``'s ``δθ``-``δω`` block took ``R_wb`` at the step's end, not mid-step:
+      ``orientation_rate`` 1.08, 2.4 and 4.1 times, ``rigid_body`` 1.4, 5.7 and 10 times;
+      now 1.03-1.06 and 0.95-1.9 times.
+    """
     from orientation_estimator.eval.metrics import broad_metrics, inclination_within_2sigma
-    for rate, ratio in ((100.0, 1.3), (40.0, 3.0)):
-        rec = simulate(SimConfig(duration=40.0, seed=1, rate=rate, lever_arm=(0.10, 0.03, 0.06),
+    arm = (0.10, 0.03, 0.06)
+    for rate, lever in ((100.0, arm), (40.0, arm), (40.0, (0.0, 0.0, 0.0))):
+        rec = simulate(SimConfig(duration=40.0, seed=1, rate=rate, lever_arm=lever,
                                  max_rate=8.0))
         moving = ~rec.at_rest
-        incl = {}
-        for model in ('orientation', 'orientation_rate'):
+        incl, cover = {}, {}
+        for model in ('orientation', 'orientation_rate', 'rigid_body'):
             r = run_batch(EkfParams(model=model, use_mag=False), rec.t, rec.gyr, rec.acc)
             incl[model] = broad_metrics(r.q, rec.q_true, moving, remove_heading=True)[
                 'inclination']
-            if model == 'orientation_rate':
-                cover = inclination_within_2sigma(r.q, rec.q_true, r.cov[:, :2, :2], moving)
-        assert incl['orientation_rate'] < ratio * incl['orientation'], (rate, incl)
-        assert cover > 0.9, (rate, cover)
+            cover[model] = inclination_within_2sigma(r.q, rec.q_true, r.cov[:, :2, :2], moving)
+        assert incl['orientation_rate'] < 1.3 * incl['orientation'], (rate, lever, incl)
+        assert incl['rigid_body'] < 2.5 * incl['orientation'], (rate, lever, incl)
+        assert min(cover.values()) > 0.9, (rate, lever, cover)

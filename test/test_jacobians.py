@@ -90,10 +90,11 @@ def test_rigid_body_F_is_the_derivative_of_its_one_step_map(rigid_update):
         return out
 
     J = jacobian(one_step, 21)
-    # The filter's F is first order in ω dt (δθ' = δθ + T R_wb δω), the exact map differs by
-    # about T·|ω T|/2 in that block; elsewhere they agree to rounding.
+    # The filter's F is second order in ω dt (δθ' = δθ + T R_wb(mid-step) δω): the exact map
+    # differs by about T·|ω T|²/24 in that block (with R_wb at the step's end: T·|ω T|/2);
+    # elsewhere they agree to rounding.
     tol = np.full((21, 21), 1e-8)
-    tol[0:3, 3:6] = dt * np.linalg.norm(w) * dt
+    tol[0:3, 3:6] = dt * (np.linalg.norm(w) * dt) ** 2 / 10
     assert np.all(np.abs(F - J) <= tol), np.abs(F - J).max()
     assert np.abs(F[0:3, 3:6]).max() > 100 * tol[0, 3]          # the block is not trivial
 
@@ -170,8 +171,9 @@ def test_orientation_rate_generated_F_is_the_derivative_of_its_one_step_map():
     rng = np.random.default_rng(3)
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
-    w, dt = np.array([0.8, -1.1, 0.5]), 0.005
-    F = generated_F(rot(q).as_matrix(), dt)
+    w, dt = np.array([0.8, -1.1, 0.5]) * 8, 0.025     # fast rotation at 40 Hz: |ω T| = 0.3
+    mid = rot(q) * Rotation.from_rotvec(-0.5 * w * dt)   # the filter passes R_wb at mid-step
+    F = generated_F(mid.as_matrix(), dt)
     step = rotation_step(q, w, dt)
 
     def one_step(d):
@@ -179,7 +181,7 @@ def test_orientation_rate_generated_F_is_the_derivative_of_its_one_step_map():
 
     J = jacobian(one_step, N)
     tol = np.full((N, N), 1e-8)
-    tol[0:3, 3:6] = dt * np.linalg.norm(w) * dt
+    tol[0:3, 3:6] = dt * (np.linalg.norm(w) * dt) ** 2 / 10      # see the rigid_body test
     assert np.all(np.abs(F - J) <= tol), np.abs(F - J).max()
     assert np.abs(F[0:3, 3:6]).max() > 100 * tol[0, 3]
 

@@ -40,7 +40,10 @@ mean_total_6d_max: 2.25
 # reference field: orientation 1.817, orientation_rate 1.779, rigid_body 1.689. Now (fifth
 # session, see above): orientation_rate 1.418, rigid_body 1.657; limits these + 0.1. Eighth
 # session: orientation_rate's tilt low-pass keeps its gyroscope corrections (1.418 -> 1.400,
-# 6D 2.232 -> 2.221); its limit re-set to 1.400 + 0.1.
+# 6D 2.232 -> 2.221); its limit re-set to 1.400 + 0.1. Then F's δθ-δω block at mid-step (the
+# exact Jacobian to second order; at 40 Hz in fast rotation 4-10x less inclination error):
+# orientation_rate 1.400 -> 1.411 (6D 2.221 -> 2.246), rigid_body hand-held 1.657 -> 1.670,
+# defaults 2.242 -> 2.297 (the stationary and attached magnet trials 28, 30, 36); limits kept.
 mean_total_9d_max_orientation_rate: 1.50
 mean_total_9d_max_rigid_body: 1.76
 # rigid_body with its shipped defaults (no preset), 9D, when first set: 2.238 (the former

@@ -29,12 +29,20 @@ def rotation_noise(p: EkfParams, co: EkfCoefficients, dt: float
 
 
 def propagate_attitude(f: Any, t: float, gyr: ArrayLike, acc: ArrayLike | None) -> Any:
-    """Start an IMU step of ``f``: checks, stand-still detector, ``q`` stepped with the rate.
+    r"""Start an IMU step of ``f``: checks, stand-still detector, ``q`` stepped with the rate.
 
-    Returns ``(checked sample, (wx, wy, wz), q, R_wb rows)``, the sample being
-    ``(dt, gx, gy, gz, ax, ay, az, |acc|²)`` as from :meth:`.FrontEnd.accept_imu`, whose bool
-    result is returned instead when the sample ends there. ``f.state.q`` is not written; a new
-    ``dt`` calls ``f.discretise(dt)`` first.
+    Returns ``(checked sample, (wx, wy, wz), q, R_wb rows, R_wb rows at mid-step)``, the sample
+    being ``(dt, gx, gy, gz, ax, ay, az, |acc|²)`` as from :meth:`.FrontEnd.accept_imu`, whose
+    bool result is returned instead when the sample ends there. ``f.state.q`` is not written; a
+    new ``dt`` calls ``f.discretise(dt)`` first.
+
+    The mid-step rotation is what ``F``'s ``δθ``–``δω`` block takes: the world-frame change of
+    :math:`q \otimes \mathrm{Exp}(T\omega)` with ``ω`` is :math:`T R_{wb}(q_{k+1}) J_r(T\omega)
+    = T R_{wb}(q \otimes \mathrm{Exp}(T\omega/2))` up to terms of second order in ``|ω| T``.
+    With ``R_wb(q_{k+1})`` (wrong in the first order) each step's gyroscope correction, ``T``
+    times the rate's change, was turned by half the step's rotation: at 40 Hz in fast rotation
+    (8 rad/s) the inclination error of ``orientation_rate`` was 4 times the default model's,
+    of ``rigid_body`` 10 times (``test_ekf``).
     """
     fe = f.front
     r = fe.accept_imu(f, t, gyr, acc)
@@ -48,7 +56,8 @@ def propagate_attitude(f: Any, t: float, gyr: ArrayLike, acc: ArrayLike | None) 
         f.discretise(dt)
     w = s.omega
     q = zoh_step(s.q, w[0], w[1], w[2], dt)
-    return r, (w[0], w[1], w[2]), q, rotation_rows(*q)
+    qm = zoh_step(s.q, w[0], w[1], w[2], 0.5 * dt)
+    return r, (w[0], w[1], w[2]), q, rotation_rows(*q), rotation_rows(*qm)
 
 
 def align_attitude_rate(s: Any, gyr: ArrayLike, acc: ArrayLike) -> None:

@@ -9,6 +9,8 @@ ZOH step with ``ω`` held and the noise enters through the chain rule:
 
 :math:`q_{k+1} = q_k \otimes \mathrm{Exp}(T\omega_k),\ \omega_{k+1} = \omega_k + T v_k,\
 \delta\theta_{k+1} = \delta\theta_k + T R_{wb}\,\delta\omega_k + T^2 R_{wb} v_k`.
+``R_wb`` in the ``δω`` term is taken at mid-step,
+:math:`R_{wb}(q_k \otimes \mathrm{Exp}(T\omega_k/2))` (see :func:`.common.propagate_attitude`).
 
 The slides' ``G = [T²/4 S̄(q); T I]`` would put ``T²/2`` where ``T²`` stands: it models a
 gyroscope sampling the rate at the end of the step, while a MEMS gyroscope delivers the mean
@@ -204,18 +206,19 @@ class OrientationRateEKF(Filter):
         r = propagate_attitude(self, t, gyr, acc)
         if r.__class__ is bool:
             return r
-        (dt, gx, gy, gz, ax, ay, az, an2), (wx, wy, wz), (q0, q1, q2, q3), Rw = r
+        (dt, gx, gy, gz, ax, ay, az, an2), (wx, wy, wz), (q0, q1, q2, q3), Rw, Rm = r
         fe = self.front
         s, fs, p, co = self.state, fe.state, self.params, fe.coef
 
-        # Prediction (F (P + Q̃) Fᵀ, F = I + [T R on (θ, ω)]) and the gyroscope rows in one
-        # generated step, then the other rows. Scalar updates in sequence: D accumulates the
-        # error-state correction, so each innovation is taken at the state corrected so far.
+        # Prediction (F (P + Q̃) Fᵀ, F = I + [T R on (θ, ω)], R at mid-step: see
+        # propagate_attitude) and the gyroscope rows in one generated step, then the other
+        # rows. Scalar updates in sequence: D accumulates the error-state correction, so each
+        # innovation is taken at the state corrected so far.
         b0, b1, b2 = s.b
         nw2 = wx * wx + wy * wy + wz * wz
         rg = (co.gyro_var + co.scale_var * nw2) / dt
         P, D = _predict_gyro(s.P, _ZERO, (gx - wx - b0, gy - wy - b1, gz - wz - b2), rg,
-                             Rw, dt, self._q_diag)
+                             Rm, dt, self._q_diag)
         if co.heading_scale_var:
             # The heading's rate-proportional process noise (see heading_scale_noise); added
             # after the gyroscope rows, which do not involve it (the same P results).

@@ -235,7 +235,7 @@ class RigidBodyEKF(Filter):
         r = propagate_attitude(self, t, gyr, acc)
         if r.__class__ is bool:
             return r
-        (dt, gx, gy, gz, ax, ay, az, _), (wx, wy, wz), q, Rw = r
+        (dt, gx, gy, gz, ax, ay, az, _), (wx, wy, wz), q, Rw, Rm = r
         fe = self.front
         s, fs, p, co = self.state, fe.state, self.params, fe.coef
         s.q = list(q)
@@ -249,8 +249,9 @@ class RigidBodyEKF(Filter):
             x[3 + i] = f3 * pi + f4 * vi + f5 * ai
             x[6 + i] = f6 * pi + f7 * vi + f8 * ai
 
-        # Covariance: F (P + Q̃) Fᵀ (see _discretise); F's θω block is T R_wb.
-        self._F.ravel()[self._iF] = [dt * r for r in Rw]
+        # Covariance: F (P + Q̃) Fᵀ (see _discretise); F's θω block is T R_wb at mid-step
+        # (see propagate_attitude).
+        self._F.ravel()[self._iF] = [dt * r for r in Rm]
         P = s.P + self._Q
         P = np.dot(np.dot(self._F, P), self._F.T)
         nw2 = wx * wx + wy * wy + wz * wz
