@@ -67,6 +67,25 @@ def feed(iron, b, m_ref, n=2000):
     return iron
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_a_window_that_spans_no_rotation_tells_no_offset(seed):
+    """At rest, with the magnetometer's noise along one direction (found by a user's test): the
+    sphere fit's normal matrix is all but singular, and its inverse had negative diagonal
+    entries, so the offset's standard error took the root of a negative number and the filter
+    raised ValueError (replay aborted; the node dropped the IMU message)."""
+    rng = np.random.default_rng(seed)
+    n, rate = 4000, 200.0
+    t = np.arange(n) / rate
+    u = rng.uniform(-0.5, 0.5, n)
+    mag = np.column_stack((0.1e-6 * u, 20e-6 - 0.1e-6 * u, -44e-6 + 0.05e-6 * u))
+    gyr = rng.normal(0.0, 2e-3, (n, 3))
+    acc = np.array([0.0, 0.0, 9.80665]) + rng.normal(0.0, 0.02, (n, 3))
+    p = EkfParams()
+    f = make_filter(p)
+    r = run_batch(p, t, gyr, acc, t, mag, ekf=f)
+    assert np.all(np.isfinite(r.q)) and not any(f.front.hard_iron.offset)
+
+
 @pytest.mark.parametrize('share_at_reference', [0.0, 1.0, 0.55])
 def test_an_offset_present_when_the_reference_was_learnt_relearns_it(share_at_reference):
     """Apply an offset; re-learn the reference only if it was there when that was learnt.

@@ -241,11 +241,16 @@ class BodyIronTest:
         b = th[:3]
         r2 = th[3] + b @ b
         ss = self.Syy - 2 * th @ self.Sy + th @ self.S @ th
-        if not r2 > 0 or not ss >= 0:
+        # A window that spans no rotation (at rest, or noise along one direction) leaves S all
+        # but singular: its inverse is then rounding, with diagonal entries that may be
+        # negative or the fit not finite. No offset is told from such a window.
+        dmax = max(Si[0, 0], Si[1, 1], Si[2, 2])
+        if not (r2 > 0 and ss >= 0 and dmax > 0 and math.isfinite(dmax)
+                and min(Si[0, 0], Si[1, 1], Si[2, 2], Si[3, 3]) > 0):
             return None
         r = math.sqrt(r2)
         s2 = ss / (self.n - 4)
-        se = math.sqrt(s2 * max(Si[0, 0], Si[1, 1], Si[2, 2]))
+        se = math.sqrt(s2 * dmax)
         residual = math.sqrt(s2) / (2 * r)
         try:
             th_up = np.linalg.solve(self.U, self.Uy)     # (u·b, the field's vertical)
