@@ -124,11 +124,26 @@ def test_calibrate_writes_a_params_file_that_loads(tmp_path, capsys):
     assert 'residual RMS' in text.out and 'gyro bias at rest' in text.out
     values = load_params_file(out)
     assert np.allclose(values['gyro_bias_init'], cfg.gyro_bias, atol=1e-3)
-    assert np.linalg.norm(values['mag_hard_iron']) < 0.01 * 48e-6     # no hard iron simulated
+    # No iron simulated: the raw field lies on a sphere, so no magnetometer fit is written.
+    assert 'mag_hard_iron' not in values and 'looks calibrated' in text.err
     assert (tmp_path / 'c.png').stat().st_size > 5000
     assert (tmp_path / 'a.png').stat().st_size > 5000
     raw = yaml.safe_load(out.read_text())
-    assert set(raw['/**']['ros__parameters']) >= {'gyro_bias_init', 'mag_hard_iron'}
+    assert set(raw['/**']['ros__parameters']) >= {'gyro_bias_init', 'rest_bias_noise_density'}
+    # Forced (factor 1), the fit of the calibrated field is written and nearly the identity.
+    assert cal_cli.main([str(bag), '--output', str(out), '--mag-min-improvement', '1']) == 0
+    assert np.linalg.norm(load_params_file(out)['mag_hard_iron']) < 0.01 * 48e-6
+
+
+def test_calibrate_writes_the_iron_of_a_sensor_that_needs_it(tmp_path, capsys):
+    cfg = SimConfig(duration=90.0, seed=5, max_rate=2.0, hard_iron=(3e-6, -2e-6, 1e-6))
+    out = tmp_path / 'cal.yaml'
+    assert cal_cli.main([str(write_sim_bag(tmp_path / 'cal', cfg)), '--output', str(out)]) == 0
+    capsys.readouterr()
+    values = load_params_file(out)
+    assert np.linalg.norm(np.array(values['mag_hard_iron']) - cfg.hard_iron) < 0.3e-6
+    with pytest.raises(SystemExit):
+        cal_cli.main([str(tmp_path / 'cal'), '--mag-min-improvement', '0.5'])
 
 
 @pytest.mark.broad
@@ -143,7 +158,10 @@ def test_calibrate_on_broad(broad_dir, tmp_path, capsys):
     # The bias read off at rest is the sidecar's rest mean (BROAD's own check).
     assert np.allclose(values['gyro_bias_init'], side['checks']['gyr_mean_rest_rad_s'],
                        atol=5e-4)
-    assert 'mag_hard_iron' in values and 'directions covered' in text.out
+    # A calibrated magnetometer in a lab: the fit lowers the residual 1.27 times only (written,
+    # it turned this trial's heading from 1.53° to 2.68°): not written, with the reason.
+    assert 'mag_hard_iron' not in values and 'looks calibrated' in text.err
+    assert 'residual RMS' in text.out
     # One pose at rest only: the accelerometer fit is refused with a warning.
     assert 'accelerometer calibration skipped' in text.err
     # An attached magnet for part of the trial: no single ellipsoid, no magnetometer fit.

@@ -1,8 +1,11 @@
 """``calibrate``: sensor calibration from a bag, written as a params file the node and replay load.
 
     calibrate BAG [--output calibration.yaml] [--plot calibration.png] [--allan allan.png]
+        [--mag-min-improvement 2]
 
-* magnetometer: ellipsoid fit (hard-iron offset, soft-iron matrix) over all samples;
+* magnetometer: ellipsoid fit (hard-iron offset, soft-iron matrix) over all samples, written
+  when it explains the field's norm clearly better than the raw field (a calibrated sensor is
+  left alone);
 * accelerometer: ellipsoid fit with radius ``gravity`` over quasi-static samples (offset and
   scale/misalignment), only when they cover enough directions;
 * gyroscope: bias read off the stand-still segments;
@@ -30,6 +33,19 @@ from ..ros.params import _yaml_value
 MIN_COVERAGE = 0.5
 """Share of direction bins below which a fit is skipped, with a warning (mag and acc)."""
 
+MAG_MIN_IMPROVEMENT = 2.0
+"""Factor by which the ellipsoid must lower the field norm's residual RMS to be written.
+
+A magnetometer that is calibrated already (or nearly) leaves the norm varying by what the room's
+field and the noise make it vary, and an ellipsoid fitted to that follows the room as much as the
+sensor. On the BROAD trials (a calibrated magnetometer in a lab) the fits that pass the other
+tests lowered the residual by 1.02-1.5 times and offset the field by up to 3.9 µT; written, they
+turned the shipped filter's heading on trial 07 from 1.37° to 8.49° and on 01 from 1.53° to
+2.68° (review ux21), while on 03 and 24 they helped (1.73° to 1.31°, 0.99° to 0.88°). A sensor
+that needs a calibration varies by much more than its fit's residual: hard iron of 3.7, 10.2 and
+24.7 µT gives 6, 17 and 46 times in simulation (seed 5, 90 s). Trial 26 (a phone on the sensor)
+gives 2.95 times and is written, though its heading goes from 1.51° to 1.78°."""
+
 
 def quasi_static(rec: ImuRecording, window: float = 0.3, acc_std: float = 0.15,
                  gyro_max: float = 0.2) -> np.ndarray:
@@ -43,8 +59,13 @@ def quasi_static(rec: ImuRecording, window: float = 0.3, acc_std: float = 0.15,
     return (dev < acc_std) & (np.linalg.norm(rec.gyr, axis=1) < gyro_max)
 
 
-def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print) -> dict[str, Any]:
-    """Return the calibration of one recording: parameters, fits and diagnostics."""
+def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print,
+              mag_min_improvement: float = MAG_MIN_IMPROVEMENT) -> dict[str, Any]:
+    """Return the calibration of one recording: parameters, fits and diagnostics.
+
+    The magnetometer's fit is written only when it lowers the norm's residual RMS by
+    ``mag_min_improvement`` (see :data:`MAG_MIN_IMPROVEMENT`).
+    """
     out: dict[str, Any] = {'params': {}, 'fits': {}}
     rest = rest_segments(rec.t_imu, rec.gyr, rec.acc)
     out['rest_fraction'] = float(rest.mean())
@@ -69,6 +90,13 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print) -> dict[s
             warn(f'magnetometer directions cover only {100 * fm.coverage:.0f}% of the sphere: '
                  'the fit is poorly constrained; magnetometer calibration skipped (turn the '
                  'sensor through more orientations)')
+        elif fm.rms_before < mag_min_improvement * fm.rms_after:
+            warn(f'the raw magnetometer field already lies on a sphere about as well as the '
+                 f'fit (residual RMS {fm.rms_before * 1e6:.3g} → {fm.rms_after * 1e6:.3g} µT, '
+                 f'{fm.rms_before / fm.rms_after:.2f} times lower, less than '
+                 f'{mag_min_improvement:g}): it looks calibrated, and a fit this weak follows '
+                 "the room's field rather than the sensor; magnetometer calibration not "
+                 'written (--mag-min-improvement to change the factor)')
         else:
             out['params']['mag_hard_iron'] = fm.offset.tolist()
             out['params']['mag_soft_iron'] = fm.matrix.reshape(-1).tolist()
@@ -171,7 +199,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--output', default='calibration.yaml', help='params file to write')
     ap.add_argument('--plot', help='PNG of the norms before and after')
     ap.add_argument('--allan', help='also identify the noise; PNG of the Allan curves')
+    ap.add_argument('--mag-min-improvement', type=float, default=MAG_MIN_IMPROVEMENT,
+                    help='write the magnetometer fit only if it lowers the norm\'s residual '
+                         'RMS by this factor (default %(default)g; 1 = whenever it fits)')
     a = ap.parse_args(argv)
+    if not a.mag_min_improvement >= 1.0:
+        ap.error('--mag-min-improvement must be at least 1')
 
     def warn(msg: str) -> None:
         print(f'calibrate: warning: {msg}', file=sys.stderr)
@@ -181,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BagError as exc:
         print(f'calibrate: {exc}', file=sys.stderr)
         return 2
-    res = calibrate(rec, a.gravity, warn)
+    res = calibrate(rec, a.gravity, warn, a.mag_min_improvement)
     params = res['params']
     for key, unit, s, applied in (('mag', 'µT', 1e6, 'mag_hard_iron'),
                                   ('acc', 'm/s²', 1.0, 'acc_offset')):
