@@ -132,3 +132,25 @@ def test_output_bag_equals_the_core_run_on_the_same_input(tmp_path):
     assert np.array_equal(wo, ref.omega)
     stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in imu])
     assert np.array_equal(stamps - stamps[0], ns - ns[0])
+
+
+def test_replay_says_how_much_of_the_movement_came_before_alignment(tmp_path, capsys):
+    # A short first rest and a tight alignment bound: the filter aligns at the second rest, and
+    # the movement samples before are not scored; replay says how many (review ux21: it did
+    # not).
+    from orientation_estimator.tools.simulate import main as simulate_main
+    bag = tmp_path / 'sim'                  # simulate writes the movement phases' sidecar
+    assert simulate_main([str(bag), '--duration', '20', '--seed', '3', '--first-rest',
+                          '0.3']) == 0
+    capsys.readouterr()
+    tight = ['-p', 'aligned_tilt_std:=0.01', '-p', 'use_mag:=false']
+    assert main([str(bag), *tight, '--no-progress', '--json']) == 0
+    m = json.loads(capsys.readouterr().out)['metrics']
+    assert m['not_aligned_in_scope'] > 0 and m['samples_scored'] > 0, m
+    assert main([str(bag), *tight, '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert f'not scored: {m["not_aligned_in_scope"]} samples of the movement phases' in text
+    assert main([str(bag), '--no-progress', '--json']) == 0
+    # With the shipped bounds (9D: the heading too) it aligns within the first second of motion.
+    assert json.loads(capsys.readouterr().out)['metrics']['not_aligned_in_scope'] < 200 < m[
+        'not_aligned_in_scope']

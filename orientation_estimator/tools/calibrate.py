@@ -200,7 +200,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--plot', help='PNG of the norms before and after')
     ap.add_argument('--allan', help='also identify the noise; PNG of the Allan curves')
     ap.add_argument('--mag-min-improvement', type=float, default=MAG_MIN_IMPROVEMENT,
-                    help='write the magnetometer fit only if it lowers the norm\'s residual '
+                    help="write the magnetometer fit only if it lowers the norm's residual "
                          'RMS by this factor (default %(default)g; 1 = whenever it fits)')
     a = ap.parse_args(argv)
     if not a.mag_min_improvement >= 1.0:

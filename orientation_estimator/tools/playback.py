@@ -251,20 +251,22 @@ def position_errors(res: ReplayResult) -> dict[str, float]:
 
 def _scored(res: ReplayResult, sidecar: Path | None
             ) -> tuple[NDArray[np.int64], NDArray[np.bool_], str, groundtruth.GroundTruth]:
-    """Return the stamps, the mask scored, what it covers and the ground truth of a replay."""
+    """Return the stamps, the mask scored, what it covers, the ground truth of a replay and how
+    many samples of what it covers came before the filter aligned (not scored)."""
     st = np.array(res.stamps_ns, dtype=np.int64)
-    mask = np.array(res.aligned, dtype=bool)
+    aligned = np.array(res.aligned, dtype=bool)
+    scope = np.ones(len(st), dtype=bool)
     where = 'all aligned samples'
     if sidecar is not None:
         iv = json.loads(sidecar.read_text()).get('movement_intervals_ns')
         if iv:
-            mv = np.zeros(len(st), dtype=bool)
+            scope[:] = False
             for a, b in iv:
-                mv |= (st >= a) & (st <= b)
-            mask &= mv
+                scope |= (st >= a) & (st <= b)
             where = 'movement phases'
+    mask = aligned & scope
     gt = groundtruth.GroundTruth(np.array(res.gt_ns, dtype=np.int64), np.array(res.gt_q))
-    return st, mask, where, gt
+    return st, mask, where, gt, int(np.count_nonzero(scope & ~aligned))
 
 
 def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = 'auto',
@@ -275,13 +277,14 @@ def score(res: ReplayResult, sidecar: Path | None, use_mag: bool, align: str = '
     mounting if asked) as :func:`orientation_estimator.eval.groundtruth.score` does; ``auto``
     with a BROAD sidecar in 9D aligns nothing (its ground truth is ENU: BROAD's own metric).
     """
-    st, mask, where, gt = _scored(res, sidecar)
+    st, mask, where, gt, unaligned = _scored(res, sidecar)
     align = groundtruth.effective_align(align, use_mag, sidecar is not None)
     c = np.array(res.cov_xy)
     cov = np.stack((np.stack((c[:, 0], c[:, 1]), 1), np.stack((c[:, 1], c[:, 2]), 1)), 1)
     m: dict[str, Any] = groundtruth.score(st, np.array(res.q), gt, mask, use_mag, align,
                                           mounting, cov)
     m['scored_over'] = where
+    m['not_aligned_in_scope'] = unaligned         # samples of that scope not scored: aligning
     m['alignment'] = align
     return m
 
@@ -307,7 +310,7 @@ def plot(res: ReplayResult, path: str | Path, use_mag: bool, align: str = 'auto'
     drawn = None
     a = None
     if res.gt_ns:
-        _, mask, _, gt = _scored(res, sidecar)
+        _, mask, _, gt, _ = _scored(res, sidecar)
         a = groundtruth.align_to(st, q, gt, mask, use_mag,
                                  groundtruth.effective_align(align, use_mag,
                                                              sidecar is not None), mounting)

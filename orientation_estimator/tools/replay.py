@@ -334,6 +334,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'total {m["total"]:.2f}°, heading {m["heading"]:.2f}°, '
                   f'inclination {m["inclination"]:.2f}°; tilt error inside 2σ: '
                   f'{100 * m["inclination_within_2sigma"]:.1f}%')
+            if m['not_aligned_in_scope']:
+                what = (' of the movement phases' if m['scored_over'] == 'movement phases'
+                        else '')
+                print(f'not scored: {m["not_aligned_in_scope"]} samples{what}, before the '
+                      'filter aligned')
         if 'position_rms_m' in res.metrics:
             m = res.metrics
             print(f'position error: RMS {m["position_rms_m"]:.2f} m, final '
