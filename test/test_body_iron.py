@@ -69,10 +69,13 @@ def feed(iron, b, m_ref, n=2000):
 
 @pytest.mark.parametrize('seed', range(4))
 def test_a_window_that_spans_no_rotation_tells_no_offset(seed):
-    """At rest, with the magnetometer's noise along one direction (found by a user's test): the
+    """A sphere fit of a window without rotation tells no offset, and raises nothing.
+
+    At rest, with the magnetometer's noise along one direction (found by a user's test): the
     sphere fit's normal matrix is all but singular, and its inverse had negative diagonal
     entries, so the offset's standard error took the root of a negative number and the filter
-    raised ValueError (replay aborted; the node dropped the IMU message)."""
+    raised ValueError (replay aborted; the node dropped the IMU message).
+    """
     rng = np.random.default_rng(seed)
     n, rate = 4000, 200.0
     t = np.arange(n) / rate

@@ -390,10 +390,12 @@ def test_heading_scale_noise_widens_the_heading_alone_by_its_rate(model):
 
 
 def test_rate_models_hold_up_in_fast_motion_at_low_rates():
-    """The rate-state models in fast hand-held motion (8 rad/s; the lever arm accelerates the
-    sensor) at 100 Hz and 40 Hz, and in fast rotation alone at 40 Hz, 6D, against the default
-    model (gyroscope as input). Two things made them fall behind (the ratios of inclination
-    errors here before and after; 2σ coverage of the tilt errors):
+    """The rate-state models keep up with the default model in fast motion at low rates.
+
+    Fast hand-held motion (8 rad/s; the lever arm accelerates the sensor) at 100 Hz and 40 Hz,
+    and fast rotation alone at 40 Hz, 6D, against the default model (gyroscope as input). Two
+    things made them fall behind (the ratios of inclination errors here before and after; 2σ
+    coverage of the tilt errors):
 
     - ``orientation_rate``'s tilt low-pass lost each step's gyroscope correction from its
       memory (3.0, 6.2 and 4.0 times; 47 % inside 2σ at 40 Hz);

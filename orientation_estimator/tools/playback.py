@@ -251,8 +251,10 @@ def position_errors(res: ReplayResult) -> dict[str, float]:
 
 def _scored(res: ReplayResult, sidecar: Path | None
             ) -> tuple[NDArray[np.int64], NDArray[np.bool_], str, groundtruth.GroundTruth]:
-    """Return the stamps, the mask scored, what it covers, the ground truth of a replay and how
-    many samples of what it covers came before the filter aligned (not scored)."""
+    """Return the stamps, the mask scored, its scope, the ground truth and the unaligned count.
+
+    The last is how many samples of the scope came before the filter aligned (not scored).
+    """
     st = np.array(res.stamps_ns, dtype=np.int64)
     aligned = np.array(res.aligned, dtype=bool)
     scope = np.ones(len(st), dtype=bool)
