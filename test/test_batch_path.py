@@ -14,7 +14,8 @@ import pytest
 from bagtools import TS, imu_raw, mag_raw, write_sim_bag
 from orientation_estimator.ros import cdr
 from orientation_estimator.ros.batch import IMU, MAG, run_chunk
-from orientation_estimator.ros.pipeline import Pipeline, bit_equal
+from orientation_estimator.ros.compare import bit_equal
+from orientation_estimator.ros.pipeline import Pipeline
 from orientation_estimator.tools.bagio import open_bag, iter_messages
 from orientation_estimator.tools.demo import SAMPLE
 from orientation_estimator.tools.playback import replay_bag

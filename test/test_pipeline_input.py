@@ -4,7 +4,8 @@ import pytest
 
 from bagtools import imu_raw
 from orientation_estimator.ros import cdr
-from orientation_estimator.ros.pipeline import RESTART_CONFIRM, Pipeline, bit_equal
+from orientation_estimator.ros.compare import bit_equal
+from orientation_estimator.ros.pipeline import RESTART_CONFIRM, Pipeline
 
 T0 = 1_700_000_000_000_000_000
 

@@ -10,14 +10,11 @@ reason and warned about at most once per ``WARN_PERIOD`` seconds per reason.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import struct
 import time
 from collections import Counter
 from typing import Any, Callable, Mapping
 
-import numpy as np
 
 from . import cdr
 from .cdr import is_finite
@@ -73,28 +70,6 @@ def learn_period(period_ns: float | None, dt_ns: int, max_dt_ns: int) -> tuple[f
     """Return the running mean period after a fused step of ``dt_ns``, and its forward limit."""
     period = float(dt_ns) if period_ns is None else period_ns + PERIOD_GAIN * (dt_ns - period_ns)
     return period, forward_limit(period, max_dt_ns)
-
-
-def bit_equal(a: Any, b: Any) -> bool:
-    """Return whether two states are equal to the bit, recursively (NaN equals NaN).
-
-    Dataclasses field by field, sequences, dicts and numpy arrays element by element, floats
-    by their IEEE bytes (so ``-0.0 != 0.0``).
-    """
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, float):
-        return struct.pack('<d', a) == struct.pack('<d', b)
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(bit_equal(x, y) for x, y in zip(a, b))
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(bit_equal(a[k], b[k]) for k in a)
-    if dataclasses.is_dataclass(a):
-        return all(bit_equal(getattr(a, f.name), getattr(b, f.name))
-                   for f in dataclasses.fields(a))
-    return bool(a == b)
 
 
 class Pipeline:
