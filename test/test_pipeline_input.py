@@ -5,7 +5,8 @@ import pytest
 from bagtools import imu_raw
 from orientation_estimator.ros import cdr
 from orientation_estimator.ros.compare import bit_equal
-from orientation_estimator.ros.pipeline import RESTART_CONFIRM, Pipeline
+from orientation_estimator.ros.pipeline import Pipeline
+from orientation_estimator.ros.timeline import RESTART_CONFIRM
 
 T0 = 1_700_000_000_000_000_000
 

@@ -137,6 +137,11 @@ class Filter(ABC):
         return self.front.state.status
 
     @property
+    def at_rest(self) -> bool:
+        """Whether the rest detector reports a stand-still after the latest IMU sample."""
+        return self.front.state.at_rest
+
+    @property
     def aligned(self) -> bool:
         """Whether the estimate is good enough to publish."""
         return self.front.state.status == Status.RUNNING

@@ -11,14 +11,16 @@ counts and totals, bit for bit).
 
 Anything else makes it return None with the pipeline untouched, and the caller feeds that run
 one message at a time: a check that would fire (NaN, zero vectors, implausible values, units,
-frames, a "not provided" covariance, a stamp off the timeline, a gap, a magnetometer sample out
-of order or late beyond the timeline, more pending magnetometer samples than the pipeline
-keeps), messages that do not all share one layout, held messages, and the outputs it does not
-encode in bulk (``rigid_body``'s navigation, a published world other than ENU).
+frames, a "not provided" covariance, a stamp off the timeline, a gap, an accelerometer off
+``gravity`` at rest, a magnetometer sample out of order, zero-stamped, late beyond the timeline
+or taken while the IMU messages are all dropped, more pending magnetometer samples than the
+pipeline keeps), messages that do not all share one layout, held messages, and the outputs it
+does not encode in bulk (``rigid_body``'s navigation, a published world other than ENU).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,8 +29,9 @@ import numpy as np
 from . import cdr
 from ..core import Reject, Status
 from .odometry import UNKNOWN_VARIANCE
-from .pipeline import (ACC_LIMIT, BACKWARDS_RESET_NS, GYRO_LIMIT, MAG_NORM_RANGE,
-                       MAX_PENDING_MAG, Pipeline, learn_period)
+from .pipeline import (ACC_LIMIT, ACC_UNITS_TOLERANCE, GYRO_LIMIT, MAG_NORM_RANGE,
+                       MAX_PENDING_MAG, Pipeline)
+from .timeline import BACKWARDS_RESET_NS, learn_period
 
 IMU, MAG = 0, 1
 """Kinds of the messages of a run."""
@@ -115,6 +118,7 @@ def run_chunk(pipe: Pipeline, kinds: list[int], raws: list[bytes]) -> ChunkOutpu
         return None
     pipe.imu_in += len(imu_raw)
     pipe.mag_in += len(mag_raw)
+    pipe.imu_in_at_fuse = pipe.imu_in                # every IMU message of the run was fused
     return out
 
 
@@ -127,7 +131,7 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
     gyr, acc = fi[:, 13:16].tolist(), fi[:, 25:28].tolist()
     epoch, last, last_mag = pipe.epoch_ns, pipe.last_imu_ns, pipe.last_mag_ns
     period, fwd = pipe.period_ns, pipe._forward_ns
-    max_dt = pipe._max_dt_ns
+    max_dt, g = pipe._max_dt_ns, pipe.values['gravity']
     pend = list(pipe.mag_pending)
     counts: dict[str, int] = {}
     mag_used = 0
@@ -140,9 +144,12 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
                 continue
             ns = mag_ns[k]
             if epoch is None:
+                if pipe.imu_in != pipe.imu_in_at_fuse:
+                    raise _Abort                    # IMU messages came, none fused: warned
                 counts['mag_before_imu'] = counts.get('mag_before_imu', 0) + 1
                 continue
-            if last is not None and not (last - BACKWARDS_RESET_NS <= ns <= last + max_dt):
+            if ns == 0 or (last is not None
+                           and not (last - BACKWARDS_RESET_NS <= ns <= last + max_dt)):
                 raise _Abort
             if last_mag is not None and ns <= last_mag:
                 raise _Abort
@@ -171,6 +178,8 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         gaps = counters[Reject.GAP]
         if not update_imu((ns - epoch) * 1e-9, gyr[i], acc[i]) or counters[Reject.GAP] != gaps:
             raise _Abort
+        if f.at_rest and abs(math.hypot(*acc[i]) - g) > ACC_UNITS_TOLERANCE * g:
+            raise _Abort                            # acc_units: counted and warned one by one
         if last is not None and 0 < ns - last <= max_dt:
             period, fwd = learn_period(period, ns - last, max_dt)
         last = ns

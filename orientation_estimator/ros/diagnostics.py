@@ -13,7 +13,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-from .pipeline import Pipeline
+from .pipeline import GYRO_ONLY, Pipeline
 
 OK, WARN, ERROR = 0, 1, 2
 """diagnostic_msgs/DiagnosticStatus levels."""
@@ -25,8 +25,9 @@ expected sample periods)."""
 RATE_LOW = 0.5
 """The IMU rate over a window below this share of the expected rate is a WARN."""
 
-NOT_DROPS = ('resets', 'no_linear_acceleration', 'restart_held', 'mag_before_imu')
-"""Counts that are events, not dropped input."""
+NOT_DROPS = ('resets', 'no_linear_acceleration', 'restart_held', 'mag_before_imu',
+             'acc_units') + GYRO_ONLY
+"""Counts that are events or used messages, not dropped input."""
 
 
 @dataclass
@@ -109,6 +110,20 @@ class Diagnostics:
         self._stamps = (pl.imu_out, pl.last_imu_ns)
         expected = self.expected_rate or self._learned_rate
         dropped = {k: n for k, n in window.items() if k not in NOT_DROPS}
+        gyro_only = {k: n for k, n in window.items() if k in GYRO_ONLY}
+        why = {'mag_units': 'magnetometer not in tesla',
+               'acc_units': (f'accelerometer reads {pl.acc_units_norm:.2f} m/s² at rest, gravity '
+                             f'{pl.values["gravity"]:.2f} m/s²: not in m/s² (g?) or `gravity` '
+                             'wrong')}
+        causes = [text for k, text in why.items() if window.get(k)]
+        if dropped:
+            what = ', '.join(f'{k} {n}' for k, n in sorted(dropped.items()))
+            causes.append(f'{sum(dropped.values())} input messages dropped in the last '
+                          f'{dt:.1f} s: {what}')
+        if gyro_only:
+            what = ', '.join(f'{k} {n}' for k, n in sorted(gyro_only.items()))
+            causes.append(f'{sum(gyro_only.values())} IMU messages used without their '
+                          f'accelerometer (gyro-only) in the last {dt:.1f} s: {what}')
         stale = max(STALE_AFTER, 5.0 / expected) if expected else STALE_AFTER
         summary = pl.summary()
         status = summary['status']
@@ -128,13 +143,9 @@ class Diagnostics:
                                 f'IMU turned {math.degrees(summary["mag_frozen_turn"]):.0f}°: '
                                 'a frozen driver? Its readings are not fused')
         elif status != 'running':
-            level, msg = WARN, f'{status} (orientation not yet valid)'
-        elif window.get('mag_units'):
-            level, msg = WARN, 'magnetometer not in tesla: messages dropped'
-        elif dropped:
-            what = ', '.join(f'{k} {n}' for k, n in sorted(dropped.items()))
-            level, msg = WARN, (f'{sum(dropped.values())} input messages dropped in the last '
-                                f'{dt:.1f} s: {what}')
+            level, msg = WARN, '; '.join([f'{status} (orientation not yet valid)'] + causes)
+        elif causes:
+            level, msg = WARN, '; '.join(causes)
         elif expected and imu_rate < RATE_LOW * expected:
             level, msg = WARN, f'IMU rate {imu_rate:.1f} Hz, expected {expected:.1f} Hz'
         elif summary['mag_online_calibration']:

@@ -22,25 +22,11 @@ from ..core import (CalibrationNotices, Estimate, Reject, Status, format_calibra
                     make_filter, rotation)
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
+from .timeline import BACKWARDS_RESET_NS, RESTART_CONFIRM, forward_limit, learn_period
 from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
-
-BACKWARDS_RESET_NS = 1_000_000_000
-"""A stamp this much older than the last one leaves the timeline (smaller steps back: dropped)."""
-
-FORWARD_PERIODS = 5
-"""A step ahead longer than this many learned sample periods leaves the timeline (held)."""
-
-FORWARD_MIN_NS = 20_000_000
-"""... but a step ahead up to this long never does (timestamp jitter of fast IMUs)."""
-
-PERIOD_GAIN = 0.05
-"""Gain of the running mean of the sample period (steps up to ``max_dt`` between fused samples)."""
-
-RESTART_CONFIRM = 5
-"""Consecutive messages on a new timeline that confirm a restart (a looped bag) or a pause."""
 
 GYRO_LIMIT = 70.0
 """Largest plausible angular rate norm, rad/s: twice a 2000 °/s full scale (4000 °/s parts fit).
@@ -58,18 +44,14 @@ MAG_NORM_RANGE = (1e-7, 1e-3)
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
 
+ACC_UNITS_TOLERANCE = 0.3
+"""At rest, |acc| this far from ``gravity`` (a share of it) is counted ``acc_units`` (g?)."""
 
-def forward_limit(period_ns: float | None, max_dt_ns: int) -> int:
-    """Return the longest step ahead that stays on the timeline, ns (``period_ns``: learned)."""
-    if period_ns is None:
-        return max_dt_ns
-    return min(max_dt_ns, max(FORWARD_MIN_NS, int(FORWARD_PERIODS * period_ns)))
+GYRO_ONLY = ('non_finite_acc', 'zero_acc')
+"""Counts of IMU messages used without their accelerometer (gyro-only), not dropped."""
 
-
-def learn_period(period_ns: float | None, dt_ns: int, max_dt_ns: int) -> tuple[float, int]:
-    """Return the running mean period after a fused step of ``dt_ns``, and its forward limit."""
-    period = float(dt_ns) if period_ns is None else period_ns + PERIOD_GAIN * (dt_ns - period_ns)
-    return period, forward_limit(period, max_dt_ns)
+COUNT_PREFIX = {'non_finite_acc': 'gyro_only_', 'zero_acc': 'gyro_only_', 'acc_units': 'used_'}
+"""The summary's name prefix of counts of used messages (the others: ``dropped_``)."""
 
 
 class Pipeline:
@@ -115,6 +97,8 @@ class Pipeline:
         self.period_ns: float | None = None            # learned from the fused stamps
         self._forward_ns = self._max_dt_ns
         self._online_seen, self.notices = 0, CalibrationNotices()   # online changes seen
+        self.imu_in_at_fuse = self.imu_in          # imu_in after the last fused message
+        self.acc_units_norm = math.nan             # |acc| of the last acc_units sample, m/s²
 
     def snapshot(self) -> dict[str, Any]:
         """Return a copy of everything that decides the next outputs (compare: :func:`bit_equal`).
@@ -184,12 +168,13 @@ class Pipeline:
     def on_imu_msg(self, m: cdr.ImuIn) -> tuple[bytes, bytes | None] | None:
         """Process one decoded IMU message (see :meth:`on_imu`).
 
-        A stamp that leaves the timeline (more than ``BACKWARDS_RESET_NS`` back, or ahead by
-        more than ``FORWARD_PERIODS`` learned sample periods, at least ``FORWARD_MIN_NS``, at
-        most ``max_dt``) is held: if ``RESTART_CONFIRM`` consecutive messages follow it on the
-        new timeline, the source restarted (a looped bag) or paused, and the held messages are
-        fused (after a reset when time went back); if a message on the old timeline comes
-        first, the held ones were outliers and are dropped, the state untouched.
+        A stamp that leaves the timeline (:mod:`.timeline`: more than ``BACKWARDS_RESET_NS``
+        back, or ahead by more than ``FORWARD_PERIODS`` learned sample periods, at least
+        ``FORWARD_MIN_NS``, at most ``max_dt``) is held: if ``RESTART_CONFIRM`` consecutive
+        messages follow it on the new timeline, the source restarted (a looped bag) or paused,
+        and the held messages are fused (after a reset when time went back); if a message on
+        the old timeline comes first, the held ones were outliers and are dropped, the state
+        untouched.
         """
         if not self._check_frame(m.frame_id):
             return None
@@ -270,21 +255,25 @@ class Pipeline:
         """Run the filter on one IMU message whose frame, stamp and rate are checked."""
         ns = m.stamp_ns
         gyr, acc = m.gyr, m.acc
-        use_acc = True
+        no_acc = None
         if m.acc_cov[0] == -1.0:
-            self.counts['no_linear_acceleration'] += 1
-            use_acc = False
+            no_acc = 'no_linear_acceleration'
         elif not is_finite(acc):
-            self._reject('non_finite_acc', 'NaN/inf linear acceleration: gyro-only step')
-            use_acc = False
+            no_acc = 'non_finite_acc'
         elif acc[0] == 0.0 and acc[1] == 0.0 and acc[2] == 0.0:
-            self._reject('zero_acc', 'all-zero linear acceleration: gyro-only step')
-            use_acc = False
+            no_acc = 'zero_acc'
         if self.epoch_ns is None:
-            if not use_acc:
-                self.counts['not_aligned_no_acc'] += 1
+            if no_acc is not None:                   # dropped, so not counted as gyro-only
+                self._reject('not_aligned_no_acc', f'IMU message without a usable linear '
+                             f'acceleration ({no_acc}) dropped: the filter aligns on one')
                 return None
             self.epoch_ns = ns
+        if no_acc == 'no_linear_acceleration':
+            self.counts[no_acc] += 1
+        elif no_acc is not None:
+            what = 'NaN/inf' if no_acc == 'non_finite_acc' else 'all-zero'
+            self._reject(no_acc, f'{what} linear acceleration: gyro-only step')
+        use_acc = no_acc is None
         f = self.ekf
         if self.mag_pending:
             self._flush_mag(ns)
@@ -294,6 +283,8 @@ class Pipeline:
             return None
         if f.counters[Reject.GAP] != gaps:
             self._reject('gap', 'gap in IMU data longer than max_dt: re-aligning')
+        if use_acc and f.at_rest:
+            self._check_acc_units(acc)
         prev = self.last_imu_ns
         if prev is not None and 0 < ns - prev <= self._max_dt_ns:
             self.period_ns, self._forward_ns = learn_period(self.period_ns, ns - prev,
@@ -302,7 +293,16 @@ class Pipeline:
         if self.frame_id is None:
             self.frame_id = m.frame_id               # the frame of the first fused message
         self.imu_out += 1
+        self.imu_in_at_fuse = self.imu_in
         return self._encode(m)
+
+    def _check_acc_units(self, acc: tuple[float, float, float]) -> None:
+        """Count and warn of a sample at rest whose norm is not ``gravity`` (it is still used)."""
+        a, g = math.hypot(*acc), self.values['gravity']
+        if abs(a - g) > ACC_UNITS_TOLERANCE * g:
+            self.acc_units_norm = a
+            self._reject('acc_units', f'accelerometer reads {a:.2f} m/s² at rest, gravity '
+                         f'{g:.2f} m/s²: not in m/s² (g?) or `gravity` wrong')
 
     def on_mag(self, raw: bytes) -> bool:
         """Queue one serialised ``sensor_msgs/MagneticField``; return whether it was accepted.
@@ -336,7 +336,10 @@ class Pipeline:
                          'sensor_msgs/MagneticField is in tesla; message dropped')
             return False
         if self.epoch_ns is None:
-            self.counts['mag_before_imu'] += 1
+            if self.imu_in == self.imu_in_at_fuse:
+                self.counts['mag_before_imu'] += 1
+            else:
+                self._reject_mag_no_imu()
             return False
         frame = self.values['mag_frame_id'] or self.frame_id
         if m.frame_id != frame:
@@ -344,6 +347,10 @@ class Pipeline:
                          f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id)')
             return False
         ns = m.stamp_ns
+        if ns == 0:
+            self._reject('mag_zero_stamp', 'magnetometer message with a zero stamp dropped '
+                         '(driver not setting header.stamp?)')
+            return False
         last = self.last_imu_ns
         if last is not None and not (last - BACKWARDS_RESET_NS <= ns <= last + self._max_dt_ns):
             # (else one stray future stamp would make every later message "out of order")
@@ -351,16 +358,25 @@ class Pipeline:
                          f'({(ns - last) * 1e-9:+.3f} s) dropped')
             return False
         if self.last_mag_ns is not None and ns <= self.last_mag_ns:
-            self._reject('mag_out_of_order', 'magnetometer message out of order dropped')
+            key = 'mag_duplicate_stamp' if ns == self.last_mag_ns else 'mag_out_of_order'
+            self._reject(key, f'magnetometer message dropped: {key[4:].replace("_", " ")}')
             return False
         self.last_mag_ns = ns
         if self.last_imu_ns is not None and ns < self.last_imu_ns:
             self.counts['mag_late'] += 1
         if len(self.mag_pending) >= MAX_PENDING_MAG:
             self.mag_pending.pop(0)
-            self._reject('mag_overflow', 'magnetometer messages without IMU messages: dropped')
+            if self.imu_in == self.imu_in_at_fuse:
+                self._reject('mag_overflow', 'magnetometer messages without IMU messages: '
+                             'dropped')
+            else:
+                self._reject_mag_no_imu()
         self.mag_pending.append((ns, m.mag))
         return True
+
+    def _reject_mag_no_imu(self) -> None:
+        self._reject('mag_imu_not_fused', 'magnetometer message dropped: IMU messages arrive '
+                     'but none is fused (see their drop reasons)')
 
     def _flush_mag(self, imu_ns: int) -> None:
         """Fuse the pending magnetometer samples older than the IMU sample at ``imu_ns``.
@@ -471,5 +487,5 @@ class Pipeline:
         for r in Reject:
             out['filter_' + r.name.lower()] = h.counters[r]
         for k, n in sorted(self.counts.items()):
-            out['dropped_' + k] = n
+            out[COUNT_PREFIX.get(k, 'dropped_') + k] = n
         return out
