@@ -29,7 +29,7 @@
 
 /**:
   ros__parameters:
-    # estimator model (see the header above) [read-only]
+    # estimator model: orientation (q, gyro bias; the gyroscope as input), orientation_rate (q, body rate, gyro bias; the gyroscope as a measurement) or rigid_body (p, v, a, q, rate, acc and gyro biases; stand-still updates) [read-only]
     #   default orientation, one of orientation | orientation_rate | rigid_body
     model: orientation
     # axes of the published orientation: enu (REP-103), ned or nwu (imu_filter_madgwick's choices) [read-only]
@@ -179,8 +179,8 @@
     # Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning
     #   default 0.0, range [0, 0.001]
     mag_reference_norm: 0.0
-    # magnetic dip (inclination), rad, positive down; -100 = learn while aligning
-    #   default -100.0, range [-100, 1.5708]
+    # magnetic dip (inclination), rad, positive down, in [-π/2, π/2]; exactly -100 = learn while aligning
+    #   default -100.0, range [-1.5708, 1.5708] or exactly -100 (learn it)
     mag_reference_dip: -100.0
     # time of magnetometer samples averaged to learn the reference, s
     #   default 1.0, range [0.01, 600]

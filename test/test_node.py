@@ -35,7 +35,7 @@ from sensor_msgs.msg import Imu, MagneticField  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from orientation_estimator.ros.node import (QUEUE_DEPTH, OrientationEstimatorNode,  # noqa: E402
-                                            StartupError, make_executor)
+                                            StartupError, exit_summary, make_executor)
 
 pytestmark = pytest.mark.ros
 
@@ -196,6 +196,27 @@ def test_live_parameter_changes(tmp_path):
         assert not r.successful
     finally:
         h.close()
+
+
+def test_mag_reference_dip_live_is_exactly_minus_100_or_a_dip():
+    """Review ux21 L1: -50 was accepted (and meant "learn"), -2 refused against the range."""
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    try:
+        n = OrientationEstimatorNode(context=ctx)
+        d = n.describe_parameter('mag_reference_dip')
+        assert d.additional_constraints == 'exactly -100 (learn it) or in [-1.5708, 1.5708]'
+        assert d.floating_point_range[0].from_value == -100.0
+        for bad in (-50.0, -2.0):
+            r = n.set_parameters([Parameter('mag_reference_dip', value=bad)])[0]
+            assert not r.successful and 'or exactly -100: learn it' in r.reason, r.reason
+        assert n.set_parameters([Parameter('mag_reference_dip', value=1.1)])[0].successful
+        assert n.pipeline.ekf.params.mag_reference_dip == 1.1
+        assert n.set_parameters([Parameter('mag_reference_dip', value=-100.0)])[0].successful
+        assert math.isnan(n.pipeline.ekf.params.mag_reference_dip)
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 def good_stream(n=600, rate=100.0, t0=1_700_000_000_000_000_000):
@@ -423,6 +444,10 @@ def test_namespace_and_remapping_apply_to_every_topic(tmp_path):
         assert n.pub_imu.topic_name == '/robot/imu/data'
         assert n.pub_odom.topic_name == '/robot/odometry/imu'
         assert n.resolve_service_name(n.srv_reset.srv_name) == '/robot/orientation_estimator/reset'
+        # Two nodes in two namespaces: distinct diagnostics names (a diagnostic_aggregator
+        # keys on them), and the exit line names the node as such.
+        assert n.diagnostic_status().name == '/robot/orientation_estimator: orientation filter'
+        assert exit_summary(n).startswith('[/robot/orientation_estimator] 0 IMU and 0 ')
         n.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
@@ -655,6 +680,22 @@ def test_9d_without_a_magnetometer_says_why(tmp_path):
         st = diag_status(h)[-1]
         assert st.level == st.WARN, st
         assert '/imu/mag' in st.message and 'use_mag: false' in st.message, st.message
+    finally:
+        h.close()
+
+
+def test_every_imu_message_dropped_before_alignment_says_why(tmp_path):
+    """Review ux21 M1 (repro B): the level said only "uninitialised"."""
+    h = Harness(params_args(tmp_path, '    diagnostics_period: 0.25\n'
+                                      '    expected_frame_id: base_imu\n'))
+    try:
+        stream_for(h, 1.0, 1_700_000_000_000_000_000)          # in imu_link
+        st = diag_status(h)[-1]
+        assert st.level == st.WARN, st
+        assert st.message.startswith('uninitialised (orientation not yet valid); '), st.message
+        assert 'input messages dropped' in st.message and 'unexpected_frame' in st.message
+        assert 'mag_imu_not_fused' in st.message, st.message
+        assert st.name == '/orientation_estimator: orientation filter'
     finally:
         h.close()
 

@@ -5,9 +5,10 @@ import math
 import pytest
 
 from orientation_estimator.core import EkfParams
-from orientation_estimator.ros.params import (SCHEMA, ParameterError, defaults, ekf_params,
-                                              load_params_file, load_params_files,
-                                              parse_override, render_yaml, shipped_params_file)
+from orientation_estimator.ros.params import (BY_NAME, MODELS, SCHEMA, ParameterError,
+                                              defaults, ekf_params, load_params_file,
+                                              load_params_files, parse_override, render_yaml,
+                                              shipped_params_file, validate)
 
 
 def test_shipped_yaml_is_the_rendered_schema():
@@ -43,7 +44,8 @@ def test_schema_covers_every_filter_parameter():
     for p in SCHEMA:
         assert p.description, p.name
         if isinstance(p.default, float):
-            assert p.low is not None and p.low <= p.default <= p.high, p.name
+            assert p.low is not None and (p.low <= p.default <= p.high
+                                          or p.default == p.learn), p.name
     assert math.isnan(ekf_params({}).mag_reference_dip)
 
 
@@ -154,3 +156,41 @@ def test_a_wildcard_key_in_two_files_warns_once(tmp_path):
     assert len(warnings) == 2, warnings
     assert sum('other_nodes_key' in w for w in warnings) == 1
     assert sum('constant_dt' in w and '0.02' in w for w in warnings) == 1
+
+
+def test_mag_reference_dip_is_exactly_minus_100_or_a_dip():
+    """Review ux21 L1: below -10 meant "learn", so -50 was taken silently and -2 refused."""
+    assert math.isnan(ekf_params(validate({'mag_reference_dip': -100.0})).mag_reference_dip)
+    assert ekf_params(validate({'mag_reference_dip': -1.2})).mag_reference_dip == -1.2
+    for bad in (-50.0, -10.5, -2.0, 2.0):
+        with pytest.raises(ParameterError, match=r'.mag_reference_dip. = .* outside '
+                           r'\[-1\.57.*, 1\.57.*\] \(or exactly -100: learn it\)'):
+            validate({'mag_reference_dip': bad})
+    text = render_yaml()
+    assert '#   default -100.0, range [-1.5708, 1.5708] or exactly -100 (learn it)' in text
+    assert 'in [-π/2, π/2]; exactly -100 = learn' in BY_NAME['mag_reference_dip'].description
+
+
+def test_model_description_stands_alone():
+    """Review ux21 L3: ``ros2 param describe`` showed "(see the header above)"."""
+    d = BY_NAME['model'].description
+    assert 'above' not in d and all(m in d for m in MODELS), d
+
+
+def test_warnings_name_only_the_files_that_hold_the_key(tmp_path):
+    """Review ux21 L4: with two files, a key of one was reported as in both."""
+    a, b = tmp_path / 'a.yaml', tmp_path / 'b.yaml'
+    a.write_text('/**:\n  ros__parameters:\n    some_other_node_key: 1\n    max_dt: 2.0\n')
+    b.write_text('/**:\n  ros__parameters:\n    max_dt: 0.25\n    gain: 0.1\n')
+    warnings = []
+    assert load_params_files([a, b], warn=warnings.append) == {'max_dt': 0.25}
+    assert sorted(warnings) == sorted([
+        f"{a}: unknown parameter 'some_other_node_key' in a wildcard section ignored",
+        f"{b}: imu_filter_madgwick parameter 'gain' = 0.1 is accepted and ignored: the EKF "
+        'weighs the accelerometer by acc_noise_density instead']), warnings
+    c = tmp_path / 'c.yaml'
+    c.write_text('orientation_estimator:\n  ros__parameters:\n    max_dt: 3.0\n')
+    b.write_text('orientation_estimator:\n  ros__parameters:\n    gyro_noise_densty: 0.1\n')
+    with pytest.raises(ParameterError) as exc:
+        load_params_files([c, b, a])
+    assert str(exc.value).startswith(f"{b}: unknown parameter(s) ['gyro_noise_densty']")

@@ -39,9 +39,10 @@ from std_srvs.srv import Trigger
 
 from .diagnostics import Diagnostics
 from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
-                     file_entries, resolve, ros_params_files, validate)
-from .pipeline import BACKWARDS_RESET_NS, Pipeline
+                     file_entries, file_sources, resolve, ros_params_files, validate)
+from .pipeline import Pipeline
 from .tf import make_broadcaster, transform
+from .timeline import BACKWARDS_RESET_NS
 
 QUEUE_DEPTH = 200
 """Depth of the input and output queues (messages)."""
@@ -64,8 +65,13 @@ def _descriptor(p) -> ParameterDescriptor:
     else:
         d.type = ParameterType.PARAMETER_DOUBLE
         if p.low is not None and p.high is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+            # rcl has one interval: it spans the "learn" value, the node's check does the rest
+            low = p.low if p.learn is None else min(p.low, p.learn)
+            d.floating_point_range = [FloatingPointRange(from_value=float(low),
                                                          to_value=float(p.high), step=0.0)]
+            if p.learn is not None:
+                d.additional_constraints = (f'exactly {p.learn:g} (learn it) or in '
+                                            f'[{p.low:g}, {p.high:g}]')
     return d
 
 
@@ -141,6 +147,7 @@ class OrientationEstimatorNode(Node):
         """Check every override through :func:`~.params.resolve`, then declare the schema."""
         fqn = self.get_fully_qualified_name()
         wildcard, named = set(), set()
+        holders: dict[str, list[str]] = {}           # key: the files that hold it
         for f in self._params_files:
             try:
                 entries = file_entries(f, fqn, require=False)
@@ -148,6 +155,7 @@ class OrientationEstimatorNode(Node):
                 raise StartupError(str(exc)) from exc
             for k, _, by_name in entries:
                 (named if by_name else wildcard).add(k)
+                holders.setdefault(k, []).append(f)
         overrides = {}
         for name in self.list_parameters([], 0).names:
             if name in ROS_KEYS or name.startswith('qos_overrides.'):
@@ -155,13 +163,14 @@ class OrientationEstimatorNode(Node):
             v = self.get_parameter(name).value
             overrides[name] = list(v) if isinstance(v, (array.array, list, tuple)) else v
         entries = [(k, v, k in named or k not in wildcard) for k, v in overrides.items()]
+        sources = {k: 'command line (-p)' for k in overrides} | file_sources(holders)
         self.startup_warnings: list[str] = []
 
         def warn(message: str) -> None:
             self.startup_warnings.append(message)
             self.get_logger().warning(message)
         try:
-            values = resolve(entries, warn, ', '.join(self._params_files))
+            values = resolve(entries, warn, ', '.join(self._params_files), sources)
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
         for name in overrides:                       # re-declared below with descriptors
@@ -283,8 +292,9 @@ class OrientationEstimatorNode(Node):
             pl.warn('no_mag', rep.message)
         v = pl.values
         hw = v['hardware_id'] or v['expected_frame_id'] or pl.frame_id or self._imu_topic
-        st = DiagnosticStatus(level=bytes([rep.level]), name=f'{self.get_name()}: orientation '
-                              'filter', message=rep.message, hardware_id=hw)
+        # The fully qualified name: nodes in two namespaces must not share a status name.
+        st = DiagnosticStatus(level=bytes([rep.level]), name=f'{self.get_fully_qualified_name()}'
+                              ': orientation filter', message=rep.message, hardware_id=hw)
         lat = np.array(self._latency_ns, dtype=float)
         self._latency_ns.clear()
         if len(lat):
@@ -305,6 +315,14 @@ class OrientationEstimatorNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [self.diagnostic_status()]
         self.pub_diag.publish(arr)
+
+
+def exit_summary(node: OrientationEstimatorNode) -> str:
+    """Return the line the node prints at exit: totals, and counts by reason."""
+    pl = node.pipeline
+    return (f'[{node.get_fully_qualified_name()}] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
+            f'messages in, {pl.imu_out} estimates out; counts by reason (drops, gyro-only '
+            f'steps, events): {dict(pl.counts)}')
 
 
 def make_executor(kind: str, context: Context) -> Executor:
@@ -372,11 +390,8 @@ def main(args: list[str] | None = None) -> int:
         # destroy_node, "process has died ... exit code -2").
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
-            pl = node.pipeline
             # The context may already be shut down (Ctrl-C): print, do not log to /rosout.
-            print(f'[orientation_estimator] {pl.imu_in} IMU and {pl.mag_in} magnetometer '
-                  f'messages in, {pl.imu_out} estimates out; dropped: {dict(pl.counts)}',
-                  file=sys.stderr)
+            print(exit_summary(node), file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -66,8 +66,12 @@ def check_value(name: str, value: Any) -> Any:
     v = float(value)
     if not math.isfinite(v):
         raise ParameterError(f'parameter {name!r} must be finite, got {value!r}')
+    if v == spec.learn:
+        return v
     if (spec.low is not None and v < spec.low) or (spec.high is not None and v > spec.high):
-        raise ParameterError(f'parameter {name!r} = {v} is outside [{spec.low}, {spec.high}]')
+        learn = '' if spec.learn is None else f' (or exactly {spec.learn:g}: learn it)'
+        raise ParameterError(f'parameter {name!r} = {v} is outside [{spec.low}, {spec.high}]'
+                             f'{learn}')
     return v
 
 
@@ -85,8 +89,9 @@ def ekf_params(values: Mapping[str, Any]) -> EkfParams:
     """Return the :class:`EkfParams` of a full or partial mapping (defaults for the rest)."""
     merged = {**defaults(), **values}
     ekf = {k: v for k, v in merged.items() if k in EKF_FIELDS}
-    if ekf['mag_reference_dip'] < -10.0:
-        ekf['mag_reference_dip'] = math.nan
+    for name, v in ekf.items():
+        if v == BY_NAME[name].learn:                 # the "learn it" value: NaN in the core
+            ekf[name] = math.nan
     return EkfParams.from_dict(ekf)
 
 
@@ -122,7 +127,7 @@ def _passthrough(name: str) -> bool:
 
 
 def resolve(entries: Iterable[tuple[str, Any, bool]], warn: Warn | None = None,
-            where: str = '') -> dict[str, Any]:
+            where: str = '', sources: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Return the validated parameters of ``(name, value, by_name)`` entries (later ones win).
 
     The one place that reads parameters for the node, ``replay`` and the API. Known keys are
@@ -131,10 +136,15 @@ def resolve(entries: Iterable[tuple[str, Any, bool]], warn: Warn | None = None,
     addressed to this node by name (``by_name``) and is warned about and ignored when it only
     came from a wildcard section such as ``/**`` (a bringup file shared by several nodes).
     A name given several times (sections, files) is checked once, with its last value, as rcl
-    gives the node; it is ``by_name`` when any of its entries is.
+    gives the node; it is ``by_name`` when any of its entries is. Messages about a key name
+    where it came from: ``sources[name]`` (the files that hold it), else ``where``.
     """
     warn = warn or _log_warning
     pre = f'{where}: ' if where else ''
+
+    def pre_of(*names: str) -> str:
+        w = ', '.join(dict.fromkeys((sources or {}).get(n, where) for n in names))
+        return f'{w}: ' if w else ''
     merged: dict[str, tuple[Any, bool]] = {}
     for name, value, by_name in entries:
         merged[name] = (value, by_name or merged.get(name, (None, False))[1])
@@ -154,17 +164,18 @@ def resolve(entries: Iterable[tuple[str, Any, bool]], warn: Warn | None = None,
             elif name in MADGWICK:
                 neutral, why = MADGWICK[name]
                 if neutral is _NEUTRAL or value != neutral:
-                    warn(f'{pre}imu_filter_madgwick parameter {name!r} = {value!r} is accepted '
-                         f'and ignored: {why}')
+                    warn(f'{pre_of(name)}imu_filter_madgwick parameter {name!r} = {value!r} '
+                         f'is accepted and ignored: {why}')
             elif by_name:
                 unknown.append(name)
             else:
-                warn(f'{pre}unknown parameter {name!r} in a wildcard section ignored')
+                warn(f'{pre_of(name)}unknown parameter {name!r} in a wildcard section ignored')
         except ParameterError as exc:
-            raise ParameterError(f'{pre}{exc}') from exc
+            raise ParameterError(f'{pre_of(name)}{exc}') from exc
     if unknown:
-        raise ParameterError(f'{pre}unknown parameter(s) {sorted(unknown)}; known: '
-                             f'{sorted(BY_NAME)} (and imu_filter_madgwick keys)')
+        raise ParameterError(f'{pre_of(*sorted(unknown))}unknown parameter(s) '
+                             f'{sorted(unknown)}; known: {sorted(BY_NAME)} (and '
+                             'imu_filter_madgwick keys)')
     if bias:
         if 'mag_hard_iron' in values:
             raise ParameterError(f'{pre}give mag_hard_iron or {"/".join(MAG_BIAS)}, not both')
@@ -252,9 +263,18 @@ def load_params_files(paths: Sequence[str | Path], node_fqn: str = '/' + NODE_NA
     :class:`ParameterError` naming the key and the file.
     """
     entries: list[tuple[str, Any, bool]] = []
+    holders: dict[str, list[str]] = {}
     for path in paths:
-        entries += file_entries(path, node_fqn)
-    return resolve(entries, warn, ', '.join(str(p) for p in paths))
+        got = file_entries(path, node_fqn)
+        entries += got
+        for k, _, _ in got:
+            holders.setdefault(k, []).append(str(path))
+    return resolve(entries, warn, ', '.join(str(p) for p in paths), file_sources(holders))
+
+
+def file_sources(holders: Mapping[str, Sequence[str]]) -> dict[str, str]:
+    """Return :func:`resolve`'s ``sources``: per key, the files that hold it, in order."""
+    return {k: ', '.join(dict.fromkeys(files)) for k, files in holders.items()}
 
 
 def load_params_file(path: str | Path, node_fqn: str = '/' + NODE_NAME,
@@ -362,6 +382,8 @@ def render_yaml(values: Mapping[str, Any] | None = None) -> str:
             rng = ', one of ' + ' | '.join(p.choices)
         elif p.low is not None:
             rng = f', range [{p.low:g}, {p.high:g}]'
+            if p.learn is not None:
+                rng += f' or exactly {p.learn:g} (learn it)'
         ro = ' [read-only]' if p.read_only else ''
         lines.append(f'    # {p.description}{ro}')
         lines.append(f'    #   default {_yaml_value(p.default)}{rng}')

@@ -27,18 +27,22 @@ class Param:
     high: float | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = False
+    learn: float | None = None
+    """This exact value (outside ``[low, high]``) means "learn it"; any other must be in range."""
 
 
 def _p(name: str, default: Any, description: str, low: float | None = None,
        high: float | None = None, choices: tuple[str, ...] | None = None,
-       read_only: bool = False) -> Param:
-    return Param(name, default, description, low, high, choices, read_only)
+       read_only: bool = False, learn: float | None = None) -> Param:
+    return Param(name, default, description, low, high, choices, read_only, learn)
 
 
 _E = EkfParams()
 SCHEMA: tuple[Param, ...] = (
     # Structural: frames, topics, model (read-only in the node).
-    _p('model', _E.model, 'estimator model (see the header above)',
+    _p('model', _E.model, 'estimator model: orientation (q, gyro bias; the gyroscope as input), '
+       'orientation_rate (q, body rate, gyro bias; the gyroscope as a measurement) or '
+       'rigid_body (p, v, a, q, rate, acc and gyro biases; stand-still updates)',
        choices=MODELS, read_only=True),
     _p('world_frame', 'enu', 'axes of the published orientation: enu (REP-103), ned or nwu '
        "(imu_filter_madgwick's choices)", choices=('enu', 'ned', 'nwu'), read_only=True),
@@ -123,8 +127,8 @@ SCHEMA: tuple[Param, ...] = (
     _p('mag_reference_norm', _E.mag_reference_norm,
        'Earth field strength, T (about 2.5e-5 to 6.5e-5); 0 = learn while aligning', 0.0, 1e-3),
     _p('mag_reference_dip', -100.0,
-       'magnetic dip (inclination), rad, positive down; -100 = learn while aligning',
-       -100.0, math.pi / 2),
+       'magnetic dip (inclination), rad, positive down, in [-π/2, π/2]; exactly -100 = learn '
+       'while aligning', -math.pi / 2, math.pi / 2, learn=-100.0),
     _p('mag_reference_time', _E.mag_reference_time,
        'time of magnetometer samples averaged to learn the reference, s', 0.01, 600.0),
     _p('rest_gyro_threshold', _E.rest_gyro_threshold, 'rest detection: max gyro rate, rad/s',
