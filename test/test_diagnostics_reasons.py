@@ -143,6 +143,17 @@ def test_magnetometer_during_an_imu_outage_of_bad_messages_is_not_overflow():
     # (the field stamped with the last good IMU sample was pending too)
     assert p.counts['mag_imu_not_fused'] == 121 - MAX_PENDING_MAG
     assert 'mag_overflow' not in p.counts
+    # An outage longer than max_dt (0.5 s): the field is not a time outlier either.
+    bad = []
+    for k in range(140, 200):
+        ns = T0 + k * DT
+        bad += [(MAG, mag_raw(ns, 'imu', FIELD)),
+                (IMU, imu_raw(ns, 'imu', [float('nan')] * 3, [0.0, 0.0, 9.81]))]
+    feed(p, bad)
+    assert 'mag_time_outlier' not in p.counts and p.counts['mag_imu_not_fused'] == 57 + 60
+    # A stray magnetometer stamp while the IMU is fused is one.
+    feed(p, stream(5, k0=200, mag=None) + [(MAG, mag_raw(T0 + 300 * DT, 'imu', FIELD))])
+    assert p.counts['mag_time_outlier'] == 1
 
 
 def _one_by_one_and_in_runs(values, items, size=40):

@@ -354,8 +354,11 @@ class Pipeline:
         last = self.last_imu_ns
         if last is not None and not (last - BACKWARDS_RESET_NS <= ns <= last + self._max_dt_ns):
             # (else one stray future stamp would make every later message "out of order")
-            self._reject('mag_time_outlier', 'magnetometer message off the IMU timeline '
-                         f'({(ns - last) * 1e-9:+.3f} s) dropped')
+            if ns > last and self.imu_in != self.imu_in_at_fuse:
+                self._reject_mag_no_imu()            # ahead of IMU messages being dropped
+            else:
+                self._reject('mag_time_outlier', 'magnetometer message off the IMU timeline '
+                             f'({(ns - last) * 1e-9:+.3f} s) dropped')
             return False
         if self.last_mag_ns is not None and ns <= self.last_mag_ns:
             key = 'mag_duplicate_stamp' if ns == self.last_mag_ns else 'mag_out_of_order'
