@@ -68,7 +68,7 @@ def classes(seed: int) -> dict[str, dict]:
         # saw: another IMU at 40 Hz in a lab whose field norm varies by up to 15 µT), the same
         # in a clean field, and a 1 kHz IMU moved by hand.
         'imu_40hz_disturbed': dict(rate=40.0, lever_arm=(0.10, 0.03, 0.06), max_rate=8.0,
-                                        translation=0.6, dipoles=random_dipoles(seed)),
+                                   translation=0.6, dipoles=random_dipoles(seed)),
         'imu_40hz_fast': dict(rate=40.0, lever_arm=(0.10, 0.03, 0.06), max_rate=8.0),
         'imu_1khz': dict(rate=1000.0, lever_arm=(0.15, 0.05, 0.10), max_rate=3.0),
     }

@@ -418,3 +418,27 @@ def test_rate_models_hold_up_in_fast_motion_at_low_rates():
         assert incl['orientation_rate'] < 1.3 * incl['orientation'], (rate, lever, incl)
         assert incl['rigid_body'] < 2.5 * incl['orientation'], (rate, lever, incl)
         assert min(cover.values()) > 0.9, (rate, lever, cover)
+
+
+def test_rate_model_zero_rate_update_yields_to_a_motion_that_starts_slowly():
+    """The zero-rate pseudo-measurement is skipped when its own innovation says the body moves.
+
+    A motion that starts smoothly stays under the stand-still detector's thresholds for a
+    while; holding the rate at 0 then made ``orientation_rate`` overconfident. With the noise
+    matched to the simulation (as ``bench/nees.py``), its 2σ held 78-90 % of the tilt errors on
+    these seeds (mean 84 %); with the gate 84-99 % (mean 94 %).
+    """
+    import sys
+    from pathlib import Path
+    from orientation_estimator.eval.metrics import inclination_within_2sigma
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+    from nees import matched_params
+    cover = []
+    for seed in range(1000, 1006):
+        cfg = SimConfig(duration=30.0, seed=seed)
+        rec = simulate(cfg)
+        r = run_batch(matched_params('orientation_rate', cfg), rec.t, rec.gyr, rec.acc, rec.t,
+                      rec.mag)
+        running = r.status == Status.RUNNING
+        cover.append(inclination_within_2sigma(r.q, rec.q_true, r.cov[:, :2, :2], running))
+    assert np.mean(cover) > 0.9 and min(cover) > 0.8, cover

@@ -57,6 +57,11 @@ ERROR_STATES = 9
 
 _IDX = packed_index(ERROR_STATES)
 _H22 = _IDX[2][2]                       # the heading's variance in the packed covariance
+_W00, _W11, _W22 = _IDX[3][3], _IDX[4][4], _IDX[5][5]      # the rate's variances
+
+REST_GATE_CHI2 = 16.27
+"""χ²(3) at 0.999: a zero-rate pseudo-measurement whose normalised innovation (the rate's
+estimate against its variance and ``rest_rate_std``, per axis) exceeds it is skipped."""
 _ZERO = (0.0,) * ERROR_STATES
 # The generated kernels (see codegen.RATE_KERNELS): the prediction F (P + Q̃) Fᵀ,
 # F = I + [T R on (θ, ω)], Q̃ on ω and b_g, then the gyroscope rows ω_j + b_j; the tilt rows
@@ -248,7 +253,16 @@ class OrientationRateEKF(Filter):
                 fs.acc_updates += 1
                 P, D = _tilt(P, D, (zt[0], zt[1]), ra)
         if fs.at_rest and p.rest_updates:
-            P, D = _still(P, D, (-wx, -wy, -wz), p.rest_rate_std ** 2)
+            # The zero-rate pseudo-measurement, unless its own innovation says the body moves:
+            # a motion that starts slowly stays under the detector's thresholds for a while,
+            # and holding the rate at 0 then made the filter overconfident (matched simulation,
+            # bench/nees.py: attitude NEES 6.19 of 3; with this gate 2.98).
+            r0 = p.rest_rate_std ** 2
+            o0, o1, o2 = wx + D[3], wy + D[4], wz + D[5]
+            nis = (o0 * o0 / (P[_W00] + r0) + o1 * o1 / (P[_W11] + r0)
+                   + o2 * o2 / (P[_W22] + r0))
+            if nis < REST_GATE_CHI2:
+                P, D = _still(P, D, (-wx, -wy, -wz), r0)
         s.P = P
         s.q = list(inject(q0, q1, q2, q3, D[0], D[1], D[2]))
         s.omega = [wx + D[3], wy + D[4], wz + D[5]]
