@@ -420,13 +420,17 @@ def test_rate_models_hold_up_in_fast_motion_at_low_rates():
         assert min(cover.values()) > 0.9, (rate, lever, cover)
 
 
-def test_rate_model_zero_rate_update_yields_to_a_motion_that_starts_slowly():
-    """The zero-rate pseudo-measurement is skipped when its own innovation says the body moves.
+@pytest.mark.parametrize('model, mean_min, min_min',
+                         [('orientation_rate', 0.9, 0.8), ('rigid_body', 0.85, 0.7)])
+def test_rate_models_stand_still_updates_yield_to_a_motion_that_starts_slowly(
+        model, mean_min, min_min):
+    """The stand-still pseudo-measurements are skipped when the rate's innovation says it moves.
 
     A motion that starts smoothly stays under the stand-still detector's thresholds for a
-    while; holding the rate at 0 then made ``orientation_rate`` overconfident. With the noise
-    matched to the simulation (as ``bench/nees.py``), its 2σ held 78-90 % of the tilt errors on
-    these seeds (mean 84 %); with the gate 84-99 % (mean 94 %).
+    while; holding the rate at 0 then made the rate models overconfident. With the noise
+    matched to the simulation (as ``bench/nees.py``), their 2σ held, on these seeds, 78-90 %
+    of ``orientation_rate``'s tilt errors (mean 84 %) and 4-74 % of ``rigid_body``'s (mean
+    50 %, translating); with the gate 84-99 % (94 %) and 74-100 % (93 %).
     """
     import sys
     from pathlib import Path
@@ -435,10 +439,10 @@ def test_rate_model_zero_rate_update_yields_to_a_motion_that_starts_slowly():
     from nees import matched_params
     cover = []
     for seed in range(1000, 1006):
-        cfg = SimConfig(duration=30.0, seed=seed)
+        cfg = SimConfig(duration=30.0, seed=seed,
+                        translation=1.0 if model == 'rigid_body' else 0.0)
         rec = simulate(cfg)
-        r = run_batch(matched_params('orientation_rate', cfg), rec.t, rec.gyr, rec.acc, rec.t,
-                      rec.mag)
+        r = run_batch(matched_params(model, cfg), rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
         running = r.status == Status.RUNNING
         cover.append(inclination_within_2sigma(r.q, rec.q_true, r.cov[:, :2, :2], running))
-    assert np.mean(cover) > 0.9 and min(cover) > 0.8, cover
+    assert np.mean(cover) > mean_min and min(cover) > min_min, cover

@@ -16,6 +16,12 @@ from ..params import EkfCoefficients, EkfParams
 from ..rotation import from_up, rotation_rows, zoh_step
 
 
+REST_GATE_CHI2 = 16.27
+"""χ²(3) at 0.999: the rate models skip their stand-still pseudo-measurements when the rate's
+normalised innovation (per axis, against its variance and ``rest_rate_std``) exceeds it: the
+body has begun to move before the detector saw it."""
+
+
 def rotation_noise(p: EkfParams, co: EkfCoefficients, dt: float
                    ) -> tuple[float, float, float, float]:
     r"""Return ``Q_θθ, Q_ωω, Q_bb`` (per axis) and ``c`` with ``Q_θω = c R_wb`` for ``dt``.

@@ -40,8 +40,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import rate_predict, rate_updates
-from .common import (align_attitude_rate, bias_readoff, propagate_attitude, rest_candidate,
-                     rotation_noise)
+from .common import (REST_GATE_CHI2, align_attitude_rate, bias_readoff, propagate_attitude,
+                     rest_candidate, rotation_noise)
 from ..codegen import packed_index
 from ..estimate import Estimate, Reject, Status
 from ..filter import Filter
@@ -59,9 +59,6 @@ _IDX = packed_index(ERROR_STATES)
 _H22 = _IDX[2][2]                       # the heading's variance in the packed covariance
 _W00, _W11, _W22 = _IDX[3][3], _IDX[4][4], _IDX[5][5]      # the rate's variances
 
-REST_GATE_CHI2 = 16.27
-"""χ²(3) at 0.999: a zero-rate pseudo-measurement whose normalised innovation (the rate's
-estimate against its variance and ``rest_rate_std``, per axis) exceeds it is skipped."""
 _ZERO = (0.0,) * ERROR_STATES
 # The generated kernels (see codegen.RATE_KERNELS): the prediction F (P + Q̃) Fᵀ,
 # F = I + [T R on (θ, ω)], Q̃ on ω and b_g, then the gyroscope rows ω_j + b_j; the tilt rows

@@ -38,8 +38,8 @@ from numpy.typing import ArrayLike
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.linalg.lapack import dposv as _dposv
 
-from .common import (align_attitude_rate, bias_readoff, propagate_attitude, rest_candidate,
-                     rotation_noise)
+from .common import (REST_GATE_CHI2, align_attitude_rate, bias_readoff, propagate_attitude,
+                     rest_candidate, rotation_noise)
 from ..estimate import Estimate, Health, Reject, Status
 from ..filter import Filter
 from ..kinematics.discretize import van_loan
@@ -262,6 +262,17 @@ class RigidBodyEKF(Filter):
         # Measurements: gyroscope and accelerometer; at rest zero velocity, rate, acceleration.
         use_acc = acc is not None
         rest = fs.at_rest and p.rest_updates
+        if rest:
+            # The stand-still rows, unless the gyroscope says the body turns (as in
+            # orientation_rate): its reading less the bias against its noise, the bias's
+            # variance and rest_rate_std, per axis. A motion that starts slowly stays under the
+            # detector's thresholds for a while (matched simulation, bench/nees.py: attitude
+            # NEES 16.7 of 3 without this gate, 4.2 with it).
+            P0, (b0, b1, b2) = s.P, s.b
+            rw0 = p.rest_rate_std ** 2 + (co.gyro_var + co.scale_var * nw2) / dt
+            nis = ((gx - b0) ** 2 / (rw0 + P0[6, 6]) + (gy - b1) ** 2 / (rw0 + P0[7, 7])
+                   + (gz - b2) ** 2 / (rw0 + P0[8, 8]))
+            rest = nis < REST_GATE_CHI2
         key = (use_acc, rest)
         HT = self._HT[key]
         b0, b1, b2 = s.b
