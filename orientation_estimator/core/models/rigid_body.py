@@ -268,10 +268,10 @@ class RigidBodyEKF(Filter):
             # variance and rest_rate_std, per axis. A motion that starts slowly stays under the
             # detector's thresholds for a while (matched simulation, bench/nees.py: attitude
             # NEES 16.7 of 3 without this gate, 4.2 with it).
-            P0, (b0, b1, b2) = s.P, s.b
+            (b0, b1, b2), (v0, v1, v2) = s.b, s.P.diagonal()[GYRO_BIAS].tolist()
             rw0 = p.rest_rate_std ** 2 + (co.gyro_var + co.scale_var * nw2) / dt
-            nis = ((gx - b0) ** 2 / (rw0 + P0[6, 6]) + (gy - b1) ** 2 / (rw0 + P0[7, 7])
-                   + (gz - b2) ** 2 / (rw0 + P0[8, 8]))
+            nis = ((gx - b0) ** 2 / (rw0 + v0) + (gy - b1) ** 2 / (rw0 + v1)
+                   + (gz - b2) ** 2 / (rw0 + v2))
             rest = nis < REST_GATE_CHI2
         key = (use_acc, rest)
         HT = self._HT[key]
