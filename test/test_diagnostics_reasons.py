@@ -182,3 +182,14 @@ def test_replays_batch_path_counts_the_new_reasons_alike():
                                    stream(100, frame='other', mag_frame='imu')
                                    + stream(100, k0=100))
     assert a.counts['mag_imu_not_fused'] > 0 and a.imu_out == 100
+
+
+def test_a_gap_is_an_event_not_a_drop():
+    # The message after a gap longer than max_dt is fused (the filter re-aligns): it was listed
+    # among "input messages dropped" (diag21's report).
+    p = Pipeline({'use_mag': False})
+    items = stream(300, mag=None) + stream(300, k0=400, mag=None)     # 1 s without messages
+    rep = report_after(p, items, 7.0)
+    assert p.counts['gap'] == 1
+    assert 'gap in the IMU data' in rep.message and 'dropped' not in rep.message, rep.message
+    assert rep.values['window_dropped'] == 0

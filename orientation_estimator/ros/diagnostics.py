@@ -26,7 +26,7 @@ RATE_LOW = 0.5
 """The IMU rate over a window below this share of the expected rate is a WARN."""
 
 NOT_DROPS = ('resets', 'no_linear_acceleration', 'restart_held', 'mag_before_imu',
-             'acc_units') + GYRO_ONLY
+             'acc_units', 'gap') + GYRO_ONLY
 """Counts that are events or used messages, not dropped input."""
 
 
@@ -111,7 +111,8 @@ class Diagnostics:
         expected = self.expected_rate or self._learned_rate
         dropped = {k: n for k, n in window.items() if k not in NOT_DROPS}
         gyro_only = {k: n for k, n in window.items() if k in GYRO_ONLY}
-        why = {'mag_units': 'magnetometer not in tesla',
+        why = {'gap': 'a gap in the IMU data longer than max_dt: re-aligned',
+               'mag_units': 'magnetometer not in tesla',
                'acc_units': (f'accelerometer reads {pl.acc_units_norm:.2f} m/s² at rest, gravity '
                              f'{pl.values["gravity"]:.2f} m/s²: not in m/s² (g?) or `gravity` '
                              'wrong')}
