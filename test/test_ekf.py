@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from orientation_estimator.core import EkfParams, Reject, Status, run_batch
+from orientation_estimator.core import EkfParams, Reject, Status, make_filter, run_batch
 from orientation_estimator.core.models.orientation import OrientationEKF, unpack_covariance
 from orientation_estimator.core.rotation import (quat_angle_between, quat_from_axis_angle,
                                                  quat_to_matrix)
@@ -446,3 +446,37 @@ def test_rate_models_stand_still_updates_yield_to_a_motion_that_starts_slowly(
         running = r.status == Status.RUNNING
         cover.append(inclination_within_2sigma(r.q, rec.q_true, r.cov[:, :2, :2], running))
     assert np.mean(cover) > mean_min and min(cover) > min_min, cover
+
+
+@pytest.mark.parametrize('model', ['orientation', 'orientation_rate', 'rigid_body'])
+def test_samples_without_acceleration_do_not_reset_the_stand_still_detector(model):
+    # Review21: the core took a missing acceleration as zeros, which reset the rest; with 2 % of
+    # such samples no rest was found (no bias read-off) and rigid_body aligned at 31 s, not
+    # 1.6 s; with 5 % it never did.
+    rec = simulate(SimConfig(duration=40.0, seed=1, rate=100.0))
+    drop = np.random.default_rng(0).random(len(rec.t)) < 0.05
+    f = make_filter(EkfParams(model=model, use_mag=False))
+    rest, aligned_at = 0, None
+    for k in range(len(rec.t)):
+        f.update_imu(rec.t[k], rec.gyr[k], None if drop[k] else rec.acc[k])
+        rest += f.at_rest
+        if aligned_at is None and f.aligned:
+            aligned_at = rec.t[k]
+    assert rest > 300 and aligned_at is not None and aligned_at < 3.0, (rest, aligned_at)
+
+
+def test_rate_model_low_pass_bookkeeping_when_the_accelerometer_is_not_fused():
+    # The tilt low-pass is moved by the gyroscope rows' correction on every step, also when
+    # the accelerometer sample is rejected (norm test) and no low-passed sample is fused
+    # (review21: the old end-of-step rule there gave 0.445° against 0.367°).
+    from orientation_estimator.eval.metrics import broad_metrics
+    rec = simulate(SimConfig(duration=40.0, seed=1, rate=100.0, lever_arm=(0.10, 0.03, 0.06),
+                             max_rate=4.0))
+    moving = ~rec.at_rest
+    incl = {}
+    for model in ('orientation', 'orientation_rate'):
+        r = run_batch(EkfParams(model=model, use_mag=False, acc_norm_tolerance=1.0), rec.t,
+                      rec.gyr, rec.acc)
+        assert r.counters[Reject.ACC_NORM] > 0.1 * len(rec.t)
+        incl[model] = broad_metrics(r.q, rec.q_true, moving, remove_heading=True)['inclination']
+    assert incl['orientation_rate'] < 1.1 * incl['orientation'], incl

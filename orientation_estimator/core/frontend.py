@@ -179,7 +179,9 @@ class FrontEnd:
                     ax: float, ay: float, az: float, b: list[float]) -> None:
         """Advance the stand-still detector by one sample (rad/s, m/s²; ``b`` the gyro bias).
 
-        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds.
+        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds. A sample without
+        its acceleration (``accept_imu`` gives it as zeros) is judged by the gyroscope alone:
+        taken as zero it reset the rest, and with 5 % such samples a rest was never found.
         """
         s, p = self.state, self.params
         s.dt = dt
@@ -188,13 +190,16 @@ class FrontEnd:
         gl[0] += alpha * (gx - gl[0])
         gl[1] += alpha * (gy - gl[1])
         gl[2] += alpha * (gz - gl[2])
-        al[0] += alpha * (ax - al[0])
-        al[1] += alpha * (ay - al[1])
-        al[2] += alpha * (az - al[2])
         thg = p.rest_gyro_threshold * p.rest_gyro_threshold
         tha = p.rest_acc_threshold * p.rest_acc_threshold
         dg = (gx - gl[0]) ** 2 + (gy - gl[1]) ** 2 + (gz - gl[2]) ** 2
-        da = (ax - al[0]) ** 2 + (ay - al[1]) ** 2 + (az - al[2]) ** 2
+        if ax or ay or az:
+            al[0] += alpha * (ax - al[0])
+            al[1] += alpha * (ay - al[1])
+            al[2] += alpha * (az - al[2])
+            da = (ax - al[0]) ** 2 + (ay - al[1]) ** 2 + (az - al[2]) ** 2
+        else:
+            da = 0.0
         ng = (gl[0] - b[0]) ** 2 + (gl[1] - b[1]) ** 2 + (gl[2] - b[2]) ** 2
         if dg < thg and ng < thg and da < tha:
             s.rest_time += dt

@@ -94,9 +94,10 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print,
             warn(f'the raw magnetometer field already lies on a sphere about as well as the '
                  f'fit (residual RMS {fm.rms_before * 1e6:.3g} → {fm.rms_after * 1e6:.3g} µT, '
                  f'{fm.rms_before / fm.rms_after:.2f} times lower, less than '
-                 f'{mag_min_improvement:g}): it looks calibrated, and a fit this weak follows '
-                 "the room's field rather than the sensor; magnetometer calibration not "
-                 'written (--mag-min-improvement to change the factor)')
+                 f'{mag_min_improvement:g}): it looks calibrated, or its error is too small '
+                 "to tell from the room's field, which a fit this weak follows as much as the "
+                 'sensor; magnetometer calibration not written (--mag-min-improvement 1 writes '
+                 'it)')
         else:
             out['params']['mag_hard_iron'] = fm.offset.tolist()
             out['params']['mag_soft_iron'] = fm.matrix.reshape(-1).tolist()
