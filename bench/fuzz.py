@@ -32,7 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from orientation_estimator.eval.live import spin_until  # noqa: E402
 from orientation_estimator.ros import cdr  # noqa: E402
 from orientation_estimator.ros.compare import bit_equal  # noqa: E402
-from orientation_estimator.ros.pipeline import ACC_LIMIT, GYRO_LIMIT, Pipeline  # noqa: E402
+from orientation_estimator.ros.limits import ACC_LIMIT, GYRO_LIMIT  # noqa: E402
+from orientation_estimator.ros.pipeline import Pipeline  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000
 DT = 10_000_000                                   # 100 Hz

@@ -29,8 +29,8 @@ import numpy as np
 from . import cdr
 from ..core import Reject, Status
 from .odometry import UNKNOWN_VARIANCE
-from .pipeline import (ACC_LIMIT, ACC_UNITS_TOLERANCE, GYRO_LIMIT, MAG_NORM_RANGE,
-                       MAX_PENDING_MAG, Pipeline)
+from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_off
+from .pipeline import MAX_PENDING_MAG, Pipeline
 from .timeline import BACKWARDS_RESET_NS, learn_period
 
 IMU, MAG = 0, 1
@@ -144,7 +144,7 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
                 continue
             ns = mag_ns[k]
             if epoch is None:
-                if pipe.imu_in != pipe.imu_in_at_fuse:
+                if pipe.imu_unfused:
                     raise _Abort                    # IMU messages came, none fused: warned
                 counts['mag_before_imu'] = counts.get('mag_before_imu', 0) + 1
                 continue
@@ -178,7 +178,7 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         gaps = counters[Reject.GAP]
         if not update_imu((ns - epoch) * 1e-9, gyr[i], acc[i]) or counters[Reject.GAP] != gaps:
             raise _Abort
-        if f.at_rest and abs(math.hypot(*acc[i]) - g) > ACC_UNITS_TOLERANCE * g:
+        if f.at_rest and acc_units_off(math.hypot(*acc[i]), g):
             raise _Abort                            # acc_units: counted and warned one by one
         if last is not None and 0 < ns - last <= max_dt:
             period, fwd = learn_period(period, ns - last, max_dt)

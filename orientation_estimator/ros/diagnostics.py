@@ -13,6 +13,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
+from .limits import acc_units_message
 from .pipeline import GYRO_ONLY, Pipeline
 
 OK, WARN, ERROR = 0, 1, 2
@@ -112,11 +113,10 @@ class Diagnostics:
         dropped = {k: n for k, n in window.items() if k not in NOT_DROPS}
         gyro_only = {k: n for k, n in window.items() if k in GYRO_ONLY}
         why = {'gap': 'a gap in the IMU data longer than max_dt: re-aligned',
-               'mag_units': 'magnetometer not in tesla',
-               'acc_units': (f'accelerometer reads {pl.acc_units_norm:.2f} m/s² at rest, gravity '
-                             f'{pl.values["gravity"]:.2f} m/s²: not in m/s² (g?) or `gravity` '
-                             'wrong')}
+               'mag_units': 'magnetometer not in tesla'}
         causes = [text for k, text in why.items() if window.get(k)]
+        if window.get('acc_units'):
+            causes.append(acc_units_message(pl.acc_units_norm, pl.values['gravity']))
         if dropped:
             what = ', '.join(f'{k} {n}' for k, n in sorted(dropped.items()))
             causes.append(f'{sum(dropped.values())} input messages dropped in the last '

@@ -15,42 +15,26 @@ import time
 from collections import Counter
 from typing import Any, Callable, Mapping
 
-
 from . import cdr
 from .cdr import is_finite
 from ..core import (CalibrationNotices, Estimate, Reject, Status, format_calibration,
                     make_filter, rotation)
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
+from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off
 from .timeline import BACKWARDS_RESET_NS, RESTART_CONFIRM, forward_limit, learn_period
 from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
 
-GYRO_LIMIT = 70.0
-"""Largest plausible angular rate norm, rad/s: twice a 2000 °/s full scale (4000 °/s parts fit).
-
-Above it the message is corrupt (a driver bug, a bit flip) and is dropped as
-``implausible_value``: fused, 1e6 rad/s would wreck q, and 1e300 overflows the rest detector.
-"""
-
-ACC_LIMIT = 24.0 * 9.80665
-"""Largest plausible specific force norm, m/s²: a 16 g full scale × 1.5 (dropped above it)."""
-
-MAG_NORM_RANGE = (1e-7, 1e-3)
-"""Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
-
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
-
-ACC_UNITS_TOLERANCE = 0.3
-"""At rest, |acc| this far from ``gravity`` (a share of it) is counted ``acc_units`` (g?)."""
 
 GYRO_ONLY = ('non_finite_acc', 'zero_acc')
 """Counts of IMU messages used without their accelerometer (gyro-only), not dropped."""
 
-COUNT_PREFIX = {'non_finite_acc': 'gyro_only_', 'zero_acc': 'gyro_only_', 'acc_units': 'used_'}
+COUNT_PREFIX = {**dict.fromkeys(GYRO_ONLY, 'gyro_only_'), 'acc_units': 'used_'}
 """The summary's name prefix of counts of used messages (the others: ``dropped_``)."""
 
 
@@ -299,10 +283,9 @@ class Pipeline:
     def _check_acc_units(self, acc: tuple[float, float, float]) -> None:
         """Count and warn of a sample at rest whose norm is not ``gravity`` (it is still used)."""
         a, g = math.hypot(*acc), self.values['gravity']
-        if abs(a - g) > ACC_UNITS_TOLERANCE * g:
+        if acc_units_off(a, g):
             self.acc_units_norm = a
-            self._reject('acc_units', f'accelerometer reads {a:.2f} m/s² at rest, gravity '
-                         f'{g:.2f} m/s²: not in m/s² (g?) or `gravity` wrong')
+            self._reject('acc_units', acc_units_message(a, g))
 
     def on_mag(self, raw: bytes) -> bool:
         """Queue one serialised ``sensor_msgs/MagneticField``; return whether it was accepted.
@@ -336,7 +319,7 @@ class Pipeline:
                          'sensor_msgs/MagneticField is in tesla; message dropped')
             return False
         if self.epoch_ns is None:
-            if self.imu_in == self.imu_in_at_fuse:
+            if not self.imu_unfused:
                 self.counts['mag_before_imu'] += 1
             else:
                 self._reject_mag_no_imu()
@@ -354,7 +337,7 @@ class Pipeline:
         last = self.last_imu_ns
         if last is not None and not (last - BACKWARDS_RESET_NS <= ns <= last + self._max_dt_ns):
             # (else one stray future stamp would make every later message "out of order")
-            if ns > last and self.imu_in != self.imu_in_at_fuse:
+            if ns > last and self.imu_unfused:
                 self._reject_mag_no_imu()            # ahead of IMU messages being dropped
             else:
                 self._reject('mag_time_outlier', 'magnetometer message off the IMU timeline '
@@ -369,13 +352,18 @@ class Pipeline:
             self.counts['mag_late'] += 1
         if len(self.mag_pending) >= MAX_PENDING_MAG:
             self.mag_pending.pop(0)
-            if self.imu_in == self.imu_in_at_fuse:
+            if not self.imu_unfused:
                 self._reject('mag_overflow', 'magnetometer messages without IMU messages: '
                              'dropped')
             else:
                 self._reject_mag_no_imu()
         self.mag_pending.append((ns, m.mag))
         return True
+
+    @property
+    def imu_unfused(self) -> bool:
+        """Whether IMU messages came since the last fused one (all of them dropped)."""
+        return self.imu_in != self.imu_in_at_fuse
 
     def _reject_mag_no_imu(self) -> None:
         self._reject('mag_imu_not_fused', 'magnetometer message dropped: IMU messages arrive '

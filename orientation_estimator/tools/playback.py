@@ -250,7 +250,7 @@ def position_errors(res: ReplayResult) -> dict[str, float]:
 
 
 def _scored(res: ReplayResult, sidecar: Path | None
-            ) -> tuple[NDArray[np.int64], NDArray[np.bool_], str, groundtruth.GroundTruth]:
+            ) -> tuple[NDArray[np.int64], NDArray[np.bool_], str, groundtruth.GroundTruth, int]:
     """Return the stamps, the mask scored, its scope, the ground truth and the unaligned count.
 
     The last is how many samples of the scope came before the filter aligned (not scored).

@@ -261,6 +261,8 @@ class RigidBodyEKF(Filter):
 
         # Measurements: gyroscope and accelerometer; at rest zero velocity, rate, acceleration.
         use_acc = acc is not None
+        b0, b1, b2 = s.b
+        rg = (co.gyro_var + co.scale_var * nw2) / dt
         rest = fs.at_rest and p.rest_updates
         if rest:
             # The stand-still rows, unless the gyroscope says the body turns (as in
@@ -268,15 +270,13 @@ class RigidBodyEKF(Filter):
             # variance and rest_rate_std, per axis. A motion that starts slowly stays under the
             # detector's thresholds for a while (matched simulation, bench/nees.py: attitude
             # NEES 16.7 of 3 without this gate, 4.2 with it).
-            (b0, b1, b2), (v0, v1, v2) = s.b, s.P.diagonal()[GYRO_BIAS].tolist()
-            rw0 = p.rest_rate_std ** 2 + (co.gyro_var + co.scale_var * nw2) / dt
+            v0, v1, v2 = s.P.diagonal()[GYRO_BIAS].tolist()
+            rw0 = p.rest_rate_std ** 2 + rg
             nis = ((gx - b0) ** 2 / (rw0 + v0) + (gy - b1) ** 2 / (rw0 + v1)
                    + (gz - b2) ** 2 / (rw0 + v2))
             rest = nis < REST_GATE_CHI2
         key = (use_acc, rest)
         HT = self._HT[key]
-        b0, b1, b2 = s.b
-        rg = (co.gyro_var + co.scale_var * nw2) / dt
         z = [gx - wx - b0, gy - wy - b1, gz - wz - b2]
         rv = [rg, rg, rg]
         fs.acc_rejected = not use_acc

@@ -1,0 +1,30 @@
+"""What an input message's values may be: plausibility limits and the units check."""
+
+from __future__ import annotations
+
+GYRO_LIMIT = 70.0
+"""Largest plausible angular rate norm, rad/s: twice a 2000 °/s full scale (4000 °/s parts fit).
+
+Above it the message is corrupt (a driver bug, a bit flip) and is dropped as
+``implausible_value``: fused, 1e6 rad/s would wreck q, and 1e300 overflows the rest detector.
+"""
+
+ACC_LIMIT = 24.0 * 9.80665
+"""Largest plausible specific force norm, m/s²: a 16 g full scale × 1.5 (dropped above it)."""
+
+MAG_NORM_RANGE = (1e-7, 1e-3)
+"""Plausible magnetic field norms in tesla (Earth: 2.5e-5 to 6.5e-5)."""
+
+ACC_UNITS_TOLERANCE = 0.3
+"""At rest, |acc| this far from ``gravity`` (a share of it) is counted ``acc_units`` (g?)."""
+
+
+def acc_units_off(a: float, g: float) -> bool:
+    """Return whether ``a`` (|acc| at rest, m/s²) is too far from ``g`` to be in m/s²."""
+    return abs(a - g) > ACC_UNITS_TOLERANCE * g
+
+
+def acc_units_message(a: float, g: float) -> str:
+    """Return the warning (and diagnostics reason) of ``acc_units``."""
+    return (f'accelerometer reads {a:.2f} m/s² at rest, gravity {g:.2f} m/s²: not in m/s² (g?) '
+            'or `gravity` wrong')
