@@ -10,6 +10,7 @@ from orientation_estimator.core import EkfParams, Reject, Status, make_filter, r
 from orientation_estimator.core.models.orientation import OrientationEKF, unpack_covariance
 from orientation_estimator.core.rotation import (quat_angle_between, quat_from_axis_angle,
                                                  quat_to_matrix)
+from orientation_estimator.eval.metrics import broad_metrics, inclination_within_2sigma
 from orientation_estimator.tools.sim import EARTH_FIELD_ENU, SimConfig, simulate
 
 G = 9.80665
@@ -403,7 +404,6 @@ def test_rate_models_hold_up_in_fast_motion_at_low_rates():
       ``orientation_rate`` 1.08, 2.4 and 4.1 times, ``rigid_body`` 1.4, 5.7 and 10 times;
       now 1.03-1.06 and 0.95-1.9 times.
     """
-    from orientation_estimator.eval.metrics import broad_metrics, inclination_within_2sigma
     arm = (0.10, 0.03, 0.06)
     for rate, lever in ((100.0, arm), (40.0, arm), (40.0, (0.0, 0.0, 0.0))):
         rec = simulate(SimConfig(duration=40.0, seed=1, rate=rate, lever_arm=lever,
@@ -434,7 +434,6 @@ def test_rate_models_stand_still_updates_yield_to_a_motion_that_starts_slowly(
     """
     import sys
     from pathlib import Path
-    from orientation_estimator.eval.metrics import inclination_within_2sigma
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
     from nees import matched_params
     cover = []
@@ -469,7 +468,6 @@ def test_rate_model_low_pass_bookkeeping_when_the_accelerometer_is_not_fused():
     # The tilt low-pass is moved by the gyroscope rows' correction on every step, also when
     # the accelerometer sample is rejected (norm test) and no low-passed sample is fused
     # (review21: the old end-of-step rule there gave 0.445° against 0.367°).
-    from orientation_estimator.eval.metrics import broad_metrics
     rec = simulate(SimConfig(duration=40.0, seed=1, rate=100.0, lever_arm=(0.10, 0.03, 0.06),
                              max_rate=4.0))
     moving = ~rec.at_rest
