@@ -345,3 +345,27 @@ def test_ctrl_c_ends_replay_with_its_processes_and_a_readable_output(tmp_path):
     time.sleep(0.5)
     assert not [k for k in kids if os.path.exists(f'/proc/{k}')]
     assert 0 < len(_bag_messages(out))                  # closed: a readable bag
+
+
+@pytest.mark.parametrize('fast', [True, False])
+def test_an_exception_in_replay_is_counted_and_the_replay_goes_on(tmp_path, monkeypatch, fast):
+    # A bug hit by one message (here injected into the filter at the 300th sample) must not
+    # abort a replay, as it does not stop the node: the message is dropped and counted.
+    from orientation_estimator.core.models import OrientationEKF
+    bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=3.0))
+    clean = replay_bag(bag, {})
+    update, t_bad = OrientationEKF.update_imu, clean.stamps_ns[299]
+
+    def broken(self, t, gyr, acc):
+        if abs(t - (t_bad - clean.stamps_ns[0]) * 1e-9) < 1e-6:
+            raise ZeroDivisionError('injected')
+        return update(self, t, gyr, acc)
+    monkeypatch.setattr(OrientationEKF, 'update_imu', broken)
+    warned = []
+    res = replay_bag(bag, {}, tmp_path / 'out', warn=warned.append, fast=fast)
+    # the batch path's run is counted once, then its message once more, one at a time
+    assert res.summary['dropped_internal_error'] == (2 if fast else 1), res.summary
+    assert res.imu_out == clean.imu_out - 1 and t_bad not in res.stamps_ns
+    assert any('injected' in w for w in warned)
+    assert res.stamps_ns[:299] == clean.stamps_ns[:299]
+    assert res.q[:299] == clean.q[:299]

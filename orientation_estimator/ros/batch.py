@@ -113,9 +113,11 @@ def run_chunk(pipe: Pipeline, kinds: list[int], raws: list[bytes]) -> ChunkOutpu
     saved = pipe.ekf.checkpoint()
     try:
         out = _run(pipe, kinds, frame, imu_ns_a.tolist(), fi, use_mag, mag_ns, mag_v)
-    except _Abort:
+    except Exception as exc:                        # noqa: B902 (a bug too leaves no trace)
         pipe.ekf.restore(saved)
-        return None
+        if isinstance(exc, _Abort):
+            return None
+        raise
     pipe.imu_in += len(imu_raw)
     pipe.mag_in += len(mag_raw)
     pipe.imu_in_at_fuse = pipe.imu_in                # every IMU message of the run was fused

@@ -204,18 +204,11 @@ class OrientationEstimatorNode(Node):
     # -- callbacks -----------------------------------------------------------------------------
 
     def _guarded(self, what: str, work: Callable[..., None], *args: Any) -> None:
-        """Run one callback's work; an unexpected exception is counted, warned and dropped.
+        """Run one callback's work through :meth:`Pipeline.guarded`.
 
-        A callback that raises would leave the executor and end the process: one bad message
-        must never stop the node (``internal_error`` in the diagnostics).
+        A callback that raises would leave the executor and end the process.
         """
-        try:
-            work(*args)
-        except Exception as exc:                     # noqa: B902 (any bug: keep running)
-            pl = self.pipeline
-            pl.counts['internal_error'] += 1
-            pl.warn('internal_error', f'internal error in the {what} callback, message '
-                    f'dropped: {type(exc).__name__}: {exc}')
+        self.pipeline.guarded(what, work, *args)
 
     def _on_imu(self, raw: bytes) -> None:
         self._guarded('IMU', self._imu, raw)

@@ -124,6 +124,18 @@ class Pipeline:
         self.counts[key] += 1
         self.warn(key, message)
 
+    def guarded(self, what: str, work: Callable[..., Any], *args: Any) -> Any:
+        """Return ``work(*args)``; an unexpected exception is counted, warned, and gives None.
+
+        One bad message must never stop the node or a replay (``internal_error``).
+        """
+        try:
+            return work(*args)
+        except Exception as exc:                     # noqa: B902 (any bug: keep running)
+            self._reject('internal_error', f'internal error in the {what} callback, message '
+                         f'dropped: {type(exc).__name__}: {exc}')
+            return None
+
     def set_tunables(self, changes: Mapping[str, Any]) -> None:
         """Apply tunable changes atomically; raise ``ParameterError``/``ValueError`` to refuse."""
         merged = validate({**self.values, **changes})

@@ -93,7 +93,14 @@ class _Progress:
 
 def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: bool) -> None:
     """Give the IMU and magnetometer messages of ``run`` to ``pipe``; keep and write outputs."""
-    out = run_chunk(pipe, run.kinds, run.raws) if fast and run.kinds else None
+    out = None
+    if fast and run.kinds:
+        try:
+            out = run_chunk(pipe, run.kinds, run.raws)
+        except Exception as exc:                    # noqa: B902 (a bug: one at a time instead)
+            pipe.counts['internal_error'] += 1
+            pipe.warn('internal_error', f'internal error in the batch path, its '
+                      f'{len(run.raws)} messages go one at a time: {type(exc).__name__}: {exc}')
     items: list[tuple[int, int, bytes]] = []
     if out is not None:
         res.stamps_ns.extend(out.stamps_ns)
@@ -106,9 +113,9 @@ def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: 
     else:
         for k, t_ns, raw in zip(run.kinds, run.times, run.raws):
             if k == MAG:
-                pipe.on_mag(raw)
+                pipe.guarded('magnetometer', pipe.on_mag, raw)
                 continue
-            out_msgs = pipe.on_imu(raw)
+            out_msgs = pipe.guarded('IMU', pipe.on_imu, raw)
             if out_msgs is None:
                 continue
             e = pipe.last_estimate                  # of this message's outputs
