@@ -194,3 +194,20 @@ def test_warnings_name_only_the_files_that_hold_the_key(tmp_path):
     with pytest.raises(ParameterError) as exc:
         load_params_files([c, b, a])
     assert str(exc.value).startswith(f"{b}: unknown parameter(s) ['gyro_noise_densty']")
+
+
+def test_a_misspelt_key_is_answered_with_the_key_it_is_close_to(tmp_path):
+    """Review ux21 L5: a typo in the shipped ``/**`` form only warned, without a hint."""
+    a = tmp_path / 'a.yaml'
+    a.write_text('/**:\n  ros__parameters:\n    gyro_noise_densty: 0.1\n    camera_fps: 30\n')
+    warnings = []
+    assert load_params_files([a], warn=warnings.append) == {}
+    assert sorted(warnings) == [
+        f"{a}: unknown parameter 'camera_fps' in a wildcard section ignored",
+        f"{a}: unknown parameter 'gyro_noise_densty' in a wildcard section ignored; did you "
+        "mean 'gyro_noise_density'?"], warnings
+    a.write_text('orientation_estimator:\n  ros__parameters:\n    acc_lowpas_tau: 0.1\n')
+    with pytest.raises(ParameterError) as exc:
+        load_params_files([a])
+    assert str(exc.value) == (f"{a}: unknown parameter(s) ['acc_lowpas_tau']; acc_lowpas_tau: "
+                              "did you mean 'acc_lowpass_tau'?"), exc.value

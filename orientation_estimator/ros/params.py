@@ -8,6 +8,7 @@ with comments; a test keeps the two equal. Files are ROS params files
 
 from __future__ import annotations
 
+import difflib
 import logging
 import math
 import re
@@ -26,6 +27,12 @@ NODE_NAME = 'orientation_estimator'
 
 class ParameterError(ValueError):
     """A parameter file or value that cannot be used; the message names the key."""
+
+
+def _did_you_mean(name: str, lead: str = '') -> str:
+    """Return '; did you mean ...?' for a key that is close to known ones, else ''."""
+    close = difflib.get_close_matches(name, [*BY_NAME, *MAG_BIAS], n=1, cutoff=0.8)
+    return f'; {lead}did you mean {close[0]!r}?' if close else ''
 
 
 def defaults() -> dict[str, Any]:
@@ -169,13 +176,14 @@ def resolve(entries: Iterable[tuple[str, Any, bool]], warn: Warn | None = None,
             elif by_name:
                 unknown.append(name)
             else:
-                warn(f'{pre_of(name)}unknown parameter {name!r} in a wildcard section ignored')
+                warn(f'{pre_of(name)}unknown parameter {name!r} in a wildcard section '
+                     f'ignored{_did_you_mean(name)}')
         except ParameterError as exc:
             raise ParameterError(f'{pre_of(name)}{exc}') from exc
     if unknown:
+        hints = ''.join(_did_you_mean(n, n + ': ') for n in sorted(unknown))
         raise ParameterError(f'{pre_of(*sorted(unknown))}unknown parameter(s) '
-                             f'{sorted(unknown)}; known: {sorted(BY_NAME)} (and '
-                             'imu_filter_madgwick keys)')
+                             f'{sorted(unknown)}{hints or f"; known: {sorted(BY_NAME)}"}')
     if bias:
         if 'mag_hard_iron' in values:
             raise ParameterError(f'{pre}give mag_hard_iron or {"/".join(MAG_BIAS)}, not both')
