@@ -251,6 +251,9 @@
     # initial gyro bias estimate, rad/s (x, y, z)
     #   default [0.0, 0.0, 0.0], range [-1, 1]
     gyro_bias_init: [0.0, 0.0, 0.0]
+    # gyroscope scale/misalignment correction, 3×3 row-major (corrected = matrix @ raw; the bias is of the corrected rate)
+    #   default [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], range [-10, 10]
+    gyro_matrix: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     # accelerometer offset, m/s² (x, y, z)
     #   default [0.0, 0.0, 0.0], range [-20, 20]
     acc_offset: [0.0, 0.0, 0.0]

@@ -108,6 +108,7 @@ class FrontEnd:
         self.coef = EkfCoefficients.of(p)
         self.acc_cal = (p.acc_offset, p.acc_matrix) if (
             any(p.acc_offset) or p.acc_matrix != IDENTITY3) else None
+        self.gyr_cal = ((0.0, 0.0, 0.0), p.gyro_matrix) if p.gyro_matrix != IDENTITY3 else None
         cal = (tuple(p.mag_hard_iron), tuple(p.mag_soft_iron)) if (
             any(p.mag_hard_iron) or tuple(p.mag_soft_iron) != IDENTITY3) else None
         # A new calibration: the online tests' samples and corrections, and the reference, were
@@ -125,8 +126,6 @@ class FrontEnd:
             self._clear_reference()
         s.mag_online_changes += 1
 
-    # -- IMU -----------------------------------------------------------------------------------
-
     def accept_imu(self, model: Filter, t: float, gyr: ArrayLike, acc: ArrayLike | None
                    ) -> tuple[float, ...] | bool:
         """Apply the checks every model shares to one IMU sample (calibration, NaN, time).
@@ -136,6 +135,8 @@ class FrontEnd:
         """
         s = self.state
         gx, gy, gz = float(gyr[0]), float(gyr[1]), float(gyr[2])
+        if self.gyr_cal is not None:
+            gx, gy, gz = apply_calibration(self.gyr_cal, gx, gy, gz)
         if acc is None:
             if s.status == Status.UNINITIALISED:
                 return False
@@ -275,8 +276,6 @@ class FrontEnd:
             ok = ok and vz < p.aligned_heading_std ** 2 and s.mag_ref_ok
         if ok:
             s.status = Status.RUNNING
-
-    # -- magnetometer --------------------------------------------------------------------------
 
     def update_mag(self, model: Filter, t: float, mag: ArrayLike) -> bool:
         """Test one magnetometer sample ``mag`` (T, body); fuse its heading into ``model``.

@@ -71,6 +71,9 @@ class EkfParams:
     rest_updates: bool = True                  # the stand-still pseudo-measurements
     # Calibration (from `calibrate`): corrected = matrix @ (raw - offset); matrices row-major.
     gyro_bias_init: tuple[float, ...] = (0.0, 0.0, 0.0)                   # rad/s
+    # the gyroscope's scale/misalignment (corrected = matrix @ raw, no offset: the bias states,
+    # gyro_bias_init among them, are of the corrected rate); `calibrate --reference` fits it
+    gyro_matrix: tuple[float, ...] = IDENTITY3
     acc_offset: tuple[float, ...] = (0.0, 0.0, 0.0)                       # m/s²
     acc_matrix: tuple[float, ...] = IDENTITY3
     mag_hard_iron: tuple[float, ...] = (0.0, 0.0, 0.0)                    # T
@@ -144,8 +147,8 @@ class EkfParams:
         if self.mag_reference_norm > 1e-3:
             raise ValueError("parameter 'mag_reference_norm' is in tesla (Earth: about 5e-5); "
                              f'got {self.mag_reference_norm}')
-        for name in ('gyro_bias_init', 'acc_offset', 'acc_matrix', 'mag_hard_iron',
-                     'mag_soft_iron'):
+        for name in ('gyro_bias_init', 'gyro_matrix', 'acc_offset', 'acc_matrix',
+                     'mag_hard_iron', 'mag_soft_iron'):
             if not all(math.isfinite(v) for v in getattr(self, name)):
                 raise ValueError(f'parameter {name!r} must be finite')
         if any(abs(v) > 1e-3 for v in self.mag_hard_iron):

@@ -178,6 +178,9 @@ SCHEMA: tuple[Param, ...] = (
     # Calibration (written by `calibrate`): corrected = matrix @ (raw - offset), row-major.
     _p('gyro_bias_init', list(_E.gyro_bias_init), 'initial gyro bias estimate, rad/s (x, y, z)',
        -1.0, 1.0),
+    _p('gyro_matrix', list(_E.gyro_matrix),
+       'gyroscope scale/misalignment correction, 3×3 row-major (corrected = matrix @ raw; the '
+       'bias is of the corrected rate)', -10.0, 10.0),
     _p('acc_offset', list(_E.acc_offset), 'accelerometer offset, m/s² (x, y, z)', -20.0, 20.0),
     _p('acc_matrix', list(_E.acc_matrix),
        'accelerometer scale/misalignment correction, 3×3 row-major', -10.0, 10.0),
@@ -281,7 +284,8 @@ NOT_SEARCHED: dict[str, str] = {
     'aligned_tilt_std': 'decides which samples are published, hence scored',
     'aligned_heading_std': 'decides which samples are published, hence scored',
     'max_dt': 'gap handling of the driver, not accuracy',
-    'gyro_bias_init': 'calibration (calibrate)', 'acc_offset': 'calibration (calibrate)',
+    'gyro_bias_init': 'calibration (calibrate)', 'gyro_matrix': 'calibration (calibrate)',
+    'acc_offset': 'calibration (calibrate)',
     'acc_matrix': 'calibration (calibrate)', 'mag_hard_iron': 'calibration (calibrate)',
     'mag_soft_iron': 'calibration (calibrate)', 'mag_hard_iron_online': 'calibration',
     'mag_soft_iron_online': 'calibration',

@@ -1,14 +1,17 @@
 """``calibrate``: sensor calibration from a bag, written as a params file the node and replay load.
 
     calibrate BAG [--output calibration.yaml] [--plot calibration.png] [--allan allan.png]
-        [--mag-min-improvement 2]
+        [--mag-min-improvement 2] [--reference /ground_truth/orientation [--gyro-model scale]]
 
 * magnetometer: ellipsoid fit (hard-iron offset, soft-iron matrix) over all samples, written
   when it explains the field's norm clearly better than the raw field (a calibrated sensor is
   left alone);
 * accelerometer: ellipsoid fit with radius ``gravity`` over quasi-static samples (offset and
   scale/misalignment), only when they cover enough directions;
-* gyroscope: bias read off the stand-still segments;
+* gyroscope: bias read off the stand-still segments; with ``--reference`` (a topic of the
+  bag holding the body's orientation from another source: motion capture, a turntable), its
+  scale (or scale and non-orthogonality) fitted to the reference's rotations
+  (:mod:`..core.gyro_fit`), written as ``gyro_matrix``;
 * ``--allan``: noise density and bias instability (Allan deviation) of the longest rest.
 
 Residuals before and after, and how well the directions were covered, are printed; too few
@@ -28,6 +31,8 @@ import numpy as np
 from .bagio import BagError, ImuRecording, read_recording
 from ..core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gyro_bias_at_rest,
                                 noise_from_allan, rest_segments, true_runs)
+from ..core.gyro_fit import GYRO_MODELS, fit_gyro_matrix
+from ..eval.groundtruth import GroundTruth, slerp_onto
 from ..ros.params import _yaml_value
 
 MIN_COVERAGE = 0.5
@@ -60,18 +65,33 @@ def quasi_static(rec: ImuRecording, window: float = 0.3, acc_std: float = 0.15,
 
 
 def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print,
-              mag_min_improvement: float = MAG_MIN_IMPROVEMENT) -> dict[str, Any]:
+              mag_min_improvement: float = MAG_MIN_IMPROVEMENT,
+              gyro_model: str | None = None) -> dict[str, Any]:
     """Return the calibration of one recording: parameters, fits and diagnostics.
 
     The magnetometer's fit is written only when it lowers the norm's residual RMS by
-    ``mag_min_improvement`` (see :data:`MAG_MIN_IMPROVEMENT`).
+    ``mag_min_improvement`` (see :data:`MAG_MIN_IMPROVEMENT`). ``gyro_model`` (one of
+    :data:`GYRO_MODELS`): also fit the gyroscope's correction to the recording's reference
+    orientation (``rec.q_gt``), written as ``gyro_matrix``.
     """
     out: dict[str, Any] = {'params': {}, 'fits': {}}
+    g = np.eye(3)
+    if gyro_model is not None:
+        try:
+            q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
+            fg = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref, gyro_model)
+        except ValueError as exc:
+            warn(f'gyroscope correction not fitted: {exc}')
+        else:
+            out['fits']['gyro'] = fg
+            g = fg.matrix
+            out['params']['gyro_matrix'] = g.reshape(-1).tolist()
     rest = rest_segments(rec.t_imu, rec.gyr, rec.acc)
     out['rest_fraction'] = float(rest.mean())
     if rest.any():
         b, se = gyro_bias_at_rest(rec.gyr, rest)
-        out['params']['gyro_bias_init'] = b.tolist()
+        # the filter's bias is of the corrected rate
+        out['params']['gyro_bias_init'] = (g @ b).tolist()
         out['gyro_bias_stderr'] = se.tolist()
     else:
         warn('no stand-still segment found: gyroscope bias not read off (keep the sensor '
@@ -203,20 +223,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--mag-min-improvement', type=float, default=MAG_MIN_IMPROVEMENT,
                     help="write the magnetometer fit only if it lowers the norm's residual "
                          'RMS by this factor (default %(default)g; 1 = whenever it fits)')
+    ap.add_argument('--reference', metavar='TOPIC',
+                    help="also fit the gyroscope's correction (gyro_matrix) to the body's "
+                         'orientation on this topic (motion capture: QuaternionStamped, '
+                         'PoseStamped, Odometry, ...), recorded with the IMU')
+    ap.add_argument('--gyro-model', choices=GYRO_MODELS, default='scale',
+                    help='with --reference: a common scale (default; the form a single '
+                         'recording tells reliably) or a symmetric matrix (per-axis scale and '
+                         'non-orthogonality)')
     a = ap.parse_args(argv)
     if not a.mag_min_improvement >= 1.0:
         ap.error('--mag-min-improvement must be at least 1')
+    if a.gyro_model != 'scale' and a.reference is None:
+        ap.error('--gyro-model needs --reference')
 
     def warn(msg: str) -> None:
         print(f'calibrate: warning: {msg}', file=sys.stderr)
 
     try:
-        rec = read_recording(a.bag, a.imu_topic, a.mag_topic)
+        if a.reference is None:
+            rec = read_recording(a.bag, a.imu_topic, a.mag_topic)
+        else:
+            rec = read_recording(a.bag, a.imu_topic, a.mag_topic, a.reference, require_gt=True)
     except BagError as exc:
         print(f'calibrate: {exc}', file=sys.stderr)
         return 2
-    res = calibrate(rec, a.gravity, warn, a.mag_min_improvement)
+    res = calibrate(rec, a.gravity, warn, a.mag_min_improvement,
+                    a.gyro_model if a.reference is not None else None)
     params = res['params']
+    fg = res['fits'].get('gyro')
+    if fg is not None:
+        se = ', '.join(f'{100 * x:.3f}' for x in fg.stderr)
+        print(f'gyro: scale {100 * (fg.scale - 1):+.3f} % (standard error {se} %), matrix '
+              f'{np.round(fg.matrix.reshape(-1), 5).tolist()}; over {fg.windows} windows that '
+              f'turn {np.degrees(fg.turn):.0f}°, rotation residual RMS '
+              f'{np.degrees(fg.rms_before):.3g}° → {np.degrees(fg.rms_after):.3g}° per window; '
+              f"the reference's mounting is off the IMU frame by "
+              f'{np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)')
     for key, unit, s, applied in (('mag', 'µT', 1e6, 'mag_hard_iron'),
                                   ('acc', 'm/s²', 1.0, 'acc_offset')):
         f = res['fits'].get(key)

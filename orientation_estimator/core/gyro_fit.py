@@ -1,0 +1,156 @@
+"""The gyroscope's scale and misalignment, fitted against a reference orientation.
+
+A reference (motion capture, a turntable, a robot arm's joint angles) gives the body's
+rotation between two instants; the gyroscope integrated over the same interval gives it too.
+Over windows of ``window`` seconds, :func:`fit_gyro_matrix` finds the correction ``G`` (the
+filter's ``gyro_matrix``: corrected = ``G`` @ raw), a constant bias ``b`` of the corrected
+rate, and the constant rotation ``r`` of the reference's body frame against the IMU's
+(``q_ref = q_imu ⊗ r``), that make the two agree over each window from ``a`` to ``b``:
+
+    Log( (r ⊗ q_ref(a)* ⊗ q_ref(b) ⊗ r*)* ⊗ Π_k Exp((G y_k − b) dt_k) ) ≈ 0,
+
+the product over the samples k of the window, each the mean rate over the interval before its
+stamp (the filter's convention). Rotations rather than rates are compared: a rate
+differentiated from the reference is noisy, and least squares on a noisy regressor shrinks the
+slope (on the BROAD trials, by up to 37 % on the slow ones). ``G`` is symmetric (scale and
+non-orthogonality, ``model='matrix'``) or a common scale times the identity
+(``model='scale'``): its rotational part cannot be told from ``r``, which is the reference's
+mounting, not the gyroscope's error, and is reported but not applied.
+
+The standard errors are the fit's own (windows taken as independent). On the 17 BROAD trials
+(one sensor) the per-trial common scale was +0.115 % with a spread of 0.127 %, 3.8 times the
+median standard error; the per-axis terms spread 2.3-5.4 times theirs and disagreed in sign
+between trials (x: -0.06 % +- 0.29 %). A trial's reference has its own errors: a calibration to
+rely on is the common scale, pooled over several recordings (README, "Calibration").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from .rotation import quat_conj_batch, quat_mul_batch
+
+Array = NDArray[np.float64]
+
+GYRO_MODELS = ('scale', 'matrix')
+"""The forms of ``G`` :func:`fit_gyro_matrix` fits."""
+
+MIN_WINDOWS = 20
+"""Fewer usable windows than this give no fit."""
+
+MIN_TURN = 2.0 * np.pi
+"""rad: the windows together must turn the body at least this much (one full turn)."""
+
+
+@dataclass
+class GyroFit:
+    """A fitted gyroscope correction (see the module docstring)."""
+
+    matrix: Array              # (3, 3) G, corrected = G @ raw
+    stderr: Array              # standard errors of G's free entries (1 or 6: diagonal first)
+    bias: Array                # (3,) rad/s, of the corrected rate
+    misalignment: Array        # (3,) rad, rotation vector of r: q_ref = q_imu ⊗ r
+    windows: int
+    turn: float                # rad, the windows' summed rotation
+    rms_before: float          # rad per window, G = I, no bias, no misalignment
+    rms_after: float           # rad per window
+
+    @property
+    def scale(self) -> float:
+        """Return the mean of G's diagonal (1 + the common scale correction)."""
+        return float(np.trace(self.matrix) / 3.0)
+
+
+def _exp(v: Array) -> Array:
+    """Return the unit quaternions Exp(v) of rotation vectors ``v`` (..., 3)."""
+    a = np.linalg.norm(v, axis=-1, keepdims=True)
+    small = a < 1e-12
+    s = np.where(small, 0.5, np.sin(0.5 * a) / np.where(small, 1.0, a))
+    return np.concatenate([np.cos(0.5 * a), v * s], axis=-1)
+
+
+def _log(q: Array) -> Array:
+    """Return the rotation vectors of unit quaternions ``q`` (N, 4), angle in [0, π]."""
+    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    nv = np.linalg.norm(q[:, 1:], axis=1, keepdims=True)
+    small = nv < 1e-12
+    ang = 2.0 * np.arctan2(nv, q[:, :1])
+    return np.where(small, 2.0 * q[:, 1:], q[:, 1:] * ang / np.where(small, 1.0, nv))
+
+
+def _matrix(model: str, s: Array) -> Array:
+    """Return G of its free entries ``s`` (the identity at 0)."""
+    if model == 'scale':
+        return np.eye(3) * (1.0 + s[0])
+    return np.eye(3) + np.array([[s[0], s[3], s[4]], [s[3], s[1], s[5]], [s[4], s[5], s[2]]])
+
+
+def reference_windows(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, window: float
+                      ) -> tuple[Array, Array, Array]:
+    """Return the windows' rates (W, L, 3), intervals (W, L) and reference rotations (W, 4).
+
+    ``q_ref`` (N, 4), w first, the reference at each IMU stamp (NaN where there is none).
+    Windows of ``window`` s follow each other; one that holds a gap (an interval over twice
+    the median) or lacks the reference at either end is left out.
+    """
+    t, gyr, q_ref = (np.asarray(x, dtype=float) for x in (t, gyr, q_ref))
+    dt = np.diff(t, prepend=t[0])
+    nominal = float(np.median(dt[1:])) if len(t) > 1 else 0.0
+    if not nominal > 0.0:
+        raise ValueError('the IMU stamps do not increase')
+    n = max(int(round(window / nominal)), 1)
+    ok = np.all(np.isfinite(q_ref), axis=1)
+    a = np.arange(0, len(t) - n, n)
+    idx = a[:, None] + np.arange(1, n + 1)[None, :]
+    keep = ok[a] & ok[a + n] & np.all(dt[idx] < 2.0 * nominal, axis=1)
+    a, idx = a[keep], idx[keep]
+    d_ref = quat_mul_batch(quat_conj_batch(q_ref[a]), q_ref[a + n])
+    return gyr[idx], dt[idx], d_ref
+
+
+def _residuals(x: Array, model: str, k: int, y: Array, dt: Array, d_ref: Array) -> Array:
+    """Return the windows' rotation differences (rad), flattened."""
+    g, b, r = _matrix(model, x[:k]), x[k:k + 3], x[k + 3:k + 6]
+    w = (y @ g.T - b) * dt[..., None]
+    q = _exp(w[:, 0])
+    for j in range(1, y.shape[1]):
+        q = quat_mul_batch(q, _exp(w[:, j]))
+    rq = np.broadcast_to(_exp(r), d_ref.shape)
+    d_imu = quat_mul_batch(quat_mul_batch(rq, d_ref), quat_conj_batch(rq))
+    return _log(quat_mul_batch(quat_conj_batch(d_imu), q)).ravel()
+
+
+def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str = 'scale',
+                    window: float = 0.5) -> GyroFit:
+    """Fit the gyroscope's correction to a reference orientation (see the module docstring).
+
+    ``t`` (N,) s, ``gyr`` (N, 3) rad/s, ``q_ref`` (N, 4) w-first at the IMU stamps (NaN where
+    there is none). Raises ValueError when the data cannot tell the correction: fewer than
+    :data:`MIN_WINDOWS` windows, or less than :data:`MIN_TURN` of rotation in them.
+    """
+    if model not in GYRO_MODELS:
+        raise ValueError(f'model must be one of {GYRO_MODELS}, got {model!r}')
+    y, dt, d_ref = reference_windows(t, gyr, q_ref, window)
+    if len(y) < MIN_WINDOWS:
+        raise ValueError(f'{len(y)} windows of {window:g} s with the reference at both ends '
+                         f'and no gap; at least {MIN_WINDOWS} are needed')
+    turn = float(np.linalg.norm(_log(d_ref), axis=1).sum())
+    if turn < MIN_TURN:
+        raise ValueError(f'the body turned {np.degrees(turn):.0f}° in the usable windows; '
+                         f'at least {np.degrees(MIN_TURN):.0f}° are needed to tell a scale')
+    k = 1 if model == 'scale' else 6
+    x0 = np.zeros(k + 6)
+    r0 = _residuals(x0, model, k, y, dt, d_ref)
+    # soft_l1 at 0.01 rad: a window the reference got wrong (a marker swap) weighs little
+    sol = least_squares(_residuals, x0, args=(model, k, y, dt, d_ref), loss='soft_l1',
+                        f_scale=0.01, x_scale=np.r_[np.full(k + 3, 1e-3), np.full(3, 1e-2)])
+    jac = sol.jac
+    cov = np.linalg.pinv(jac.T @ jac) * float(np.mean(sol.fun ** 2))
+    return GyroFit(matrix=_matrix(model, sol.x[:k]), stderr=np.sqrt(np.diag(cov))[:k],
+                   bias=sol.x[k:k + 3].copy(), misalignment=sol.x[k + 3:k + 6].copy(),
+                   windows=len(y), turn=turn, rms_before=float(np.sqrt(np.mean(r0 ** 2))),
+                   rms_after=float(np.sqrt(np.mean(sol.fun ** 2))))

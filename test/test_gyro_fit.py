@@ -1,0 +1,108 @@
+"""The gyroscope's correction (``gyro_matrix``): applied by the filter, fitted to a reference."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bagtools import write_sim_bag
+from orientation_estimator.core import run_batch
+from orientation_estimator.core.gyro_fit import fit_gyro_matrix
+from orientation_estimator.core.rotation import quat_from_rotvec, quat_mul_batch
+from orientation_estimator.ros.params import ekf_params, load_params_file, shipped_params_file
+from orientation_estimator.tools import calibrate as cal_cli
+from orientation_estimator.tools.playback import replay_bag, score
+from orientation_estimator.tools.sim import SimConfig, simulate
+
+SCALE = (0.004, 0.004, 0.004)       # the simulated gyroscope reads 0.4 % high on every axis
+
+
+@pytest.fixture(scope='module')
+def scaled():
+    return simulate(SimConfig(duration=60.0, seed=3, max_rate=2.0, gyro_scale=SCALE))
+
+
+def test_the_filter_applies_gyro_matrix_to_the_raw_rate(scaled):
+    # corrected = G @ raw: the outputs of the corrected rate given raw (up to the order of the
+    # sums: numpy's matrix product against the filter's scalar one)
+    g = np.array([[0.99, 0.002, -0.001], [0.002, 1.01, 0.003], [-0.001, 0.003, 1.0]])
+    base = load_params_file(shipped_params_file())
+    a = run_batch(ekf_params({**base, 'gyro_matrix': g.reshape(-1).tolist()}), scaled.t,
+                  scaled.gyr, scaled.acc, scaled.t, scaled.mag)
+    b = run_batch(ekf_params(base), scaled.t, scaled.gyr @ g.T, scaled.acc, scaled.t,
+                  scaled.mag)
+    assert np.abs(a.q - b.q).max() < 1e-9 and np.abs(a.cov - b.cov).max() < 1e-12
+    c = run_batch(ekf_params(base), scaled.t, scaled.gyr, scaled.acc, scaled.t, scaled.mag)
+    assert np.abs(a.q - c.q).max() > 1e-3
+
+
+def test_the_common_scale_is_recovered_with_the_bias(scaled):
+    f = fit_gyro_matrix(scaled.t, scaled.gyr, scaled.q_true, 'scale')
+    want = 1.0 / (1.0 + SCALE[0])
+    assert abs(f.scale - want) < max(4 * f.stderr[0], 1e-4), (f.scale, want, f.stderr)
+    assert np.allclose(f.matrix, want * np.eye(3), atol=1e-4)
+    # the bias is of the corrected rate: G times the simulated one
+    assert np.allclose(f.bias, want * np.array(scaled.config.gyro_bias), atol=5e-4)
+    assert np.linalg.norm(f.misalignment) < math.radians(0.05)
+    assert f.rms_after < 0.5 * f.rms_before and f.windows >= 100
+
+
+def test_per_axis_scales_and_the_reference_mounting_are_told_apart():
+    s = (0.01, -0.005, 0.02)
+    rec = simulate(SimConfig(duration=60.0, seed=4, max_rate=2.0, gyro_scale=s))
+    # the reference's body frame is the IMU's turned by 2° about (1, 1, 0): a mounting, which
+    # the fit reports and leaves out of the gyroscope's correction
+    r = np.radians(2.0) * np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)
+    q_ref = quat_mul_batch(rec.q_true, np.broadcast_to(quat_from_rotvec(r), rec.q_true.shape))
+    f = fit_gyro_matrix(rec.t, rec.gyr, q_ref, 'matrix')
+    assert np.allclose(np.diag(f.matrix), 1.0 / (1.0 + np.array(s)), atol=5e-4), f.matrix
+    assert np.abs(f.matrix - np.diag(np.diag(f.matrix))).max() < 5e-4
+    assert np.allclose(f.misalignment, r, atol=math.radians(0.05)), np.degrees(f.misalignment)
+    assert len(f.stderr) == 6
+
+
+def test_data_that_cannot_tell_a_scale_are_refused(scaled):
+    still = SimConfig(duration=30.0, seed=1, rest_every=100.0, first_rest=40.0)
+    rec = simulate(still)
+    with pytest.raises(ValueError, match='turned'):
+        fit_gyro_matrix(rec.t, rec.gyr, rec.q_true)
+    with pytest.raises(ValueError, match='windows'):
+        fit_gyro_matrix(scaled.t[:500], scaled.gyr[:500], scaled.q_true[:500])
+    with pytest.raises(ValueError, match='model'):
+        fit_gyro_matrix(scaled.t, scaled.gyr, scaled.q_true, 'affine')
+
+
+def test_calibrate_with_a_reference_writes_a_gyro_matrix_that_replay_uses(tmp_path, capsys):
+    cfg = SimConfig(duration=90.0, seed=5, max_rate=2.0, gyro_scale=SCALE)
+    bag = write_sim_bag(tmp_path / 'cal', cfg)
+    out = tmp_path / 'cal.yaml'
+    assert cal_cli.main([str(bag), '--output', str(out), '--reference',
+                         '/ground_truth/orientation']) == 0
+    text = capsys.readouterr().out
+    assert 'gyro: scale -0.4' in text and '(not applied)' in text, text
+    values = load_params_file(out)
+    assert np.allclose(values['gyro_matrix'], np.eye(3).reshape(-1) / 1.004, atol=2e-4)
+    # the heading without a magnetometer drifts by the scale error; calibrated, it does not
+    runs = {}
+    for name, extra in (('raw', {}), ('calibrated', values)):
+        res = replay_bag(bag, {'use_mag': False, **extra})
+        runs[name] = score(res, None, use_mag=False)
+    assert runs['calibrated']['heading'] < 0.5 * runs['raw']['heading'], runs
+    # a model without a reference, and a reference the bag does not have, are errors
+    with pytest.raises(SystemExit):
+        cal_cli.main([str(bag), '--gyro-model', 'matrix'])
+    assert cal_cli.main([str(bag), '--output', str(out), '--reference', '/mocap/pose']) == 2
+    assert "no ground-truth topic '/mocap/pose'" in capsys.readouterr().err
+
+
+@pytest.mark.broad
+def test_the_broad_gyroscope_reads_slow_against_its_reference(broad_dir):
+    # Trial 03 (slow rotations): the fitted common scale is +0.22 % (standard error 0.02 %),
+    # the mounting 0.2°; a sign or frame error in the fit's window products gives nonsense.
+    from orientation_estimator.eval.groundtruth import GroundTruth, slerp_onto
+    from orientation_estimator.tools.bagio import read_recording
+    rec = read_recording(broad_dir / '03_undisturbed_slow_rotation_C')
+    q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
+    f = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref)
+    assert 1.001 < f.scale < 1.004 and np.linalg.norm(f.misalignment) < math.radians(1.0)
+    assert f.rms_after < 0.7 * f.rms_before
