@@ -106,3 +106,20 @@ def test_the_broad_gyroscope_reads_slow_against_its_reference(broad_dir):
     f = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref)
     assert 1.001 < f.scale < 1.004 and np.linalg.norm(f.misalignment) < math.radians(1.0)
     assert f.rms_after < 0.7 * f.rms_before
+
+
+def test_several_bags_pool_the_gyroscope_fit(tmp_path, capsys):
+    bags = [write_sim_bag(tmp_path / f'b{k}', SimConfig(duration=40.0, seed=k, max_rate=2.0,
+                                                        gyro_scale=SCALE)) for k in (1, 2)]
+    out = tmp_path / 'gyro.yaml'
+    args = [*map(str, bags), '--reference', '/ground_truth/orientation', '--output', str(out)]
+    assert cal_cli.main(args) == 0
+    text = capsys.readouterr().out
+    assert text.count('gyro, ') == 3 and 'mean of 2' in text and 'spread' in text, text
+    assert list(load_params_file(out)) == ['gyro_matrix']
+    assert np.allclose(load_params_file(out)['gyro_matrix'], np.eye(3).reshape(-1) / 1.004,
+                       atol=3e-4)
+    with pytest.raises(SystemExit):              # the other fits take one bag
+        cal_cli.main([*map(str, bags)])
+    with pytest.raises(SystemExit):
+        cal_cli.main([*args, '--allan', str(tmp_path / 'a.png')])

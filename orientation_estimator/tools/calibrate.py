@@ -2,6 +2,7 @@
 
     calibrate BAG [--output calibration.yaml] [--plot calibration.png] [--allan allan.png]
         [--mag-min-improvement 2] [--reference /ground_truth/orientation [--gyro-model scale]]
+    calibrate BAG BAG ... --reference TOPIC [--gyro-model scale] [--output gyro.yaml]
 
 * magnetometer: ellipsoid fit (hard-iron offset, soft-iron matrix) over all samples, written
   when it explains the field's norm clearly better than the raw field (a calibrated sensor is
@@ -11,7 +12,8 @@
 * gyroscope: bias read off the stand-still segments; with ``--reference`` (a topic of the
   bag holding the body's orientation from another source: motion capture, a turntable), its
   scale (or scale and non-orthogonality) fitted to the reference's rotations
-  (:mod:`..core.gyro_fit`), written as ``gyro_matrix``;
+  (:mod:`..core.gyro_fit`), written as ``gyro_matrix``; given several bags, only that is
+  fitted, to each, and the mean written (one recording's reference has its own errors);
 * ``--allan``: noise density and bias instability (Allan deviation) of the longest rest.
 
 Residuals before and after, and how well the directions were covered, are printed; too few
@@ -31,7 +33,7 @@ import numpy as np
 from .bagio import BagError, ImuRecording, read_recording
 from ..core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gyro_bias_at_rest,
                                 noise_from_allan, rest_segments, true_runs)
-from ..core.gyro_fit import GYRO_MODELS, fit_gyro_matrix
+from ..core.gyro_fit import GYRO_MODELS, GyroFit, fit_gyro_matrix
 from ..eval.groundtruth import GroundTruth, slerp_onto
 from ..ros.params import _yaml_value
 
@@ -78,8 +80,7 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print,
     g = np.eye(3)
     if gyro_model is not None:
         try:
-            q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
-            fg = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref, gyro_model)
+            fg = reference_fit(rec, gyro_model)
         except ValueError as exc:
             warn(f'gyroscope correction not fitted: {exc}')
         else:
@@ -133,6 +134,51 @@ def calibrate(rec: ImuRecording, gravity: float = 9.80665, warn=print,
                  'the directions: accelerometer calibration skipped (hold the sensor still in '
                  'six or more attitudes)')
     return out
+
+
+def reference_fit(rec: ImuRecording, model: str) -> GyroFit:
+    """Fit the gyroscope's correction to the recording's reference, slerped onto the IMU."""
+    q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
+    return fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref, model)
+
+
+def describe_gyro_fit(fg: GyroFit) -> str:
+    """Return one line on a gyroscope fit: scale, matrix, windows, residual, mounting."""
+    se = ', '.join(f'{100 * x:.3f}' for x in fg.stderr)
+    return (f'scale {100 * (fg.scale - 1):+.3f} % (standard error {se} %), matrix '
+            f'{np.round(fg.matrix.reshape(-1), 5).tolist()}; over {fg.windows} windows that '
+            f'turn {np.degrees(fg.turn):.0f}°, rotation residual RMS '
+            f'{np.degrees(fg.rms_before):.3g}° → {np.degrees(fg.rms_after):.3g}° per window; '
+            f"the reference's mounting is off the IMU frame by "
+            f'{np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)')
+
+
+def pooled_gyro(bags: Sequence[str], a: argparse.Namespace, warn) -> int:
+    """Fit the gyroscope's correction to each bag's reference; write the mean (exit code)."""
+    fits = []
+    for bag in bags:
+        try:
+            fg = reference_fit(read_recording(bag, a.imu_topic, a.mag_topic, a.reference,
+                                              require_gt=True), a.gyro_model)
+        except (BagError, ValueError) as exc:
+            warn(f'{bag}: not used: {exc}')
+            continue
+        print(f'gyro, {bag}: {describe_gyro_fit(fg)}')
+        fits.append(fg)
+    if not fits:
+        print('calibrate: no bag gave a gyroscope fit', file=sys.stderr)
+        return 2
+    g = np.mean([f.matrix for f in fits], axis=0)
+    sc = np.array([f.scale for f in fits])
+    spread = f', spread {100 * sc.std(ddof=1):.3f} %' if len(fits) > 1 else ''
+    print(f'gyro, mean of {len(fits)}: scale {100 * (float(np.trace(g)) / 3 - 1):+.3f} %'
+          f'{spread}')
+    write_params(a.output, {'gyro_matrix': g.reshape(-1).tolist()},
+                 f'Written by calibrate from {", ".join(bags)} (mean of {len(fits)} fits).\n'
+                 'Load it after the main params file: --params-file main.yaml --params-file '
+                 'this.yaml')
+    print(f'wrote {a.output}')
+    return 0
 
 
 def longest_rest(rec: ImuRecording) -> slice | None:
@@ -213,7 +259,7 @@ def plot_allan(noise: dict[str, Any], path: str | Path) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``calibrate``; exit code 0 on success, 2 on unusable input."""
     ap = argparse.ArgumentParser(prog='calibrate', description=__doc__.splitlines()[0])
-    ap.add_argument('bag')
+    ap.add_argument('bag', nargs='+', help='one bag; several only with --reference')
     ap.add_argument('--imu-topic', default='/imu/data_raw')
     ap.add_argument('--mag-topic', default='/imu/mag')
     ap.add_argument('--gravity', type=float, default=9.80665, help='m/s²')
@@ -236,15 +282,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error('--mag-min-improvement must be at least 1')
     if a.gyro_model != 'scale' and a.reference is None:
         ap.error('--gyro-model needs --reference')
+    if len(a.bag) > 1 and (a.reference is None or a.plot or a.allan):
+        ap.error('several bags pool only the gyroscope fit (--reference, without --plot and '
+                 '--allan); the magnetometer, accelerometer, bias and noise take one bag')
 
     def warn(msg: str) -> None:
         print(f'calibrate: warning: {msg}', file=sys.stderr)
 
+    if len(a.bag) > 1:
+        return pooled_gyro(a.bag, a, warn)
+    bag = a.bag[0]
     try:
         if a.reference is None:
-            rec = read_recording(a.bag, a.imu_topic, a.mag_topic)
+            rec = read_recording(bag, a.imu_topic, a.mag_topic)
         else:
-            rec = read_recording(a.bag, a.imu_topic, a.mag_topic, a.reference, require_gt=True)
+            rec = read_recording(bag, a.imu_topic, a.mag_topic, a.reference, require_gt=True)
     except BagError as exc:
         print(f'calibrate: {exc}', file=sys.stderr)
         return 2
@@ -253,13 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     params = res['params']
     fg = res['fits'].get('gyro')
     if fg is not None:
-        se = ', '.join(f'{100 * x:.3f}' for x in fg.stderr)
-        print(f'gyro: scale {100 * (fg.scale - 1):+.3f} % (standard error {se} %), matrix '
-              f'{np.round(fg.matrix.reshape(-1), 5).tolist()}; over {fg.windows} windows that '
-              f'turn {np.degrees(fg.turn):.0f}°, rotation residual RMS '
-              f'{np.degrees(fg.rms_before):.3g}° → {np.degrees(fg.rms_after):.3g}° per window; '
-              f"the reference's mounting is off the IMU frame by "
-              f'{np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)')
+        print(f'gyro: {describe_gyro_fit(fg)}')
     for key, unit, s, applied in (('mag', 'µT', 1e6, 'mag_hard_iron'),
                                   ('acc', 'm/s²', 1.0, 'acc_offset')):
         f = res['fits'].get(key)
@@ -289,7 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'{np.round(g["instability"], 6).tolist()} rad/s; acc density '
                   f'{np.round(noise["acc"]["density"], 5).tolist()} m/s²/√Hz')
             plot_allan(noise, a.allan)
-    note = (f'Written by calibrate from {a.bag}.\n'
+    note = (f'Written by calibrate from {bag}.\n'
             'Load it after the main params file: --params-file main.yaml --params-file this.yaml')
     if 'gyro_noise_density_sensor' in res:
         note += (f'\nSensor white noise of the gyroscope: {res["gyro_noise_density_sensor"]:.3g} '
