@@ -193,3 +193,22 @@ def test_a_gap_is_an_event_not_a_drop():
     assert p.counts['gap'] == 1
     assert 'gap in the IMU data' in rep.message and 'dropped' not in rep.message, rep.message
     assert rep.values['window_dropped'] == 0
+
+
+def test_messages_without_linear_acceleration_are_gyro_only_and_named_while_aligning():
+    # review21 D2: REP-145's "not provided" (linear_acceleration_covariance[0] = -1) was listed
+    # as dropped_no_linear_acceleration, and while aligning the status did not mention it.
+    p = Pipeline({'use_mag': False, 'model': 'rigid_body'})
+    d = Diagnostics(p, 0)
+    items = [(IMU, imu_raw(T0, 'imu', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81]))]
+    items += [(IMU, imu_raw(T0 + k * DT, 'imu', [0.0, 0.0, 0.0], [0.0, 0.0, 9.81],
+                            acc_cov0=-1.0)) for k in range(1, 101)]
+    feed(p, items)
+    d.imu_received(T0 + 100 * DT)
+    r = d.report(1_000_000_000)
+    assert p.ekf.health().status.name == 'ALIGNING'
+    assert r.level == WARN and ('100 IMU messages without linear acceleration (covariance[0] = '
+                                '-1, used gyro-only)') in r.message, r.message
+    s = p.summary()
+    assert s['gyro_only_no_linear_acceleration'] == 100, s
+    assert 'dropped_no_linear_acceleration' not in s

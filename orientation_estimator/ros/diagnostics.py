@@ -144,7 +144,13 @@ class Diagnostics:
                                 f'IMU turned {math.degrees(summary["mag_frozen_turn"]):.0f}°: '
                                 'a frozen driver? Its readings are not fused')
         elif status != 'running':
-            level, msg = WARN, '; '.join([f'{status} (orientation not yet valid)'] + causes)
+            # while aligning, a stream without its acceleration (REP-145's "not provided",
+            # fine once running) is a likely reason too
+            no_acc = window.get('no_linear_acceleration')
+            level, msg = WARN, '; '.join(
+                [f'{status} (orientation not yet valid)'] + causes
+                + ([f'{no_acc} IMU messages without linear acceleration (covariance[0] = -1, '
+                    'used gyro-only)'] if no_acc else []))
         elif causes:
             level, msg = WARN, '; '.join(causes)
         elif expected and imu_rate < RATE_LOW * expected:

@@ -34,7 +34,8 @@ MAX_PENDING_MAG = 64
 GYRO_ONLY = ('non_finite_acc', 'zero_acc')
 """Counts of IMU messages used without their accelerometer (gyro-only), not dropped."""
 
-COUNT_PREFIX = {**dict.fromkeys(GYRO_ONLY, 'gyro_only_'), 'acc_units': 'used_'}
+COUNT_PREFIX = {**dict.fromkeys(GYRO_ONLY + ('no_linear_acceleration',), 'gyro_only_'),
+                'acc_units': 'used_'}
 """The summary's name prefix of counts of used messages (the others: ``dropped_``)."""
 
 
