@@ -115,7 +115,10 @@
     #   but its 2σ covers 86 % of the tilt errors; 0.0009 with acc_noise_density 0.15 (9D 1.660°,
     #   6D 2.180°, 92 %; the pair 6 of 9 cross-validation folds chose, out of fold 1.765° / 2.170°
     #   against 1.886° / 2.193°) costs the simulator (6D 0.27° → 0.31° on the clean classes) and
-    #   fails test_ekf / test_body_iron bounds: not shipped
+    #   fails test_ekf / test_body_iron bounds: not shipped. Its size is BROAD's gyroscope's: its
+    #   common scale reads +0.115 % slow against the reference (per trial, spread 0.127 %:
+    #   bench/gyro_calibration.py); with a gyro_matrix from calibrate --reference the error it
+    #   stands for is smaller (not re-tuned for that)
     gyro_scale_noise: 0.0012
     # heading process noise proportional to the rate (world-vertical axis only), √s; 0 = off
     #   default 0.002, range [0, 1]
