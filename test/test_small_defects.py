@@ -87,3 +87,29 @@ def test_a_zero_magnetometer_reading_is_counted_as_one_with_a_calibration(hard_i
         zeros += zero
         assert not f.update_mag(rec.t[k], np.zeros(3) if zero else rec.mag[k]) or not zero
     assert f.counters[Reject.ZERO_VECTOR] == zeros
+
+
+def test_the_node_process_keeps_blas_to_one_thread():
+    # Review ux22 H1: rigid_body's 21×21 products at the IMU rate kept an OpenBLAS worker
+    # spinning (the node's CPU 3.5-4 times higher, messages lost). The node's module sets one
+    # thread before numpy loads: its process has the threads of one with the variable set.
+    import os
+    import subprocess
+    import sys
+    code = ('{first}\nimport os, numpy as np\na = np.ones((400, 400))\na @ a\n'
+            "print(len(os.listdir('/proc/self/task')))")
+    plain = {k: v for k, v in os.environ.items()
+             if k not in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')}
+    counts = {}
+    for name, first, env in (
+            ('node first', 'import orientation_estimator.ros.node', plain),
+            ('numpy first', 'import numpy\nimport orientation_estimator.ros.node', plain),
+            ('numpy first, one thread', 'import numpy\nimport orientation_estimator.ros.node',
+             {**plain, 'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1'})):
+        r = subprocess.run([sys.executable, '-c', code.format(first=first)], env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        counts[name] = int(r.stdout.split()[-1])
+    if counts['numpy first'] == counts['numpy first, one thread']:
+        pytest.skip(f'numpy starts no BLAS threads here ({counts}): nothing to prevent')
+    assert counts['node first'] == counts['numpy first, one thread'], counts

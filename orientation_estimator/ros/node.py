@@ -11,6 +11,8 @@ are taken and published as serialised bytes, through the same code as ``replay``
 
 from __future__ import annotations
 
+from . import blas_threads  # noqa: F401 (before numpy: one BLAS thread, see the module)
+
 import array
 import signal
 import sys
