@@ -42,7 +42,7 @@ PREFIX = 10
 Q0, OCOV = (1.0, 0.0, 0.0, 0.0), (-1.0,) + (0.0,) * 8
 IMU_REJECTS = ('malformed', 'zero_stamp', 'no_angular_velocity', 'non_finite',
                'implausible_value', 'unexpected_frame', 'duplicate_stamp', 'out_of_order',
-               'time_outlier', 'restart_held', 'not_aligned_no_acc', 'rejected_by_filter',
+               'time_outlier', 'not_aligned_no_acc', 'rejected_by_filter',
                'internal_error')
 """Pipeline counts of IMU messages that get no answer."""
 

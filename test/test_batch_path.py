@@ -369,3 +369,21 @@ def test_an_exception_in_replay_is_counted_and_the_replay_goes_on(tmp_path, monk
     assert any('injected' in w for w in warned)
     assert res.stamps_ns[:299] == clean.stamps_ns[:299]
     assert res.q[:299] == clean.q[:299]
+
+
+def test_replay_writes_the_estimates_held_over_a_stall(tmp_path):
+    # Review ux22 M3: the messages held to confirm a timeline after a 30 ms stall reach the
+    # output bag and the scores (published late, as the node publishes them).
+    from rosbags.rosbag2 import Writer
+    rec = simulate(SimConfig(duration=4.0, rate=200.0, seed=2))
+    bag = tmp_path / 'stall'
+    with Writer(bag, version=9) as w:
+        c = w.add_connection('/imu/data_raw', 'sensor_msgs/msg/Imu', typestore=TS)
+        for k, t in enumerate(rec.t):
+            ns = T0 + int(round(t * 1e9)) + (30_000_000 if k >= 400 else 0)
+            w.write(c, ns, imu_raw(ns, 'imu_link', rec.gyr[k], rec.acc[k]))
+    for fast in (True, False):
+        res = replay_bag(bag, {'use_mag': False}, tmp_path / f'out{fast}', fast=fast)
+        assert len(res.stamps_ns) == res.imu_out == len(rec.t), (fast, len(res.stamps_ns))
+        assert res.summary['published_late'] == 4 and res.stamps_ns == sorted(res.stamps_ns)
+        assert len(_bag_messages(tmp_path / f'out{fast}')) >= 2 * len(rec.t)

@@ -310,9 +310,10 @@ def test_time_going_backwards_resets_and_realigns(tmp_path):
         assert h.node.pipeline.ekf.aligned
         h.send([x for x in good_stream(10, t0=1_600_000_000_000_000_000) if x[0] == 'imu'])
         assert h.node.pipeline.counts['resets'] == 1
-        # the first RESTART_CONFIRM - 1 messages of the new timeline confirm it, unpublished
-        assert h.wait(lambda: len(h.out) == 306, 5), len(h.out)
-        assert h.node.pipeline.counts['restart_held'] == 4
+        # the first RESTART_CONFIRM - 1 messages of the new timeline confirm it, then are
+        # published late, before the fifth
+        assert h.wait(lambda: len(h.out) == 310, 5), len(h.out)
+        assert h.node.pipeline.counts['published_late'] == 4
         _, _, cov = cdr.decode_imu_orientation(h.out[300])
         assert cov[0] == -1.0                               # re-aligning: covariance unknown
     finally:

@@ -59,15 +59,40 @@ def test_a_looped_source_resets_once_confirmed():
     p = Pipeline({'use_mag': False})
     for raw in first:
         p.on_imu(raw)
-    outs = [p.on_imu(raw) for raw in loop]
+    outs, released = [], []
+    for raw in loop:
+        outs.append(p.on_imu(raw))
+        released += [out for _, out, _, _ in p.released]
     assert p.counts['resets'] == 1
     assert outs[:RESTART_CONFIRM - 1] == [None] * (RESTART_CONFIRM - 1)
-    assert p.counts['restart_held'] == RESTART_CONFIRM - 1
+    assert p.counts['published_late'] == RESTART_CONFIRM - 1
     fresh = Pipeline({'use_mag': False})
     ref = [fresh.on_imu(raw) for raw in loop]
-    # After the reset the filter is exactly a fresh one on the loop's messages.
+    # After the reset the filter is exactly a fresh one on the loop's messages; the held ones
+    # are released with the message that confirmed the loop, in order.
+    assert released == ref[:RESTART_CONFIRM - 1]
     assert outs[RESTART_CONFIRM - 1:] == ref[RESTART_CONFIRM - 1:]
     assert same(p, fresh)
+
+
+def test_a_stalled_driver_loses_no_estimate():
+    # Review ux22 M3: a 30 ms stall at 200 Hz (more than 5 periods) held the next 4 messages
+    # to confirm the new timeline, fused them and never published them, while counting them
+    # as published. They are released, in order, with the message that confirms the timeline.
+    stalled = [imu_raw(T0 + int(k * 5e6) + (30_000_000 if k >= 300 else 0), 'imu_link',
+                       [0.001, -0.002, 0.0005], [0.0, 0.0, 9.81]) for k in range(400)]
+    warned = []
+    p = Pipeline({'use_mag': False}, warn=warned.append)
+    stamps = []
+    for raw in stalled:
+        out = p.on_imu(raw)
+        stamps += [ns for ns, _, _, _ in p.released]
+        if out is not None:
+            stamps.append(p.last_imu_ns)
+    assert p.imu_out == p.imu_in == len(stamps) == 400, (p.imu_out, len(stamps))
+    assert stamps == sorted(stamps) and p.counts['published_late'] == RESTART_CONFIRM - 1
+    assert p.summary()['published_late'] == RESTART_CONFIRM - 1
+    assert any('stepped ahead by 0.035 s' in w and 'published late' in w for w in warned)
 
 
 def test_a_pause_longer_than_max_dt_is_a_gap_once_confirmed():

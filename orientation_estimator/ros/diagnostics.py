@@ -26,8 +26,8 @@ expected sample periods)."""
 RATE_LOW = 0.5
 """The IMU rate over a window below this share of the expected rate is a WARN."""
 
-NOT_DROPS = ('resets', 'no_linear_acceleration', 'restart_held', 'mag_before_imu',
-             'acc_units', 'gap') + GYRO_ONLY
+NOT_DROPS = ('resets', 'no_linear_acceleration', 'published_late', 'mag_before_imu',
+             'acc_units', 'gap', 'stamp_jump') + GYRO_ONLY
 """Counts that are events or used messages, not dropped input."""
 
 

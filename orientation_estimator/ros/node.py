@@ -230,6 +230,10 @@ class OrientationEstimatorNode(Node):
         # and publishing it): the estimate and /tf are the same either way.
         pl.want_odometry = self.pub_odom.get_subscription_count() > 0
         out = pl.on_imu(raw)
+        for _, early, _, _ in pl.released:           # held until a new timeline was confirmed
+            self.pub_imu.publish(early[0])
+            if early[1] is not None:
+                self.pub_odom.publish(early[1])
         if out is None:
             return
         self.pub_imu.publish(out[0])

@@ -17,12 +17,12 @@ from typing import Any, Callable, Mapping
 
 from . import cdr
 from .cdr import is_finite
-from ..core import (CalibrationNotices, Estimate, Reject, Status, format_calibration,
-                    make_filter, rotation)
+from ..core import CalibrationNotices, Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
 from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off
 from .timeline import BACKWARDS_RESET_NS, RESTART_CONFIRM, forward_limit, learn_period
+from .summary import COUNT_PREFIX, GYRO_ONLY, summarise  # noqa: F401 (re-exported)
 from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
@@ -30,13 +30,6 @@ WARN_PERIOD = 5.0
 
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
-
-GYRO_ONLY = ('non_finite_acc', 'zero_acc')
-"""Counts of IMU messages used without their accelerometer (gyro-only), not dropped."""
-
-COUNT_PREFIX = {**dict.fromkeys(GYRO_ONLY + ('no_linear_acceleration',), 'gyro_only_'),
-                'acc_units': 'used_'}
-"""The summary's name prefix of counts of used messages (the others: ``dropped_``)."""
 
 
 class Pipeline:
@@ -79,6 +72,9 @@ class Pipeline:
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self.last_estimate: Estimate | None = None     # of the last published sample
         self.held: list[cdr.ImuIn] = []
+        # the outputs of the messages held until a new timeline was confirmed, released by the
+        # last on_imu call before its own: (stamp ns, output, estimate, pose)
+        self.released: list[tuple[int, tuple[bytes, bytes | None], Estimate, Any]] = []
         self.period_ns: float | None = None            # learned from the fused stamps
         self._forward_ns = self._max_dt_ns
         self._online_seen, self.notices = 0, CalibrationNotices()   # online changes seen
@@ -155,6 +151,8 @@ class Pipeline:
         ``odometry`` is None while :attr:`want_odometry` is false.
         """
         self.imu_in += 1
+        if self.released:
+            self.released = []
         try:
             m = cdr.decode_imu(raw)
         except cdr.CdrError as exc:
@@ -173,6 +171,8 @@ class Pipeline:
         the old timeline comes first, the held ones were outliers and are dropped, the state
         untouched.
         """
+        if self.released:
+            self.released = []
         if not self._check_frame(m.frame_id):
             return None
         ns = m.stamp_ns
@@ -218,6 +218,10 @@ class Pipeline:
         if ns < last:
             self.reset(f'IMU time jumped back by {(last - held[0].stamp_ns) * 1e-9:.3f} s, '
                        f'confirmed by {len(held)} messages (restarted or looped bag?)')
+        else:
+            self.warn('stamp_jump', f'IMU stamps stepped ahead by '
+                      f'{(held[0].stamp_ns - last) * 1e-9:.3f} s (a stalled driver, a pause), '
+                      f'confirmed by {len(held)} messages, which are published late')
         return self._fuse_held(held)
 
     def _drop_held(self, key: str) -> None:
@@ -232,13 +236,14 @@ class Pipeline:
     def _fuse_held(self, held: list[cdr.ImuIn]) -> tuple[bytes, bytes | None] | None:
         """Fuse the messages held while confirming a new timeline; return the last output.
 
-        The earlier ones are fused but not published (counted as ``restart_held``).
+        The earlier ones' outputs go to :attr:`released` (counted as ``published_late``).
         """
         out = None
         for k, h in enumerate(held):
             out = self._fuse(h)
             if k < len(held) - 1 and out is not None:
-                self.counts['restart_held'] += 1
+                self.counts['published_late'] += 1
+                self.released.append((h.stamp_ns, out, self.last_estimate, self.last_pose))
         return out
 
     def on_time_jump(self, reason: str) -> None:
@@ -453,43 +458,5 @@ class Pipeline:
     # -- diagnostics ---------------------------------------------------------------------------
 
     def summary(self) -> dict[str, Any]:
-        """Return the numbers the diagnostics report (counts, state, biases, NIS)."""
-        h = self.ekf.health()
-        b = h.gyro_bias
-        out: dict[str, Any] = {
-            'status': h.status.name.lower(),
-            'imu_in': self.imu_in, 'imu_out': self.imu_out,
-            'mag_in': self.mag_in, 'mag_used': self.mag_used,
-            'at_rest': h.at_rest,
-            'gyro_bias_x': b[0], 'gyro_bias_y': b[1], 'gyro_bias_z': b[2],
-            # (rigid_body computes the accelerometer NIS only when acc_gate_chi2 gates it)
-            'acc_nis_mean': (h.acc_nis_sum / h.acc_updates if h.acc_updates and h.acc_nis_sum
-                             else float('nan')),
-            'mag_nis_mean': h.mag_nis_sum / h.mag_updates if h.mag_updates else float('nan'),
-            'mag_reference_norm': h.mag_reference_norm,
-            'mag_reference_dip': h.mag_reference_dip,
-            # in use; the online estimate (NaN until usable) and its standard error
-            'mag_delay': h.mag_delay, 'mag_delay_estimate': h.mag_delay_estimate,
-            'mag_delay_std': h.mag_delay_std,
-            # rad the IMU turned while the magnetometer reading stayed bit-identical
-            'mag_frozen_turn': h.mag_frozen_turn, 'mag_frozen': h.mag_frozen,
-            # the online corrections: the sphere's offset (T, body), whether an ellipsoid (soft
-            # iron) correction is applied, and all in use as parameters ('' without them)
-            'mag_online_offset_x': h.mag_online_offset[0],
-            'mag_online_offset_y': h.mag_online_offset[1],
-            'mag_online_offset_z': h.mag_online_offset[2],
-            'mag_online_ellipsoid': h.mag_online_ellipsoid,
-            'mag_online_calibration': format_calibration(self.ekf.mag_calibration()),
-        }
-        out['model'] = self.model
-        if h.navigating is not None:
-            # navigating: aligned once, so the position integrates (held at 0 until then)
-            ab = h.acc_bias
-            out.update({'navigating': h.navigating,
-                        'acc_bias_x': ab[0], 'acc_bias_y': ab[1], 'acc_bias_z': ab[2],
-                        'speed': h.speed, 'position_std': h.position_std})
-        for r in Reject:
-            out['filter_' + r.name.lower()] = h.counters[r]
-        for k, n in sorted(self.counts.items()):
-            out[COUNT_PREFIX.get(k, 'dropped_') + k] = n
-        return out
+        """Return the numbers the diagnostics report (:func:`.summary.summarise`)."""
+        return summarise(self)

@@ -116,21 +116,22 @@ def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: 
                 pipe.guarded('magnetometer', pipe.on_mag, raw)
                 continue
             out_msgs = pipe.guarded('IMU', pipe.on_imu, raw)
-            if out_msgs is None:
-                continue
-            e = pipe.last_estimate                  # of this message's outputs
-            res.stamps_ns.append(pipe.last_imu_ns)
-            res.q.append(e.q)
-            c = e.attitude_cov
-            res.cov_xy.append((c[0], c[1], c[3]))
-            res.aligned.append(e.aligned)
-            if nav:
-                if e.origin_t == e.t:
-                    res.position_origin = len(res.position)
-                res.position.append(pipe.last_pose[0])
-            if writer is not None:
-                items.append((0, t_ns, out_msgs[0]))
-                items.append((1, t_ns, out_msgs[1]))
+            done = list(pipe.released)               # held until a new timeline was confirmed
+            if out_msgs is not None:
+                done.append((pipe.last_imu_ns, out_msgs, pipe.last_estimate, pipe.last_pose))
+            for stamp, msgs, e, pose in done:
+                res.stamps_ns.append(stamp)
+                res.q.append(e.q)
+                c = e.attitude_cov
+                res.cov_xy.append((c[0], c[1], c[3]))
+                res.aligned.append(e.aligned)
+                if nav:
+                    if e.origin_t == e.t:
+                        res.position_origin = len(res.position)
+                    res.position.append(pose[0])
+                if writer is not None:
+                    items.append((0, t_ns, msgs[0]))
+                    items.append((1, t_ns, msgs[1]))
     if items:
         writer.write_many(items)
 
