@@ -211,3 +211,29 @@ def test_a_misspelt_key_is_answered_with_the_key_it_is_close_to(tmp_path):
         load_params_files([a])
     assert str(exc.value) == (f"{a}: unknown parameter(s) ['acc_lowpas_tau']; acc_lowpas_tau: "
                               "did you mean 'acc_lowpass_tau'?"), exc.value
+
+
+def test_params_files_are_read_as_rcl_reads_them(tmp_path, capsys):
+    """Review ux22 M1: the node and replay read one file differently.
+
+    ``1e-3`` (YAML 1.2 float, rcl's reading) was a string to PyYAML, so replay refused what
+    the node ran; a list mixing integers and decimals was run by replay and refused by rcl
+    with a traceback.
+    """
+    a = tmp_path / 'a.yaml'
+    a.write_text('/**:\n  ros__parameters:\n    gyro_noise_density: 1e-3\n'
+                 '    acc_noise_density: 2E-1\n')
+    assert load_params_files([a]) == {'gyro_noise_density': 0.001, 'acc_noise_density': 0.2}
+    assert parse_override('gyro_noise_density:=1e-3') == ('gyro_noise_density', 0.001)
+    b = tmp_path / 'b.yaml'
+    b.write_text('/**:\n  ros__parameters:\n    mag_hard_iron: [1.0e-6, 0, 0]\n')
+    with pytest.raises(ParameterError) as exc:
+        load_params_files([b])
+    assert str(exc.value) == (f"{b}: parameter 'mag_hard_iron': a list mixes types ([1e-06, "
+                              "0, 0]); rcl (the node) refuses that: write [1.0e-06, 0.0, 0.0]")
+    # the node says the same before rcl parses the file (rcl: a traceback)
+    from conftest import import_rclpy
+    import_rclpy()
+    from orientation_estimator.ros.node import main
+    assert main(['orientation_estimator_node', '--ros-args', '--params-file', str(b)]) == 1
+    assert "a list mixes types" in capsys.readouterr().err

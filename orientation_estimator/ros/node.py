@@ -362,6 +362,13 @@ def spin(node: Node, kind: str, stop: Sequence[int] = ()) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until Ctrl-C or shutdown; exit code 1 when the parameters are unusable."""
+    files = ros_params_files(sys.argv if args is None else args)
+    try:                                 # what rcl would refuse with a traceback, said plainly
+        for f in files:
+            file_entries(f, require=False)
+    except ParameterError as exc:
+        print(f'orientation_estimator_node: {exc}', file=sys.stderr)
+        return 1
     rclpy.init(args=args)
     # SIGINT and SIGTERM only stop the spin loop (rclpy's handlers, which shut the context down
     # as the signal came, replaced): the executor is torn down while the context is valid, then
@@ -375,8 +382,7 @@ def main(args: list[str] | None = None) -> int:
     node = None
     code = 0
     try:
-        node = OrientationEstimatorNode(
-            params_files=ros_params_files(sys.argv if args is None else args))
+        node = OrientationEstimatorNode(params_files=files)
         spin(node, node.pipeline.values['executor'], stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -201,6 +201,33 @@ def _pattern(key: str) -> re.Pattern[str]:
     return re.compile(key.replace('/**', '(/\\w+)*').replace('/*', '(/\\w+)') + '$')
 
 
+class RclYamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, with YAML 1.2's floats as rcl reads them: ``1e-3`` is a double.
+
+    PyYAML follows YAML 1.1, where a float needs a point (``1e-3`` was a string there, and the
+    node read 0.001 from the same file: review ux22 M1).
+    """
+
+
+RclYamlLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                   |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                   |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                   |[-+]?\.(?:inf|Inf|INF)
+                   |\.(?:nan|NaN|NAN))$""", re.X),
+    list('-+0123456789.'))
+
+
+def _one_type(path: Path, name: str, value: Any) -> None:
+    """Refuse a list that mixes integers and decimals, as rcl does (with a traceback)."""
+    if isinstance(value, list) and len({type(v) for v in value}) > 1:
+        fixed = '[' + ', '.join(_yaml_value(float(v)) if isinstance(v, (int, float))
+                                and not isinstance(v, bool) else repr(v) for v in value) + ']'
+        raise ParameterError(f'{path}: parameter {name!r}: a list mixes types ({value}); rcl '
+                             f'(the node) refuses that: write {fixed}')
+
+
 def _flatten(prefix: str, params: Mapping[str, Any]) -> list[tuple[str, Any]]:
     out: list[tuple[str, Any]] = []
     for k, v in params.items():
@@ -225,7 +252,7 @@ def file_entries(path: str | Path, node_fqn: str = '/' + NODE_NAME, require: boo
     if not p.is_file():
         raise ParameterError(f'no such params file: {p}')
     try:
-        doc = yaml.safe_load(p.read_text()) or {}
+        doc = yaml.load(p.read_text(), Loader=RclYamlLoader) or {}
     except yaml.YAMLError as exc:
         raise ParameterError(f'{p}: not valid YAML: {exc}') from exc
     if not isinstance(doc, dict):
@@ -240,9 +267,12 @@ def file_entries(path: str | Path, node_fqn: str = '/' + NODE_NAME, require: boo
             for k, v in sect.items():
                 walk(f'{key}/{k}', v)
             return
+        params = _flatten('', sect['ros__parameters'] or {})
+        for k, v in params:                          # rcl refuses the file, any section
+            _one_type(p, k, v)
         if _pattern(key).match(fqn):
             by_name = '*' not in key.rstrip('/').rsplit('/', 1)[-1]
-            out.extend((k, v, by_name) for k, v in _flatten('', sect['ros__parameters'] or {}))
+            out.extend((k, v, by_name) for k, v in params)
 
     for key, sect in doc.items():
         walk(str(key), sect)
@@ -310,7 +340,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     if ':=' not in text:
         raise ParameterError(f'expected name:=value, got {text!r}')
     name, raw = text.split(':=', 1)
-    value = yaml.safe_load(raw) if raw.strip() else ''
+    value = yaml.load(raw, Loader=RclYamlLoader) if raw.strip() else ''
     if isinstance(value, int) and not isinstance(value, bool) and isinstance(
             BY_NAME.get(name, Param('', 0.0, '')).default, float):
         value = float(value)
