@@ -230,10 +230,10 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path, capsys):
     with pytest.raises(ParameterError) as exc:
         load_params_files([b])
     assert str(exc.value) == (f"{b}: parameter 'mag_hard_iron': a list mixes types ([1e-06, "
-                              "0, 0]); rcl (the node) refuses that: write [1.0e-06, 0.0, 0.0]")
+                              '0, 0]); rcl (the node) refuses that: write [1.0e-06, 0.0, 0.0]')
     # the node says the same before rcl parses the file (rcl: a traceback)
     from conftest import import_rclpy
     import_rclpy()
     from orientation_estimator.ros.node import main
     assert main(['orientation_estimator_node', '--ros-args', '--params-file', str(b)]) == 1
-    assert "a list mixes types" in capsys.readouterr().err
+    assert 'a list mixes types' in capsys.readouterr().err
