@@ -31,7 +31,7 @@ def test_folder_and_bags_in_parallel_with_a_failing_bag_skipped(tmp_path, capsys
     cap = capsys.readouterr()
     assert 'broken' in cap.err and 'expected sensor_msgs/msg/Imu' in cap.err
     assert '3/4 bags replayed' in cap.err and '1 failed (skipped)' in cap.err
-    assert 'mean' in cap.out and '3 ok' in cap.out
+    assert 'mean' in cap.out and '3 scored' in cap.out
     with open(out / 'summary.csv') as f:
         rows = {r['bag'].rsplit('/', 1)[-1]: r for r in csv.DictReader(f)}
     assert list(rows) == ['broken', 'sim1', 'sim2', 'extra']
@@ -110,3 +110,24 @@ def test_batch_refuses_colliding_output_names_and_a_bag_listed_twice(tmp_path, c
     assert not out.exists()                    # refused before anything was written
     assert main([str(a), str(tmp_path / 'x' / '..' / 'x' / 'run'), '--no-progress']) == 2
     assert 'listed twice' in capsys.readouterr().err
+
+
+def test_a_bag_without_magnetometer_fails_by_name_and_the_mean_skips_the_unscored(tmp_path,
+                                                                                  capsys):
+    # Review ux22 M4: a bag without /imu/mag was "ok" with NaN scores (9D never aligns), which
+    # made the batch mean NaN; the batch also dropped every per-bag warning.
+    folder = tmp_path / 'fleet'
+    folder.mkdir()
+    write_sim_bag(folder / 'good', SimConfig(duration=6.0, seed=1))
+    write_sim_bag(folder / 'nomag', SimConfig(duration=6.0, seed=2), with_mag=False)
+    write_sim_bag(folder / 'ut', SimConfig(duration=6.0, seed=3, mag_field=(0.0, 20.0, -44.0)))
+    code = main([str(folder), '--output-dir', str(tmp_path / 'out'), '--no-progress'])
+    cap = capsys.readouterr()
+    assert code == 1
+    assert "no magnetometer messages on '/imu/mag'" in cap.err and 'use_mag:=false' in cap.err
+    assert 'replay: warning: ut: ' in cap.err and 'tesla' in cap.err, cap.err
+    mean = [ln for ln in cap.out.splitlines() if ln.startswith('mean')][0]
+    assert 'nan' not in mean and '1 scored' in mean, cap.out
+    assert main([str(folder / 'nomag'), '-p', 'use_mag:=false']) == 0
+    capsys.readouterr()
+    assert main([str(folder / 'nomag')]) == 2

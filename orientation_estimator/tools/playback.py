@@ -165,6 +165,12 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
         c_imu, c_mag, gt_conn = input_connections(reader, absolute_topic(v['imu_topic']),
                                                   absolute_topic(v['mag_topic']), gt_topic,
                                                   require_gt=ground_truth is not None)
+        if (c_mag is None or not c_mag.msgcount) and v['use_mag']:
+            # 9D never aligns the heading without it: every output would be "not aligned"
+            raise BagError(f'bag {p} has no magnetometer messages on '
+                           f'{absolute_topic(v["mag_topic"])!r} (parameter mag_topic) and '
+                           'use_mag is true: the heading cannot align; for a 6-axis IMU set '
+                           'use_mag:=false')
         pos_conn = None
         if v['model'] == 'rigid_body':
             pos_conn = next((c for c in reader.connections if c.topic == GT_POSITION_TOPIC

@@ -67,9 +67,12 @@ def replay_one(job: tuple[Path, dict[str, Any], Path | None, str | None, str, bo
     """Replay one bag of a batch; return its summary row (status ``failed`` and the error)."""
     path, values, out_dir, gt_topic, align, mounting = job
     row: dict[str, Any] = {'bag': str(path), 'status': 'failed'}
+
+    def warn(msg: str) -> None:                      # a single replay's warnings, named
+        print(f'replay: warning: {_bag_name(path)}: {msg}', file=sys.stderr)
     try:
         out = out_dir / _bag_name(path) if out_dir is not None else None
-        res = replay_bag(path, values, out, ground_truth=gt_topic, align=align,
+        res = replay_bag(path, values, out, warn=warn, ground_truth=gt_topic, align=align,
                          mounting=mounting)
     except (BagError, ParameterError, OSError, ValueError) as exc:
         row['error'] = str(exc)
@@ -185,9 +188,10 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
         if r.get('status') != 'ok':
             line[-1] = str(r.get('error', ''))[:70]
         table.append(line)
-    ok = [r for r in rows if r.get('status') == 'ok' and 'total_deg' in r]
+    # the mean of the bags that were scored (a bag whose filter never aligned has NaN)
+    ok = [r for r in rows if r.get('status') == 'ok' and np.isfinite(r.get('total_deg', np.nan))]
     if ok:
-        mean = ['mean', f'{len(ok)} ok', '', '']
+        mean = ['mean', f'{len(ok)} scored', '', '']
         mean += [f'{np.mean([r[k] for r in ok]):.3f}'
                  for k in ('total_deg', 'heading_deg', 'inclination_deg')] + ['']
         table.append(mean)
@@ -337,8 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if m['not_aligned_in_scope']:
                 what = (' of the movement phases' if m['scored_over'] == 'movement phases'
                         else '')
-                print(f'not scored: {m["not_aligned_in_scope"]} samples{what}, before the '
-                      'filter aligned')
+                when = ('the filter never aligned' if not m['samples_scored']
+                        else 'before the filter aligned')
+                print(f'not scored: {m["not_aligned_in_scope"]} samples{what}, {when}')
         if 'position_rms_m' in res.metrics:
             m = res.metrics
             print(f'position error: RMS {m["position_rms_m"]:.2f} m, final '
