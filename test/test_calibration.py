@@ -129,7 +129,10 @@ def test_calibrate_writes_a_params_file_that_loads(tmp_path, capsys):
     assert (tmp_path / 'c.png').stat().st_size > 5000
     assert (tmp_path / 'a.png').stat().st_size > 5000
     raw = yaml.safe_load(out.read_text())
-    assert set(raw['/**']['ros__parameters']) >= {'gyro_bias_init', 'rest_bias_noise_density'}
+    # the sensor's noise is reported, not written (review ux22 M5: set as the filter's noise
+    # figures it made BROAD worse)
+    assert set(raw['/**']['ros__parameters']) == {'gyro_bias_init'}
+    assert 'not written' in text.out and f"wrote {tmp_path / 'a.png'}" in text.out
     # Forced (factor 1), the fit of the calibrated field is written and nearly the identity.
     assert cal_cli.main([str(bag), '--output', str(out), '--mag-min-improvement', '1']) == 0
     assert np.linalg.norm(load_params_file(out)['mag_hard_iron']) < 0.01 * 48e-6

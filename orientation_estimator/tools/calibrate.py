@@ -326,21 +326,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             warn(str(exc))
         else:
             g = noise['gyro']
-            # At rest the gyroscope noise is exactly what the bias read-off needs. The
-            # filter's gyro_noise_density also covers model errors; it is reported, not set.
-            params['rest_bias_noise_density'] = float(np.mean(g['density']))
+            # The sensor's own figures are reported, not written: the filter's noise figures
+            # (gyro_noise_density, rest_bias_noise_density, acc_noise_density) also carry what
+            # the model leaves out, and set to these the filter does worse (review ux22 M5:
+            # BROAD 05 and 14 in 6D 0.58° → 0.67°, 0.59° → 0.68°; acc 0.69° → 2.57°, 7.7 % in
+            # 2σ). The params file's reasons say how each was set from them.
             res['gyro_noise_density_sensor'] = float(np.mean(g['density']))
             print(f'noise over {noise["rest_seconds"]:.0f} s at rest: gyro density '
                   f'{np.round(g["density"], 6).tolist()} rad/s/√Hz, bias instability '
                   f'{np.round(g["instability"], 6).tolist()} rad/s; acc density '
-                  f'{np.round(noise["acc"]["density"], 5).tolist()} m/s²/√Hz')
+                  f'{np.round(noise["acc"]["density"], 5).tolist()} m/s²/√Hz. These are the '
+                  "sensor's; the filter's gyro_noise_density, rest_bias_noise_density and "
+                  'acc_noise_density also cover model errors and linear acceleration (the '
+                  'shipped ones are 35-40 times these on BROAD): not written, see their reasons '
+                  'in config/orientation_estimator.yaml')
             plot_allan(noise, a.allan)
+            print(f'wrote {a.allan}')
     note = (f'Written by calibrate from {bag}.\n'
             'Load it after the main params file: --params-file main.yaml --params-file this.yaml')
     if 'gyro_noise_density_sensor' in res:
         note += (f'\nSensor white noise of the gyroscope: {res["gyro_noise_density_sensor"]:.3g} '
-                 "rad/s/√Hz (gyro_noise_density, the filter's\nprocess noise, also covers "
-                 'model errors and is left as tuned).')
+                 "rad/s/√Hz (the filter's noise figures\nalso cover model errors and are left "
+                 'as tuned).')
     write_params(a.output, params, note)
     print(f'wrote {a.output}')
     if a.plot:
