@@ -237,3 +237,11 @@ def test_params_files_are_read_as_rcl_reads_them(tmp_path, capsys):
     from orientation_estimator.ros.node import main
     assert main(['orientation_estimator_node', '--ros-args', '--params-file', str(b)]) == 1
     assert 'a list mixes types' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('name', ['gyro_matrix', 'acc_matrix', 'mag_soft_iron'])
+def test_a_singular_correction_matrix_is_refused(name):
+    """Review ux22 L8: a singular mag_soft_iron was taken and zeroed a direction silently."""
+    with pytest.raises(ValueError, match=f"'{name}' is singular"):
+        EkfParams.from_dict({name: (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)})
+    EkfParams.from_dict({name: (1.01, 0.0, 0.0, 0.0, 0.99, 0.0, 0.0, 0.0, 1.0)})

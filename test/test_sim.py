@@ -128,3 +128,14 @@ def test_a_lever_arm_accelerates_the_sensor_as_its_world_position_says():
     field_w = EARTH_FIELD_ENU + dipole_field(p, dip)
     assert np.abs(rec.mag - np.einsum('nji,nj->ni', R, field_w)).max() < 1e-15
     assert np.abs(rec.mag - plain.mag).max() > 1e-7
+
+
+def test_simulate_takes_teslas_in_scientific_notation(tmp_path):
+    # Review ux22 L9: argparse took -6e-6 for an option ("expected 3 arguments").
+    import json
+    from orientation_estimator.tools.simulate import main as simulate_main
+    out = tmp_path / 'sim'
+    assert simulate_main([str(out), '--duration', '2', '--hard-iron', '10e-6', '-6e-6',
+                          '4e-6']) == 0
+    side = json.loads(out.with_suffix('.json').read_text())
+    assert json.dumps(side).count('-6e-06') >= 1, side

@@ -151,6 +151,14 @@ class EkfParams:
                      'mag_hard_iron', 'mag_soft_iron'):
             if not all(math.isfinite(v) for v in getattr(self, name)):
                 raise ValueError(f'parameter {name!r} must be finite')
+        for name in ('gyro_matrix', 'acc_matrix', 'mag_soft_iron'):
+            # a singular correction would zero a direction of the measurement without a word
+            m = getattr(self, name)
+            det = (m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
+                   + m[2] * (m[3] * m[7] - m[4] * m[6]))
+            if not abs(det) > 1e-6:
+                raise ValueError(f'parameter {name!r} is singular (determinant {det:.3g}): a '
+                                 'correction matrix must keep every direction (identity: none)')
         if any(abs(v) > 1e-3 for v in self.mag_hard_iron):
             raise ValueError("parameter 'mag_hard_iron' is in tesla (|offset| < 1e-3)")
         d = self.mag_reference_dip

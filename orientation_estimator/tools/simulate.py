@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import json
 import math
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -225,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the ``simulate`` command line."""
     d = SimConfig()
     ap = argparse.ArgumentParser(prog='simulate', description=__doc__.splitlines()[0])
+    # teslas come as -6e-6: argparse takes only -6 and -0.5 for negative numbers, not options
+    ap._negative_number_matcher = re.compile(r'^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$')
     ap.add_argument('output', help='bag directory to write (must not exist)')
     ap.add_argument('--duration', type=float, default=d.duration, help='s')
     ap.add_argument('--rate', type=float, default=d.rate, help='IMU rate, Hz')
