@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -10,12 +11,14 @@ import optuna
 import pytest
 
 from orientation_estimator.ros.params import (NOT_SEARCHED, SCHEMA, SEARCH_SPACE,
-                                              load_params_file)
+                                              ParameterError, defaults, load_params_file,
+                                              load_params_files)
 from orientation_estimator.tools.sim import SimConfig, simulate
 from orientation_estimator.tools.simulate import write_bag
 from orientation_estimator.tools.tune import Data, Setup, main, search_names
 
 REPO = Path(__file__).resolve().parents[1]
+SCHEMA_BY_NAME = {p.name: p for p in SCHEMA}
 
 
 def _bags(folder: Path, n: int = 3, **kw) -> list[Path]:
@@ -112,6 +115,10 @@ def test_refuses_without_held_out_bags_and_on_a_changed_study(tmp_path, capsys):
                  '--mode', '6D', '--params', 'acc_noise_density', '--study', 's',
                  '--no-progress']) == 2
     assert 'other mode' in capsys.readouterr().err
+    assert main([bags[1], '--validation', bags[0], '--storage', db, '--trials', '1',
+                 '--mode', '9D', '--params', 'acc_noise_density', '--study', 's',
+                 '--no-progress']) == 2
+    assert 'other training bags;' in capsys.readouterr().err
     assert main([bags[0], '--validation', bags[1], '--ground-truth', '/nope',
                  '--storage', db, '--no-progress']) == 2
     assert "no ground-truth topic '/nope'" in capsys.readouterr().err
@@ -214,5 +221,135 @@ def test_explicit_bags_sorted_and_params_files_repeated(tmp_path, capsys):
                               str(out)]) == 0
     text = capsys.readouterr().out
     assert 'training bags (1): b0' in text and 'validation bags (1): b1' in text, text
-    tuned = load_params_file(out)
-    assert tuned['gyro_noise_density'] == 0.004 and tuned['acc_lowpass_tau'] == 0.02
+    start = optuna.load_study(study_name='orientation-9D', storage=f'sqlite:///{tmp_path / "t.db"}'
+                              ).user_attrs['setup']['start']
+    assert start['gyro_noise_density'] == 0.004 and start['acc_lowpass_tau'] == 0.02
+    assert f'the params files {a}, {b}' in out.read_text()
+
+
+def _tune(bags, tmp_path, *extra, db='t.db', trials='1'):
+    return main([str(b) for b in bags] + [
+        '--trials', trials, '--storage', f'sqlite:///{tmp_path / db}', '--no-progress',
+        '--output', str(tmp_path / 'o.yaml'), *extra])
+
+
+def test_output_holds_only_the_searched_parameters_to_load_after_a_calibration(tmp_path):
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    cal = _params_file(tmp_path / 'cal.yaml', mag_hard_iron='[1.0e-6, 0.0, 0.0]',
+                       gyro_bias_init='[0.01, 0.0, 0.0]')
+    # One trial: the start, so the tuned value equals the start and is written all the same.
+    assert _tune(bags, tmp_path, '--mode', '6D', '--params', 'acc_noise_density') == 0
+    out = tmp_path / 'o.yaml'
+    assert load_params_file(out) == {'acc_noise_density': 0.12}      # no use_mag: false
+    merged = load_params_files([cal, out])
+    assert merged['mag_hard_iron'] == [1e-6, 0.0, 0.0] and merged['gyro_bias_init'][0] == 0.01
+    text = out.read_text()
+    assert 'the model orientation' in text and '6D (use_mag false)' in text
+    assert 'shipped defaults' in text and 'Load this file after those' in text
+    # --model other than the params files': the model is written too, and the files named.
+    pf = _params_file(tmp_path / 'p.yaml', gyro_noise_density=0.004)
+    assert _tune(bags, tmp_path, '--mode', '9D', '--params', 'angular_acc_noise_density',
+                 '--model', 'orientation_rate', '--params-file', pf, '--study', 'rate') == 0
+    assert load_params_file(out) == {'model': 'orientation_rate', 'angular_acc_noise_density':
+                                     defaults()['angular_acc_noise_density']}
+    assert f'the params files {pf}' in out.read_text()
+
+
+def test_bags_are_compared_by_their_resolved_path(tmp_path, capsys):
+    b0, b1, b2 = _bags(tmp_path / 'bags', n=3, duration=4.0)
+    other = tmp_path / 'bags' / '..' / 'bags' / 'b2'             # b2, spelt otherwise
+    args = ('--mode', '9D', '--params', 'acc_noise_density')
+    assert _tune([b0, b1, b2], tmp_path, '--validation', str(other), *args) == 0
+    text = capsys.readouterr().out
+    assert 'training bags (2): b0, b1' in text, text
+    assert 'held out, not trained on (named in BAGS and --validation): b2' in text
+    assert _tune([b0, other, b2], tmp_path, *args, db='u.db') == 2
+    assert 'listed twice in BAGS' in capsys.readouterr().err
+    assert _tune([b0, b1], tmp_path, '--validation', str(b2), str(other), *args,
+                 db='u.db') == 2
+    assert 'listed twice in --validation' in capsys.readouterr().err
+    assert _tune([b0, tmp_path / 'bags'], tmp_path, *args, db='u.db') == 2   # b0 via its folder
+    assert not (tmp_path / 'u.db').exists()
+
+
+def test_cmaes_missing_is_refused_before_the_first_trial(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, 'cmaes', None)                 # not installed
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    assert _tune(bags, tmp_path, '--sampler', 'cmaes', '--trials', '3', '--mode', '9D',
+                 '--params', 'gyro_noise_density') == 2
+    assert 'pip install cmaes' in capsys.readouterr().err
+    assert not (tmp_path / 't.db').exists()
+
+
+def test_params_the_model_or_mode_never_reads_are_refused(tmp_path, capsys):
+    with pytest.raises(ParameterError, match='mag_noise_density is a magnetometer setting'):
+        search_names('orientation', '6D', ['gyro_noise_density', 'mag_noise_density'])
+    with pytest.raises(ParameterError, match='angular_acc_noise_density is read by the model '
+                                             'orientation_rate and rigid_body only'):
+        search_names('orientation', '9D', ['angular_acc_noise_density'])
+    # --mode both reads a magnetometer setting in its 9D half.
+    assert search_names('orientation', 'both', ['mag_noise_density']) == ['mag_noise_density']
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    assert _tune(bags, tmp_path, '--mode', '6D', '--params', 'mag_noise_density') == 2
+    err = capsys.readouterr().err
+    assert 'mag_noise_density' in err and '6D' in err
+    assert not (tmp_path / 't.db').exists()
+
+
+def test_shipped_presets_start_inside_the_search_range_or_at_zero_off(tmp_path, capsys):
+    for preset in sorted((REPO / 'config').glob('*.yaml')):
+        values = load_params_file(preset)
+        for k in search_names(values.get('model', 'orientation'), 'both'):
+            r = SEARCH_SPACE[k]
+            if k in values and r.choices is None and not r.low <= values[k] <= r.high:
+                assert values[k] == 0.0 and '0 = ' in SCHEMA_BY_NAME[k].description, (preset, k)
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    for preset, db in (('rigid_body_handheld', 'h.db'), ('rigid_body_navigation', 'n.db')):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always')
+            assert _tune(bags, tmp_path, '--mode', '9D', '--params', 'velocity_time_constant',
+                         '--no-prune',
+                         '--params-file', str(REPO / 'config' / f'{preset}.yaml'), db=db) == 0
+        assert not [w for w in caught if 'out of range' in str(w.message)], preset
+    # The navigation preset's 0 (off) is outside the log range: said, and drawn instead.
+    assert 'the start velocity_time_constant = 0 is outside' in capsys.readouterr().err
+
+
+def test_missing_output_folders_are_refused_before_the_trials(tmp_path, capsys):
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    args = ('--mode', '9D', '--params', 'acc_noise_density')
+    for extra in (('--output', str(tmp_path / 'nodir' / 'o.yaml')),
+                  ('--plot', str(tmp_path / 'nodir' / 'p'))):
+        assert main([str(b) for b in bags] + ['--storage', f'sqlite:///{tmp_path / "t.db"}',
+                                              '--trials', '1', '--no-progress', *args,
+                                              *extra]) == 2
+        assert f'no folder {tmp_path / "nodir"}' in capsys.readouterr().err
+    assert not (tmp_path / 't.db').exists()
+
+
+def test_ctrl_c_and_trials_0_report_from_the_stored_study(tmp_path, monkeypatch, capsys):
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    args = ('--mode', '9D', '--params', 'acc_noise_density', '--study', 's')
+    assert _tune(bags, tmp_path, *args, trials='0') == 2              # a new study
+    assert "holds no study 's'" in capsys.readouterr().err
+    assert not (tmp_path / 't.db').exists()
+
+    def interrupt(self, trial):
+        raise KeyboardInterrupt
+    with monkeypatch.context() as m:
+        m.setattr(Data, 'objective', interrupt)
+        try:
+            rc = _tune(bags, tmp_path, *args, trials='5')
+        except KeyboardInterrupt:
+            rc = 'KeyboardInterrupt'
+    assert rc == 130
+    err = capsys.readouterr().err
+    assert 'tune: interrupted' in err and '--trials 0 reports from it' in err, err
+    assert 'Traceback' not in err, err
+    assert _tune(bags, tmp_path, *args, trials='0') == 2              # only the failed trial
+    assert 'no complete trial' in capsys.readouterr().err
+    assert _tune(bags, tmp_path, *args) == 0
+    (tmp_path / 'o.yaml').unlink()
+    assert _tune(bags, tmp_path, *args, trials='0') == 0              # report only
+    best = optuna.load_study(study_name='s', storage=f'sqlite:///{tmp_path / "t.db"}').best_params
+    assert load_params_file(tmp_path / 'o.yaml') == best

@@ -271,7 +271,9 @@ SEARCH_SPACE: dict[str, SearchRange] = {
     'rest_updates': SearchRange(models=_RATE_RB, choices=(True, False)),
     'jerk_noise_density': SearchRange(0.1, 1000.0, True, _RB),
     'acc_time_constant': SearchRange(0.01, 10.0, True, _RB),
-    'velocity_time_constant': SearchRange(0.1, 100.0, True, _RB),
+    # log from 0.01 s (handheld preset 0.0625) to 1000 s, a velocity nearly free over any bag:
+    # 0 (off, the navigation preset) is the limit of the top end, not of the bottom.
+    'velocity_time_constant': SearchRange(0.01, 1000.0, True, _RB),
     'acc_bias_random_walk': SearchRange(1e-6, 1e-2, True, _RB),
     'acc_bias_init_std': SearchRange(1e-3, 1.0, True, _RB),
     'rest_velocity_std': SearchRange(1e-4, 0.1, True, _RB),

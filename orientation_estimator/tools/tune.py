@@ -13,7 +13,9 @@ topics come from the params files. The objective is the mean over the
 training bags of the total RMSE (deg; 9D, 6D or their mean), scored as
 :mod:`orientation_estimator.eval.groundtruth` does; after each bag the running mean is reported
 so that clearly worse trials are pruned. Bags are held out for validation (every other one, or
-``--validation``); both scores are reported, never the training score alone.
+``--validation``); both scores are reported, never the training score alone. The best set is
+written as a params file of the searched parameters only, to be loaded after the params files
+it was tuned on (and after a calibration).
 """
 
 from __future__ import annotations
@@ -33,16 +35,22 @@ import numpy as np
 
 from .bagio import BagError, ImuRecording, find_sidecar, read_recording
 from .playback import absolute_topic
-from .replay import expand_bags
+from .tune_checks import (check_sampler, check_stored_study, check_writable, in_search_range,
+                          split_bags, unread_reason)
+from .tune_output import plot_study, quiet_optuna, tuned_yaml
 from ..eval import groundtruth
 from ..eval.broad import Ours
 from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_params_files,
-                          render_yaml, validate)
+                          validate)
 
 DEFAULT_STORAGE = 'sqlite:///tune.db'
 NOT_ALIGNED = 180.0
 """The error (deg) of a bag where nothing was scored: the filter never aligned."""
 MODES = {'9D': (True,), '6D': (False,), 'both': (True, False)}
+IDENTITY_WORDS = {'train': 'training bags', 'params': 'searched parameters (--params)',
+                  'gt_topic': 'ground-truth topic', 'align': 'alignment (--align)',
+                  'imu_topic': 'imu_topic', 'mag_topic': 'mag_topic'}
+"""How a refused worker's message names the keys of :meth:`Setup.identity`."""
 
 
 @dataclass
@@ -60,6 +68,10 @@ class Setup:
     imu_topic: str = '/imu/data_raw'
     mag_topic: str = '/imu/mag'
     extra: dict[str, Any] = field(default_factory=dict)
+    params_files: list[str] = field(default_factory=list)
+    """The ``--params-file`` files the start came from (none: the shipped defaults)."""
+    files_model: str = ''
+    """The model those files select (the written file sets ``model`` if ``--model`` differs)."""
 
     def identity(self) -> dict[str, Any]:
         """Return the settings two workers on one study must share (JSON values).
@@ -84,7 +96,11 @@ def search_names(model: str, mode: str, only: Sequence[str] | None = None) -> li
         if bad:
             raise ParameterError(f'not in the search space: {", ".join(bad)} (searchable: '
                                  f'{", ".join(SEARCH_SPACE)})')
-        names = [n for n in only if n in names] + [n for n in only if n not in names]
+        unread = [why for n in only if (why := unread_reason(n, model, mode))]
+        if unread:
+            raise ParameterError('--params names parameters the search would not change (every '
+                                 'trial would score the same): ' + '; '.join(unread))
+        names = list(only)
     return names
 
 
@@ -230,6 +246,7 @@ def load_study(storage_url: str, name: str, setup: Setup, sampler: str, seed: in
             names = sorted(k for k in set(old) | set(mine['start'])
                            if old.get(k) != mine['start'].get(k))
             diff[diff.index('start')] = 'starting values of ' + ', '.join(names)
+        diff = [IDENTITY_WORDS.get(k, k) for k in diff]
         raise ParameterError(f'study {name!r} in {storage_url} was started with other '
                              f'{", ".join(diff)}; use another --study (or the same settings)')
     return study
@@ -237,12 +254,13 @@ def load_study(storage_url: str, name: str, setup: Setup, sampler: str, seed: in
 
 def _worker(job: tuple[str, str, Setup, str, int | None, bool, int, float | None]) -> int:
     storage, name, setup, sampler, seed, prune, n_trials, timeout = job
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = load_study(storage, name, setup, sampler, seed, prune)
-    data = Data(setup, prune)
-    study.optimize(data.objective, n_trials=n_trials, timeout=timeout, catch=(BagError,))
+    quiet_optuna()
+    try:
+        study = load_study(storage, name, setup, sampler, seed, prune)
+        study.optimize(Data(setup, prune).objective, n_trials=n_trials, timeout=timeout,
+                       catch=(BagError,))
+    except KeyboardInterrupt:                # Ctrl-C: the parent says so, once
+        return 0
     return n_trials
 
 
@@ -254,13 +272,16 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
     ``progress(study, trial)`` is called after each trial with one process only (``jobs`` 1):
     worker processes do not report back.
     """
-    from multiprocessing import get_context
+    from multiprocessing import active_children, get_context
 
     import optuna
 
     study = load_study(storage, name, setup, sampler, seed, prune)
     if not study.trials:
-        study.enqueue_trial({n: setup.start[n] for n in setup.params}, skip_if_exists=True,
+        # A start outside the search range (velocity_time_constant 0 = off) is left to the
+        # sampler: Optuna would warn, and a log-scaled sampler cannot take 0.
+        study.enqueue_trial({n: setup.start[n] for n in setup.params
+                             if in_search_range(n, setup.start[n])}, skip_if_exists=True,
                             user_attrs={'start': True})
     jobs = max(1, min(jobs, trials))
     share = [trials // jobs + (k < trials % jobs) for k in range(jobs)]
@@ -269,45 +290,34 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
     if jobs == 1:
         cb = [progress] if progress is not None else None
         data = Data(setup, prune)
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        quiet_optuna()
         study.optimize(data.objective, n_trials=trials, timeout=timeout, callbacks=cb,
                        catch=(BagError,))
     else:
         with get_context('spawn').Pool(jobs) as pool:
-            pool.map(_worker, work)
+            done = pool.map_async(_worker, work)
+            try:
+                done.get()
+            except KeyboardInterrupt:
+                # Ctrl-C reaches the workers too: give them a moment to mark their trials
+                # failed; the trials of those the pool then kills are marked here.
+                workers = {f'{socket.gethostname()}:{p.pid}' for p in active_children()}
+                done.wait(5.0)
+                pool.terminate()
+                pool.join()
+                fail_running(storage, name, workers)
+                raise
     return optuna.load_study(study_name=name, storage=open_storage(storage))
 
 
-def plot_study(study, prefix: str) -> list[str]:
-    """Write Optuna's optimisation history and parameter importances as PNGs; return paths."""
-    import warnings
+def fail_running(storage: str, name: str, workers: set[str]) -> None:
+    """Mark failed the trials of study ``name`` that ``workers`` (host:pid) left RUNNING."""
+    from optuna.trial import TrialState
 
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    import optuna.visualization.matplotlib as ovm
-    from optuna.exceptions import ExperimentalWarning
-
-    warnings.filterwarnings('ignore', category=ExperimentalWarning)
-    out = []
-    for what, fn in (('history', ovm.plot_optimization_history),
-                     ('importances', ovm.plot_param_importances)):
-        try:
-            ax = fn(study)
-        except (ValueError, RuntimeError) as exc:
-            print(f'tune: no {what} plot: {exc}', file=sys.stderr)
-            continue
-        fig = ax.figure
-        if what == 'history':
-            ax.set_yscale('log')
-            ax.set_ylabel('objective (deg, log scale)')
-        fig.set_size_inches(7, 4)
-        fig.tight_layout()
-        path = f'{prefix}_{what}.png'
-        fig.savefig(path, dpi=80)
-        plt.close(fig)
-        out.append(path)
-    return out
+    st = open_storage(storage)
+    for t in st.get_all_trials(st.get_study_id_from_name(name), states=(TrialState.RUNNING,)):
+        if t.user_attrs.get('worker') in workers:
+            st.set_trial_state_values(t._trial_id, TrialState.FAIL)
 
 
 def _names(bags: Sequence[str]) -> str:
@@ -320,6 +330,12 @@ def report(study, setup: Setup, storage: str, output: Path, data: Data | None = 
     import optuna
 
     data = data or Data(setup)
+    states = [t.state for t in study.trials]
+    if optuna.trial.TrialState.COMPLETE not in states:
+        raise ParameterError(
+            f'study {study.study_name!r} in {storage} has no complete trial to report '
+            f'({len(states)} trials, {states.count(optuna.trial.TrialState.PRUNED)} pruned, '
+            f'{states.count(optuna.trial.TrialState.FAIL)} failed): run more --trials')
     best = study.best_trial
     tuned = {**setup.start, **best.params}
     figs = {
@@ -328,7 +344,6 @@ def report(study, setup: Setup, storage: str, output: Path, data: Data | None = 
         'validation_start': data.mean_error(setup.validation, setup.start),
         'validation_tuned': data.mean_error(setup.validation, tuned),
     }
-    states = [t.state for t in study.trials]
     n_done = states.count(optuna.trial.TrialState.COMPLETE)
     n_pruned = states.count(optuna.trial.TrialState.PRUNED)
     what = {'9D': 'total RMSE in 9D', '6D': 'total RMSE in 6D (heading offset removed)',
@@ -346,7 +361,7 @@ def report(study, setup: Setup, storage: str, output: Path, data: Data | None = 
              'tuned: ' + ', '.join(f'{k} = {tuned[k]:.6g} (was {setup.start[k]:.6g})'
                                    if not isinstance(tuned[k], bool) else f'{k} = {tuned[k]}'
                                    for k in best.params)]
-    output.write_text(''.join(f'# {ln}\n' for ln in lines) + render_yaml(tuned))
+    output.write_text(tuned_yaml(setup, tuned, lines))
     for ln in lines[1:]:
         print(ln)
     return figs
@@ -390,55 +405,74 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.trials < 0 or a.jobs < 1:
         ap.error('--trials must be >= 0 and --jobs >= 1')
     try:
-        start = {**defaults(), **(load_params_files(a.params_file) if a.params_file else {})}
-        model = a.model or start['model']
-        start['model'] = model
-        if a.mode != 'both':
-            start['use_mag'] = a.mode == '9D'
-        bags = sorted((str(b) for b in expand_bags(a.bags)), key=lambda b: (Path(b).name, b))
-        if a.validation:
-            val = [str(b) for b in expand_bags(a.validation)]
-            train = [b for b in bags if b not in val]
-        else:
-            train, val = bags[0::2], bags[1::2]
-        if not train or not val:
-            print('tune: needs held-out bags to report a validation score: pass two or more '
-                  'bags (every other one is held out) or --validation BAG...', file=sys.stderr)
-            return 2
-        setup = Setup(train=train, validation=val, model=model, mode=a.mode,
-                      params=search_names(model, a.mode, a.params), start=start,
-                      gt_topic=absolute_topic(a.ground_truth or start['ground_truth_topic']),
-                      align=a.align, imu_topic=absolute_topic(start['imu_topic']),
-                      mag_topic=absolute_topic(start['mag_topic']))
-        data = Data(setup)
-        for b in train + val:
-            data.recording(b)                                # clear errors before the study
-        name = a.study or f'{model}-{a.mode}'
-        print(f'tuning {len(setup.params)} parameters of {model} ({a.mode}) on {len(train)} '
-              f'bags, {len(val)} held out; study {name!r} in {a.storage}')
-        t0 = time.monotonic()
-
-        def progress(study, trial) -> None:
-            if a.no_progress:
-                return
-            try:
-                best = f'{study.best_value:.4f}°'
-            except ValueError:
-                best = '-'
-            val_s = (f'{trial.value:.4f}°' if trial.state.name == 'COMPLETE'
-                     else trial.state.name.lower())
-            sys.stderr.write(f'trial {trial.number}: {val_s}; best {best}; '
-                             f'{time.monotonic() - t0:.0f} s\n')
-
-        study = run_study(a.storage, name, setup, a.trials, a.jobs, a.sampler, a.seed,
-                          not a.no_prune, a.timeout, progress)
-        report(study, setup, a.storage, Path(a.output), data)
+        return _run(a)
     except (BagError, ParameterError) as exc:
         print(f'tune: {exc}', file=sys.stderr)
         return 2
-    except ValueError as exc:                    # optuna: no complete trial yet
-        print(f'tune: {exc}', file=sys.stderr)
+    except KeyboardInterrupt:
+        name = a.study or '(MODEL-MODE, as --study is not given)'
+        print(f'tune: interrupted; the trials finished so far stay in study {name} in '
+              f'{a.storage}: the same command with --trials 0 reports from it (scores its best '
+              'set and writes --output)', file=sys.stderr)
+        return 130
+
+
+def _run(a: argparse.Namespace) -> int:
+    """Run ``tune`` with the parsed arguments ``a`` (see :func:`main`)."""
+    check_sampler(a.sampler)
+    check_writable('--output', Path(a.output))
+    if a.plot:
+        check_writable('--plot', Path(f'{a.plot}_history.png'))
+    start = {**defaults(), **(load_params_files(a.params_file) if a.params_file else {})}
+    files_model = start['model']
+    model = a.model or files_model
+    start['model'] = model
+    if a.mode != 'both':
+        start['use_mag'] = a.mode == '9D'
+    train, val, held = split_bags(a.bags, a.validation)
+    if not train or not val:
+        print('tune: needs held-out bags to report a validation score: pass two or more '
+              'bags (every other one is held out) or --validation BAG...', file=sys.stderr)
         return 2
+    setup = Setup(train=train, validation=val, model=model, mode=a.mode,
+                  params=search_names(model, a.mode, a.params), start=start,
+                  gt_topic=absolute_topic(a.ground_truth or start['ground_truth_topic']),
+                  align=a.align, imu_topic=absolute_topic(start['imu_topic']),
+                  mag_topic=absolute_topic(start['mag_topic']),
+                  params_files=list(a.params_file or []), files_model=files_model)
+    name = a.study = a.study or f'{model}-{a.mode}'       # for main's Ctrl-C message
+    if a.trials == 0:
+        check_stored_study(a.storage, name, open_storage)
+    data = Data(setup)
+    for b in train + val:
+        data.recording(b)                                # clear errors before the study
+    print(f'tuning {len(setup.params)} parameters of {model} ({a.mode}) on {len(train)} '
+          f'bags, {len(val)} held out; study {name!r} in {a.storage}')
+    if held:
+        print(f'held out, not trained on (named in BAGS and --validation): {_names(held)}')
+    for n in setup.params:
+        if not in_search_range(n, start[n]):
+            r = SEARCH_SPACE[n]
+            print(f'tune: note: the start {n} = {start[n]:g} is outside the search range '
+                  f'[{r.low:g}, {r.high:g}]: the sampler draws it in the first trial too (the '
+                  'start is still scored and reported)', file=sys.stderr)
+    t0 = time.monotonic()
+
+    def progress(study, trial) -> None:
+        if a.no_progress:
+            return
+        try:
+            best = f'{study.best_value:.4f}°'
+        except ValueError:
+            best = '-'
+        val_s = (f'{trial.value:.4f}°' if trial.state.name == 'COMPLETE'
+                 else trial.state.name.lower())
+        sys.stderr.write(f'trial {trial.number}: {val_s}; best {best}; '
+                         f'{time.monotonic() - t0:.0f} s\n')
+
+    study = run_study(a.storage, name, setup, a.trials, a.jobs, a.sampler, a.seed,
+                      not a.no_prune, a.timeout, progress)
+    report(study, setup, a.storage, Path(a.output), data)
     print(f'wrote {a.output}')
     if a.plot:
         for p in plot_study(study, a.plot):
