@@ -69,6 +69,8 @@ def check_stored_study(url: str, name: str, open_storage: Callable[[str], Any]) 
     """
     import optuna
 
+    if '://' not in url and not url.endswith('.journal'):
+        open_storage(url)                            # its message: not a storage
     file = url[len('sqlite:///'):] if url.startswith('sqlite:///') else (
         url if '://' not in url else None)
     if file is not None and not Path(file).exists():
