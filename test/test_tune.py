@@ -349,6 +349,9 @@ def test_ctrl_c_and_trials_0_report_from_the_stored_study(tmp_path, monkeypatch,
     assert _tune(bags, tmp_path, *args, trials='0') == 2              # only the failed trial
     assert 'no complete trial' in capsys.readouterr().err
     assert _tune(bags, tmp_path, *args) == 0
+    # the interrupted trial was the start's: it is tried again (a random one may be pruned)
+    again = optuna.load_study(study_name='s', storage=f'sqlite:///{tmp_path / "t.db"}').trials
+    assert [t.state.name for t in again if t.user_attrs.get('start')] == ['FAIL', 'COMPLETE']
     (tmp_path / 'o.yaml').unlink()
     assert _tune(bags, tmp_path, *args, trials='0') == 0              # report only
     best = optuna.load_study(study_name='s', storage=f'sqlite:///{tmp_path / "t.db"}').best_params

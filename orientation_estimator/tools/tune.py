@@ -277,12 +277,15 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
     import optuna
 
     study = load_study(storage, name, setup, sampler, seed, prune)
-    if not study.trials:
-        # A start outside the search range (velocity_time_constant 0 = off) is left to the
-        # sampler: Optuna would warn, and a log-scaled sampler cannot take 0.
+    live = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.WAITING,
+            optuna.trial.TrialState.RUNNING)
+    if not any(t.user_attrs.get('start') and t.state in live for t in study.trials):
+        # The start is tried first, and again when its trial failed (Ctrl-C). A start outside
+        # the search range (velocity_time_constant 0 = off) is left to the sampler: Optuna
+        # would warn, and a log-scaled sampler cannot take 0.
         study.enqueue_trial({n: setup.start[n] for n in setup.params
-                             if in_search_range(n, setup.start[n])}, skip_if_exists=True,
-                            user_attrs={'start': True})
+                             if in_search_range(n, setup.start[n])},
+                            skip_if_exists=not study.trials, user_attrs={'start': True})
     jobs = max(1, min(jobs, trials))
     share = [trials // jobs + (k < trials % jobs) for k in range(jobs)]
     work = [(storage, name, setup, sampler, None if seed is None else seed + k, prune, n,
