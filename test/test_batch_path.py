@@ -369,3 +369,26 @@ def test_an_exception_in_replay_is_counted_and_the_replay_goes_on(tmp_path, monk
     assert any('injected' in w for w in warned)
     assert res.stamps_ns[:299] == clean.stamps_ns[:299]
     assert res.q[:299] == clean.q[:299]
+
+
+def test_an_exception_in_the_batch_encoder_leaves_the_pipeline_for_the_fallback(tmp_path,
+                                                                              monkeypatch):
+    # Review22: a bug in the batch path after its loop (in the bulk encoder) must leave the
+    # pipeline as it found it, as the fault inside the loop does: the run then goes one message
+    # at a time and gives every output of the clean replay, none dropped or held.
+    bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=3.0))
+    clean = replay_bag(bag, {})
+    encode, calls = cdr.encode_imu_batch, []
+
+    def broken(*args):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ZeroDivisionError('injected into the encoder')
+        return encode(*args)
+    monkeypatch.setattr(cdr, 'encode_imu_batch', broken)
+    warned = []
+    res = replay_bag(bag, {}, tmp_path / 'out', warn=warned.append, fast=True)
+    assert any('injected' in w for w in warned)
+    assert res.imu_out == clean.imu_out, res.summary
+    assert res.stamps_ns == clean.stamps_ns
+    assert np.array_equal(np.array(res.q), np.array(clean.q))

@@ -187,6 +187,8 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         last = ns
         est.append(estimate())
         i += 1
+    # encoded before the pipeline changes: a bug in the encoder leaves it for the fallback
+    chunk = _encode(pipe, frame, imu_ns, fi, est)
     e_last = est[-1]
     pipe.epoch_ns, pipe.last_imu_ns, pipe.last_mag_ns = epoch, last, last_mag
     pipe.period_ns, pipe._forward_ns = period, fwd
@@ -199,7 +201,7 @@ def _run(pipe: Pipeline, kinds: list[int], frame: str, imu_ns: list[int], fi: np
         pipe.counts[key] += n
     pipe.last_estimate = e_last
     pipe.last_pose = ((0.0, 0.0, 0.0), e_last.q)
-    return _encode(pipe, frame, imu_ns, fi, est)
+    return chunk
 
 
 def _encode(pipe: Pipeline, frame: str, imu_ns: list[int], fi: np.ndarray,
