@@ -371,8 +371,7 @@ def test_an_exception_in_replay_is_counted_and_the_replay_goes_on(tmp_path, monk
     assert res.q[:299] == clean.q[:299]
 
 
-def test_an_exception_in_the_batch_encoder_leaves_the_pipeline_for_the_fallback(tmp_path,
-                                                                              monkeypatch):
+def test_an_exception_in_the_batch_encoder_leaves_the_pipeline_as_it_was(tmp_path, monkeypatch):
     # Review22: a bug in the batch path after its loop (in the bulk encoder) must leave the
     # pipeline as it found it, as the fault inside the loop does: the run then goes one message
     # at a time and gives every output of the clean replay, none dropped or held.
