@@ -123,3 +123,22 @@ def test_several_bags_pool_the_gyroscope_fit(tmp_path, capsys):
         cal_cli.main([*map(str, bags)])
     with pytest.raises(SystemExit):
         cal_cli.main([*args, '--allan', str(tmp_path / 'a.png')])
+
+
+def test_rotations_about_one_axis_give_no_matrix_and_no_mounting():
+    # Review22: a turntable (about z only) leaves x's and y's scales free to trade against the
+    # bias: the matrix fit gave diag(0.008, 4e-5, 0.991), written as gyro_matrix, and the scale
+    # fit a mounting of 117° (free about z). The scale itself is what such data tell.
+    t = np.arange(0.0, 80.0, 1 / 200.0)
+    th = np.cumsum(1.5 * np.sin(2 * np.pi * t / 20.0) ** 2
+                   * np.sign(np.sin(2 * np.pi * t / 40.0))) / 200.0
+    q = np.stack([np.cos(th / 2), 0 * t, 0 * t, np.sin(th / 2)], axis=1)
+    rate = np.diff(th, prepend=0.0) * 200.0
+    rng = np.random.default_rng(3)
+    raw = (np.stack([0 * t, 0 * t, rate], axis=1) * [1.01, 0.98, 1.005] + [0.01, -0.02, 0.015]
+           + rng.normal(scale=0.003, size=(len(t), 3)))
+    with pytest.raises(ValueError, match='least-turned axis'):
+        fit_gyro_matrix(t, raw, q, 'matrix')
+    f = fit_gyro_matrix(t, raw, q, 'scale')
+    assert abs(f.scale - 1 / 1.005) < 1e-4 and np.isnan(f.misalignment).all()
+    assert 'not determined' in cal_cli.describe_gyro_fit(f)

@@ -45,6 +45,12 @@ MIN_WINDOWS = 20
 MIN_TURN = 2.0 * np.pi
 """rad: the windows together must turn the body at least this much (one full turn)."""
 
+MIN_AXIS_TURN = np.pi
+"""rad: the turn about an axis (:func:`axis_turns`) below which the rotations do not tell
+what depends on it: a ``'matrix'`` fit needs it about every axis (rotations about one axis only,
+a turntable, leave the other axes' scales free to trade against the bias), the mounting about
+two (about the one axis of rotation it is free). BROAD's least-turned axis: 349° to 13 818°."""
+
 
 @dataclass
 class GyroFit:
@@ -53,7 +59,8 @@ class GyroFit:
     matrix: Array              # (3, 3) G, corrected = G @ raw
     stderr: Array              # standard errors of G's free entries (1 or 6: diagonal first)
     bias: Array                # (3,) rad/s, of the corrected rate
-    misalignment: Array        # (3,) rad, rotation vector of r: q_ref = q_imu ⊗ r
+    misalignment: Array        # (3,) rad, rotation vector of r: q_ref = q_imu ⊗ r (NaN: not
+    #                            determined, the rotations were about one axis)
     windows: int
     turn: float                # rad, the windows' summed rotation
     rms_before: float          # rad per window, G = I, no bias, no misalignment
@@ -112,6 +119,13 @@ def reference_windows(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, window: fl
     return gyr[idx], dt[idx], d_ref
 
 
+def axis_turns(d_ref: Array) -> Array:
+    """Return the windows' summed turn about each principal axis of their rotations, rad."""
+    th = _log(d_ref)
+    _, v = np.linalg.eigh(th.T @ th)
+    return np.sort(np.abs(th @ v).sum(axis=0))
+
+
 def _residuals(x: Array, model: str, k: int, y: Array, dt: Array, d_ref: Array) -> Array:
     """Return the windows' rotation differences (rad), flattened."""
     g, b, r = _matrix(model, x[:k]), x[k:k + 3], x[k + 3:k + 6]
@@ -142,6 +156,11 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
     if turn < MIN_TURN:
         raise ValueError(f'the body turned {np.degrees(turn):.0f}° in the usable windows; '
                          f'at least {np.degrees(MIN_TURN):.0f}° are needed to tell a scale')
+    per_axis = axis_turns(d_ref)
+    if model == 'matrix' and per_axis[0] < MIN_AXIS_TURN:
+        raise ValueError(f'the body turned {np.degrees(per_axis[0]):.0f}° about its least-turned '
+                         f'axis; a matrix needs {np.degrees(MIN_AXIS_TURN):.0f}° about every axis '
+                         "(model 'scale' needs one)")
     k = 1 if model == 'scale' else 6
     x0 = np.zeros(k + 6)
     r0 = _residuals(x0, model, k, y, dt, d_ref)
@@ -151,6 +170,8 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
     jac = sol.jac
     cov = np.linalg.pinv(jac.T @ jac) * float(np.mean(sol.fun ** 2))
     return GyroFit(matrix=_matrix(model, sol.x[:k]), stderr=np.sqrt(np.diag(cov))[:k],
-                   bias=sol.x[k:k + 3].copy(), misalignment=sol.x[k + 3:k + 6].copy(),
+                   bias=sol.x[k:k + 3].copy(),
+                   misalignment=(sol.x[k + 3:k + 6].copy() if per_axis[1] >= MIN_AXIS_TURN
+                                 else np.full(3, np.nan)),
                    windows=len(y), turn=turn, rms_before=float(np.sqrt(np.mean(r0 ** 2))),
                    rms_after=float(np.sqrt(np.mean(sol.fun ** 2))))

@@ -149,8 +149,9 @@ def describe_gyro_fit(fg: GyroFit) -> str:
             f'{np.round(fg.matrix.reshape(-1), 5).tolist()}; over {fg.windows} windows that '
             f'turn {np.degrees(fg.turn):.0f}°, rotation residual RMS '
             f'{np.degrees(fg.rms_before):.3g}° → {np.degrees(fg.rms_after):.3g}° per window; '
-            f"the reference's mounting is off the IMU frame by "
-            f'{np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)')
+            + ("the reference's mounting is not determined (rotations about one axis)"
+               if np.isnan(fg.misalignment).any() else "the reference's mounting is off the IMU "
+               f'frame by {np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)'))
 
 
 def pooled_gyro(bags: Sequence[str], a: argparse.Namespace, warn) -> int:
