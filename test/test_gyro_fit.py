@@ -142,3 +142,13 @@ def test_rotations_about_one_axis_give_no_matrix_and_no_mounting():
     f = fit_gyro_matrix(t, raw, q, 'scale')
     assert abs(f.scale - 1 / 1.005) < 1e-4 and np.isnan(f.misalignment).all()
     assert 'not determined' in cal_cli.describe_gyro_fit(f)
+
+
+@pytest.mark.parametrize('g', [[0.0] * 9, [-1.0, 0, 0, 0, -1.0, 0, 0, 0, -1.0],
+                               [1.0, 0, 0, 0, 1.0, 0, 0, 0, 0.0]])
+def test_a_singular_or_reflecting_gyro_matrix_is_refused(g):
+    # Review22: zeros (the gyroscope silenced: the node reported 0 rad/s while turning) and -I
+    # (every rotation reversed) were accepted at start-up and by ros2 param set
+    base = load_params_file(shipped_params_file())
+    with pytest.raises(ValueError, match='gyro_matrix'):
+        ekf_params({**base, 'gyro_matrix': g}).validate()

@@ -151,6 +151,12 @@ class EkfParams:
                      'mag_hard_iron', 'mag_soft_iron'):
             if not all(math.isfinite(v) for v in getattr(self, name)):
                 raise ValueError(f'parameter {name!r} must be finite')
+        g = self.gyro_matrix
+        det = (g[0] * (g[4] * g[8] - g[5] * g[7]) - g[1] * (g[3] * g[8] - g[5] * g[6])
+               + g[2] * (g[3] * g[7] - g[4] * g[6]))
+        if not det > 1e-6:
+            raise ValueError("parameter 'gyro_matrix' must be invertible and keep the axes' "
+                             f'handedness (determinant > 0), got determinant {det:.3g}')
         if any(abs(v) > 1e-3 for v in self.mag_hard_iron):
             raise ValueError("parameter 'mag_hard_iron' is in tesla (|offset| < 1e-3)")
         d = self.mag_reference_dip
