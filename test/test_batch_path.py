@@ -387,3 +387,25 @@ def test_replay_writes_the_estimates_held_over_a_stall(tmp_path):
         assert len(res.stamps_ns) == res.imu_out == len(rec.t), (fast, len(res.stamps_ns))
         assert res.summary['published_late'] == 4 and res.stamps_ns == sorted(res.stamps_ns)
         assert len(_bag_messages(tmp_path / f'out{fast}')) >= 2 * len(rec.t)
+
+
+def test_an_exception_in_the_batch_encoder_leaves_the_pipeline_as_it_was(tmp_path, monkeypatch):
+    # Review22: a bug in the batch path after its loop (in the bulk encoder) must leave the
+    # pipeline as it found it, as the fault inside the loop does: the run then goes one message
+    # at a time and gives every output of the clean replay, none dropped or held.
+    bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=3.0))
+    clean = replay_bag(bag, {})
+    encode, calls = cdr.encode_imu_batch, []
+
+    def broken(*args):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ZeroDivisionError('injected into the encoder')
+        return encode(*args)
+    monkeypatch.setattr(cdr, 'encode_imu_batch', broken)
+    warned = []
+    res = replay_bag(bag, {}, tmp_path / 'out', warn=warned.append, fast=True)
+    assert any('injected' in w for w in warned)
+    assert res.imu_out == clean.imu_out, res.summary
+    assert res.stamps_ns == clean.stamps_ns
+    assert np.array_equal(np.array(res.q), np.array(clean.q))

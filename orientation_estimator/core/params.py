@@ -159,6 +159,9 @@ class EkfParams:
             if not abs(det) > 1e-6:
                 raise ValueError(f'parameter {name!r} is singular (determinant {det:.3g}): a '
                                  'correction matrix must keep every direction (identity: none)')
+            if name == 'gyro_matrix' and det < 0:    # every rotation's sense reversed
+                raise ValueError("parameter 'gyro_matrix' must keep the axes' handedness "
+                                 f'(determinant > 0), got determinant {det:.3g}')
         if any(abs(v) > 1e-3 for v in self.mag_hard_iron):
             raise ValueError("parameter 'mag_hard_iron' is in tesla (|offset| < 1e-3)")
         d = self.mag_reference_dip
