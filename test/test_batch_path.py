@@ -363,8 +363,8 @@ def test_an_exception_in_replay_is_counted_and_the_replay_goes_on(tmp_path, monk
     monkeypatch.setattr(OrientationEKF, 'update_imu', broken)
     warned = []
     res = replay_bag(bag, {}, tmp_path / 'out', warn=warned.append, fast=fast)
-    # the batch path's run is counted once, then its message once more, one at a time
-    assert res.summary['dropped_internal_error'] == (2 if fast else 1), res.summary
+    # the batch path's fault is warned; its message, one at a time, is counted, as the node does
+    assert res.summary['dropped_internal_error'] == 1, res.summary
     assert res.imu_out == clean.imu_out - 1 and t_bad not in res.stamps_ns
     assert any('injected' in w for w in warned)
     assert res.stamps_ns[:299] == clean.stamps_ns[:299]

@@ -123,6 +123,11 @@ def test_several_bags_pool_the_gyroscope_fit(tmp_path, capsys):
         cal_cli.main([*map(str, bags)])
     with pytest.raises(SystemExit):
         cal_cli.main([*args, '--allan', str(tmp_path / 'a.png')])
+    with pytest.raises(SystemExit):                  # review22: it was ignored
+        cal_cli.main([*args, '--gravity', '9.81'])
+    capsys.readouterr()
+    assert cal_cli.main([str(tmp_path / 'missing'), *args]) == 2     # review22: it was rc 0
+    assert 'missing' in capsys.readouterr().err
 
 
 def test_rotations_about_one_axis_give_no_matrix_and_no_mounting():

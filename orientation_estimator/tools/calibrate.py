@@ -159,9 +159,13 @@ def pooled_gyro(bags: Sequence[str], a: argparse.Namespace, warn) -> int:
     fits = []
     for bag in bags:
         try:
-            fg = reference_fit(read_recording(bag, a.imu_topic, a.mag_topic, a.reference,
-                                              require_gt=True), a.gyro_model)
-        except (BagError, ValueError) as exc:
+            rec = read_recording(bag, a.imu_topic, a.mag_topic, a.reference, require_gt=True)
+        except BagError as exc:                      # a bag named and not there: an error
+            print(f'calibrate: {exc}', file=sys.stderr)
+            return 2
+        try:
+            fg = reference_fit(rec, a.gyro_model)
+        except ValueError as exc:                    # too little rotation: the others pool
             warn(f'{bag}: not used: {exc}')
             continue
         print(f'gyro, {bag}: {describe_gyro_fit(fg)}')
@@ -283,9 +287,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error('--mag-min-improvement must be at least 1')
     if a.gyro_model != 'scale' and a.reference is None:
         ap.error('--gyro-model needs --reference')
-    if len(a.bag) > 1 and (a.reference is None or a.plot or a.allan):
-        ap.error('several bags pool only the gyroscope fit (--reference, without --plot and '
-                 '--allan); the magnetometer, accelerometer, bias and noise take one bag')
+    if len(a.bag) > 1 and (a.reference is None or a.plot or a.allan or a.gravity != 9.80665
+                           or a.mag_min_improvement != MAG_MIN_IMPROVEMENT):
+        ap.error('several bags pool only the gyroscope fit (--reference, without --plot, '
+                 '--allan, --gravity and --mag-min-improvement); the magnetometer, '
+                 'accelerometer, bias and noise take one bag')
 
     def warn(msg: str) -> None:
         print(f'calibrate: warning: {msg}', file=sys.stderr)

@@ -98,8 +98,8 @@ def _feed(pipe: Pipeline, run: Run, res: ReplayResult, writer, fast: bool, nav: 
         try:
             out = run_chunk(pipe, run.kinds, run.raws)
         except Exception as exc:                    # noqa: B902 (a bug: one at a time instead)
-            pipe.counts['internal_error'] += 1
-            pipe.warn('internal_error', f'internal error in the batch path, its '
+            # warned, not counted: nothing is dropped, and the counts stay the node's
+            pipe.warn('internal_error_batch', f'internal error in the batch path, its '
                       f'{len(run.raws)} messages go one at a time: {type(exc).__name__}: {exc}')
     items: list[tuple[int, int, bytes]] = []
     if out is not None:
