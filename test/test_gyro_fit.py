@@ -80,6 +80,7 @@ def test_calibrate_with_a_reference_writes_a_gyro_matrix_that_replay_uses(tmp_pa
                          '/ground_truth/orientation']) == 0
     text = capsys.readouterr().out
     assert 'gyro: scale -0.4' in text and '(not applied)' in text, text
+    assert 'the reference lags the IMU by 0.0 ms' in text, text
     values = load_params_file(out)
     assert np.allclose(values['gyro_matrix'], np.eye(3).reshape(-1) / 1.004, atol=2e-4)
     # the heading without a magnetometer drifts by the scale error; calibrated, it does not
@@ -157,3 +158,18 @@ def test_a_singular_or_reflecting_gyro_matrix_is_refused(g):
     base = load_params_file(shipped_params_file())
     with pytest.raises(ValueError, match='gyro_matrix'):
         ekf_params({**base, 'gyro_matrix': g}).validate()
+
+
+def test_a_reference_that_lags_the_imu_is_told_from_a_scale():
+    # A motion-capture reference 10 ms behind the IMU (review22: without the lag in the fit, a
+    # bias of the scale and a standard error 70 times larger).
+    from orientation_estimator.eval.groundtruth import GroundTruth, slerp_onto
+    rec = simulate(SimConfig(duration=60.0, seed=3, max_rate=2.0, gyro_scale=SCALE))
+    ns = np.round(rec.t * 1e9).astype(np.int64)
+    lagged = slerp_onto(GroundTruth(ns, rec.q_true), ns - 10_000_000)   # q_ref(t) = q(t - lag)
+    f = fit_gyro_matrix(rec.t, rec.gyr, lagged, 'scale')
+    g = fit_gyro_matrix(rec.t, rec.gyr, rec.q_true, 'scale')
+    assert abs(f.lag - 0.010) < 5e-4 and abs(g.lag) < 5e-4, (f.lag, g.lag)
+    want = 1.0 / (1.0 + SCALE[0])
+    assert abs(f.scale - want) < max(4 * f.stderr[0], 1e-4), (f.scale, f.stderr)
+    assert f.stderr[0] < 3 * g.stderr[0], (f.stderr, g.stderr)

@@ -15,7 +15,10 @@ differentiated from the reference is noisy, and least squares on a noisy regress
 slope (on the BROAD trials, by up to 37 % on the slow ones). ``G`` is symmetric (scale and
 non-orthogonality, ``model='matrix'``) or a common scale times the identity
 (``model='scale'``): its rotational part cannot be told from ``r``, which is the reference's
-mounting, not the gyroscope's error, and is reported but not applied.
+mounting, not the gyroscope's error, and is reported but not applied. A latency of the
+reference (motion capture is often 5-30 ms behind an unsynchronised IMU) is fitted too,
+``q_ref(t) = q_imu(t - lag) ⊗ r``: left out, 10 ms of it biased a simulated scale by -0.03 %
+and made its standard error 70 times larger (review22).
 
 The standard errors are the fit's own (windows taken as independent). On the 17 BROAD trials
 (one sensor) the per-trial common scale was +0.115 % with a spread of 0.127 %, 3.8 times the
@@ -38,6 +41,9 @@ Array = NDArray[np.float64]
 
 GYRO_MODELS = ('scale', 'matrix')
 """The forms of ``G`` :func:`fit_gyro_matrix` fits."""
+
+F_SCALE = 0.01
+"""rad: the soft_l1 loss's scale (a window the reference got wrong weighs little)."""
 
 MIN_WINDOWS = 20
 """Fewer usable windows than this give no fit."""
@@ -65,6 +71,8 @@ class GyroFit:
     turn: float                # rad, the windows' summed rotation
     rms_before: float          # rad per window, G = I, no bias, no misalignment
     rms_after: float           # rad per window
+    lag: float = 0.0           # s, the reference's latency: q_ref(t) = q_imu(t - lag) ⊗ r
+    lag_stderr: float = 0.0    # s
 
     @property
     def scale(self) -> float:
@@ -97,8 +105,10 @@ def _matrix(model: str, s: Array) -> Array:
 
 
 def reference_windows(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, window: float
-                      ) -> tuple[Array, Array, Array]:
-    """Return the windows' rates (W, L, 3), intervals (W, L) and reference rotations (W, 4).
+                      ) -> tuple[Array, Array, Array, Array]:
+    """Return the windows' rates, intervals, reference rotations and end indices.
+
+    Shapes (W, L, 3), (W, L), (W, 4) and (W, 2) (the first and last stamps' indices).
 
     ``q_ref`` (N, 4), w first, the reference at each IMU stamp (NaN where there is none).
     Windows of ``window`` s follow each other; one that holds a gap (an interval over twice
@@ -113,10 +123,28 @@ def reference_windows(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, window: fl
     ok = np.all(np.isfinite(q_ref), axis=1)
     a = np.arange(0, len(t) - n, n)
     idx = a[:, None] + np.arange(1, n + 1)[None, :]
-    keep = ok[a] & ok[a + n] & np.all(dt[idx] < 2.0 * nominal, axis=1)
+    keep = ok[a] & ok[a + n] & np.all((dt[idx] > 0.0) & (dt[idx] < 2.0 * nominal), axis=1)
     a, idx = a[keep], idx[keep]
     d_ref = quat_mul_batch(quat_conj_batch(q_ref[a]), q_ref[a + n])
-    return gyr[idx], dt[idx], d_ref
+    return gyr[idx], dt[idx], d_ref, np.stack((a, a + n), axis=1)
+
+
+class _Reference:
+    """The reference between its samples (normalised linear interpolation), NaN where none."""
+
+    def __init__(self, t: Array, q: Array) -> None:
+        self.t, self.q = t, q
+
+    def at(self, when: Array) -> Array:
+        """Return the reference at the times ``when`` (…, 4)."""
+        i = np.clip(np.searchsorted(self.t, when) - 1, 0, len(self.t) - 2)
+        t0, t1 = self.t[i], self.t[i + 1]
+        f = ((when - t0) / (t1 - t0))[..., None]
+        q0, q1 = self.q[i], self.q[i + 1]
+        q1 = q1 * np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
+        q = q0 + f * (q1 - q0)
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        return np.where((f >= 0.0) & (f <= 1.0), q, np.nan)
 
 
 def axis_turns(d_ref: Array) -> Array:
@@ -126,16 +154,24 @@ def axis_turns(d_ref: Array) -> Array:
     return np.sort(np.abs(th @ v).sum(axis=0))
 
 
-def _residuals(x: Array, model: str, k: int, y: Array, dt: Array, d_ref: Array) -> Array:
-    """Return the windows' rotation differences (rad), flattened."""
-    g, b, r = _matrix(model, x[:k]), x[k:k + 3], x[k + 3:k + 6]
+def _residuals(x: Array, model: str, k: int, y: Array, dt: Array, ends: Array,
+               ref: _Reference) -> Array:
+    """Return the windows' rotation differences (rad), flattened.
+
+    The reference is taken ``lag`` after each window's ends (interpolated between its samples:
+    a first-order shift by the rates at the ends left a bias of the scale that grew as lag²,
+    -0.03 % at 10 ms); a window the shift moves off the reference counts 0.
+    """
+    g, b, r, lag = _matrix(model, x[:k]), x[k:k + 3], x[k + 3:k + 6], x[k + 6]
     w = (y @ g.T - b) * dt[..., None]
     q = _exp(w[:, 0])
     for j in range(1, y.shape[1]):
         q = quat_mul_batch(q, _exp(w[:, j]))
+    qa, qb = ref.at(ref.t[ends[:, 0]] + lag), ref.at(ref.t[ends[:, 1]] + lag)
+    d_ref = quat_mul_batch(quat_conj_batch(qa), qb)
     rq = np.broadcast_to(_exp(r), d_ref.shape)
     d_imu = quat_mul_batch(quat_mul_batch(rq, d_ref), quat_conj_batch(rq))
-    return _log(quat_mul_batch(quat_conj_batch(d_imu), q)).ravel()
+    return np.nan_to_num(_log(quat_mul_batch(quat_conj_batch(d_imu), q)).ravel())
 
 
 def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str = 'scale',
@@ -148,7 +184,8 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
     """
     if model not in GYRO_MODELS:
         raise ValueError(f'model must be one of {GYRO_MODELS}, got {model!r}')
-    y, dt, d_ref = reference_windows(t, gyr, q_ref, window)
+    y, dt, d_ref, ends = reference_windows(t, gyr, q_ref, window)
+    ref = _Reference(np.asarray(t, dtype=float), np.asarray(q_ref, dtype=float))
     if len(y) < MIN_WINDOWS:
         raise ValueError(f'{len(y)} windows of {window:g} s with the reference at both ends '
                          f'and no gap; at least {MIN_WINDOWS} are needed')
@@ -162,14 +199,20 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
                          f'axis; a matrix needs {np.degrees(MIN_AXIS_TURN):.0f}° about every axis '
                          "(model 'scale' needs one)")
     k = 1 if model == 'scale' else 6
-    x0 = np.zeros(k + 6)
-    r0 = _residuals(x0, model, k, y, dt, d_ref)
+    x0 = np.zeros(k + 7)
+    r0 = _residuals(x0, model, k, y, dt, ends, ref)
     # soft_l1 at 0.01 rad: a window the reference got wrong (a marker swap) weighs little
-    sol = least_squares(_residuals, x0, args=(model, k, y, dt, d_ref), loss='soft_l1',
-                        f_scale=0.01, x_scale=np.r_[np.full(k + 3, 1e-3), np.full(3, 1e-2)])
-    jac = sol.jac
-    cov = np.linalg.pinv(jac.T @ jac) * float(np.mean(sol.fun ** 2))
-    return GyroFit(matrix=_matrix(model, sol.x[:k]), stderr=np.sqrt(np.diag(cov))[:k],
+    sol = least_squares(_residuals, x0, args=(model, k, y, dt, ends, ref), loss='soft_l1',
+                        f_scale=F_SCALE, x_scale=np.r_[np.full(k + 3, 1e-3), np.full(3, 1e-2),
+                                                       1e-3])
+    # The covariance of the robust fit: sol.jac carries the loss's weights, so the residual
+    # variance is taken with them too (soft_l1: ρ'(z) = 1/√(1 + z), z = (f/F_SCALE)²).
+    wts = 1.0 / np.sqrt(1.0 + (sol.fun / F_SCALE) ** 2)
+    dof = max(len(sol.fun) - len(sol.x), 1)
+    sd = np.sqrt(np.diag(np.linalg.pinv(sol.jac.T @ sol.jac)
+                         * float(np.sum(wts * sol.fun ** 2) / dof)))
+    return GyroFit(matrix=_matrix(model, sol.x[:k]), stderr=sd[:k],
+                   lag=float(sol.x[k + 6]), lag_stderr=float(sd[k + 6]),
                    bias=sol.x[k:k + 3].copy(),
                    misalignment=(sol.x[k + 3:k + 6].copy() if per_axis[1] >= MIN_AXIS_TURN
                                  else np.full(3, np.nan)),

@@ -143,7 +143,7 @@ def reference_fit(rec: ImuRecording, model: str) -> GyroFit:
 
 
 def describe_gyro_fit(fg: GyroFit) -> str:
-    """Return one line on a gyroscope fit: scale, matrix, windows, residual, mounting."""
+    """Return one line on a gyroscope fit: scale, matrix, windows, residual, mounting, lag."""
     se = ', '.join(f'{100 * x:.3f}' for x in fg.stderr)
     return (f'scale {100 * (fg.scale - 1):+.3f} % (standard error {se} %), matrix '
             f'{np.round(fg.matrix.reshape(-1), 5).tolist()}; over {fg.windows} windows that '
@@ -151,7 +151,9 @@ def describe_gyro_fit(fg: GyroFit) -> str:
             f'{np.degrees(fg.rms_before):.3g}° → {np.degrees(fg.rms_after):.3g}° per window; '
             + ("the reference's mounting is not determined (rotations about one axis)"
                if np.isnan(fg.misalignment).any() else "the reference's mounting is off the IMU "
-               f'frame by {np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)'))
+               f'frame by {np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)')
+            + f'; the reference lags the IMU by {1000 * fg.lag:.1f} ms '
+            f'(standard error {1000 * fg.lag_stderr:.2f} ms)')
 
 
 def pooled_gyro(bags: Sequence[str], a: argparse.Namespace, warn) -> int:
