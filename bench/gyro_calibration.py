@@ -43,7 +43,8 @@ def fit_trial(path: Path) -> tuple[str, dict[str, float]]:
     q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
     f = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref, 'scale')
     return path.name, {'scale': f.scale, 'stderr': float(f.stderr[0]),
-                       'mounting_deg': float(np.degrees(np.linalg.norm(f.misalignment)))}
+                       'mounting_deg': float(np.degrees(np.linalg.norm(f.misalignment))),
+                       'lag_ms': 1000.0 * f.lag}
 
 
 def run_trial(job: tuple[Path, float]) -> tuple[str, dict[str, dict[str, float]]]:
@@ -91,11 +92,11 @@ def main() -> int:
         scores = dict(pool.map(run_trial, [(p, pooled[p.name]) for p in paths]))
     print("gyroscope common scale fitted to each trial's reference, %, and the out-of-fold mean "
           'applied to it')
-    print(f'{"trial":36s}{"fitted":>9s}{"± se":>7s}{"mount°":>8s}{"applied":>9s}')
+    print(f'{"trial":36s}{"fitted":>9s}{"± se":>7s}{"mount°":>8s}{"lag ms":>8s}{"applied":>9s}')
     for t in fits:
         f = fits[t]
         print(f'{t[:36]:36s}{100 * (f["scale"] - 1):+9.3f}{100 * f["stderr"]:7.3f}'
-              f'{f["mounting_deg"]:8.2f}{100 * (pooled[t] - 1):+9.3f}')
+              f'{f["mounting_deg"]:8.2f}{f["lag_ms"]:+8.2f}{100 * (pooled[t] - 1):+9.3f}')
     s = np.array([fits[t]['scale'] for t in fits])
     print(f'mean {100 * (s.mean() - 1):+.3f} %, spread {100 * s.std(ddof=1):.3f} %, median '
           f'standard error {100 * np.median([f["stderr"] for f in fits.values()]):.3f} %')

@@ -98,14 +98,18 @@ def test_calibrate_with_a_reference_writes_a_gyro_matrix_that_replay_uses(tmp_pa
 
 @pytest.mark.broad
 def test_the_broad_gyroscope_reads_slow_against_its_reference(broad_dir):
-    # Trial 03 (slow rotations): the fitted common scale is +0.22 % (standard error 0.02 %),
-    # the mounting 0.2°; a sign or frame error in the fit's window products gives nonsense.
+    # Trial 03 (slow rotations): the fitted common scale is +0.22 % (standard error 0.009 %),
+    # the mounting 0.23°, the latency -2.5 ms (the inertial data lag the reference, as
+    # bench/gt_timing.py finds from the estimates); a sign or frame error in the fit's window
+    # products gives nonsense.
     from orientation_estimator.eval.groundtruth import GroundTruth, slerp_onto
     from orientation_estimator.tools.bagio import read_recording
     rec = read_recording(broad_dir / '03_undisturbed_slow_rotation_C')
     q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
     f = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref)
     assert 1.001 < f.scale < 1.004 and np.linalg.norm(f.misalignment) < math.radians(1.0)
+    # its stamps are 1.7e9 s: the lag's step must still move it (it stayed at 0, stderr 0)
+    assert -0.0035 < f.lag < -0.0015 and 0.0 < f.lag_stderr < 0.001, f
     assert f.rms_after < 0.7 * f.rms_before
 
 

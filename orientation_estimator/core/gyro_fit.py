@@ -21,9 +21,9 @@ reference (motion capture is often 5-30 ms behind an unsynchronised IMU) is fitt
 and made its standard error 70 times larger (review22).
 
 The standard errors are the fit's own (windows taken as independent). On the 17 BROAD trials
-(one sensor) the per-trial common scale was +0.115 % with a spread of 0.127 %, 3.8 times the
-median standard error; the per-axis terms spread 2.3-5.4 times theirs and disagreed in sign
-between trials (x: -0.06 % +- 0.29 %). A trial's reference has its own errors: a calibration to
+(one sensor) the per-trial common scale was +0.116 % with a spread of 0.143 %, 12 times the
+median standard error; the per-axis terms spread 5-11 times theirs and disagreed in sign
+between trials (x: +0.00 % +- 0.24 %); the latency came out -1.7 to -2.6 ms on every trial. A trial's reference has its own errors: a calibration to
 rely on is the common scale, pooled over several recordings (README, "Calibration").
 """
 
@@ -184,8 +184,11 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
     """
     if model not in GYRO_MODELS:
         raise ValueError(f'model must be one of {GYRO_MODELS}, got {model!r}')
+    t = np.asarray(t, dtype=float)
     y, dt, d_ref, ends = reference_windows(t, gyr, q_ref, window)
-    ref = _Reference(np.asarray(t, dtype=float), np.asarray(q_ref, dtype=float))
+    # times from the first stamp: at 1.7e9 s (an epoch) a float cannot hold the lag's
+    # finite-difference step, and the fitted lag stayed at 0 with a zero standard error
+    ref = _Reference(t - t[0], np.asarray(q_ref, dtype=float))
     if len(y) < MIN_WINDOWS:
         raise ValueError(f'{len(y)} windows of {window:g} s with the reference at both ends '
                          f'and no gap; at least {MIN_WINDOWS} are needed')
