@@ -23,8 +23,9 @@ and made its standard error 70 times larger (review22).
 The standard errors are the fit's own (windows taken as independent). On the 17 BROAD trials
 (one sensor) the per-trial common scale was +0.116 % with a spread of 0.143 %, 12 times the
 median standard error; the per-axis terms spread 5-11 times theirs and disagreed in sign
-between trials (x: +0.00 % +- 0.24 %); the latency came out -1.7 to -2.6 ms on every trial. A trial's reference has its own errors: a calibration to
-rely on is the common scale, pooled over several recordings (README, "Calibration").
+between trials (x: +0.00 % +- 0.24 %); the latency came out -1.7 to -2.6 ms on every trial.
+A trial's reference has its own errors: a calibration to rely on is the common scale, pooled
+over several recordings (README, "Calibration").
 """
 
 from __future__ import annotations
