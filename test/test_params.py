@@ -245,3 +245,16 @@ def test_a_singular_correction_matrix_is_refused(name):
     with pytest.raises(ValueError, match=f"'{name}' is singular"):
         EkfParams.from_dict({name: (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)})
     EkfParams.from_dict({name: (1.01, 0.0, 0.0, 0.0, 0.99, 0.0, 0.0, 0.0, 1.0)})
+
+
+def test_an_empty_list_is_refused_naming_the_key(tmp_path, capsys):
+    """Review ux22 L7: ``mag_hard_iron: []`` stopped the node with rclpy's traceback."""
+    a = tmp_path / 'a.yaml'
+    a.write_text('/**:\n  ros__parameters:\n    mag_hard_iron: []\n    other_key: []\n')
+    with pytest.raises(ParameterError, match="'mag_hard_iron': an empty list has no type"):
+        load_params_files([a])
+    from conftest import import_rclpy
+    import_rclpy()
+    from orientation_estimator.ros.node import main
+    assert main(['orientation_estimator_node', '--ros-args', '--params-file', str(a)]) == 1
+    assert "'mag_hard_iron': an empty list" in capsys.readouterr().err

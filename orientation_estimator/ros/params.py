@@ -220,7 +220,16 @@ RclYamlLoader.add_implicit_resolver(
 
 
 def _one_type(path: Path, name: str, value: Any) -> None:
-    """Refuse a list that mixes integers and decimals, as rcl does (with a traceback)."""
+    """Refuse a list that mixes integers and decimals, as rcl does (with a traceback).
+
+    And an empty list for one of this node's list parameters: rcl has no type for it, and the
+    node's declaration failed with rclpy's traceback, not naming the key (review ux22 L7).
+    """
+    if isinstance(value, list) and not value and isinstance(
+            BY_NAME.get(name, Param('', 0.0, '')).default, list):
+        raise ParameterError(f'{path}: parameter {name!r}: an empty list has no type in rcl; '
+                             f'write its {len(BY_NAME[name].default)} numbers (default '
+                             f'{_yaml_value(BY_NAME[name].default)})')
     if isinstance(value, list) and len({type(v) for v in value}) > 1:
         fixed = '[' + ', '.join(_yaml_value(float(v)) if isinstance(v, (int, float))
                                 and not isinstance(v, bool) else repr(v) for v in value) + ']'
