@@ -33,6 +33,7 @@ from orientation_estimator.eval.live import spin_until  # noqa: E402
 from orientation_estimator.ros import cdr  # noqa: E402
 from orientation_estimator.ros.compare import bit_equal  # noqa: E402
 from orientation_estimator.ros.limits import ACC_LIMIT, GYRO_LIMIT  # noqa: E402
+from orientation_estimator.core import MODELS  # noqa: E402
 from orientation_estimator.ros.pipeline import Pipeline  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000
@@ -131,7 +132,7 @@ def stream(n: int, seed: int) -> Iterator[tuple[str, bytes, bool]]:
 class LiveNode:
     """The node and a peer in one executor, over DDS in a private domain."""
 
-    def __init__(self) -> None:
+    def __init__(self, model: str = 'orientation') -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -141,7 +142,8 @@ class LiveNode:
         from orientation_estimator.ros.node import OrientationEstimatorNode
         self.rclpy = rclpy
         self.ctx = Context()
-        rclpy.init(context=self.ctx, args=['--ros-args', '-p', 'publish_tf:=false'])
+        rclpy.init(context=self.ctx, args=['--ros-args', '-p', 'publish_tf:=false',
+                                           '-p', f'model:={model}'])
         self.node = OrientationEstimatorNode(context=self.ctx)
         self.peer = rclpy.create_node('fuzzer', context=self.ctx)
         self.ex = SingleThreadedExecutor(context=self.ctx)
@@ -175,13 +177,13 @@ class LiveNode:
         self.rclpy.try_shutdown(context=self.ctx)
 
 
-def run(n: int, seed: int, progress: bool = False) -> dict:
-    """Fuzz ``n`` messages; return the figures (raises AssertionError on a failed check)."""
+def run(n: int, seed: int, progress: bool = False, model: str = 'orientation') -> dict:
+    """Fuzz ``n`` messages into ``model``; return the figures (AssertionError: a check failed)."""
     os.environ.setdefault('ROS_DOMAIN_ID', str(1 + (os.getpid() + 37) % 100))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('ROS_HOME', tempfile.mkdtemp(prefix='fuzz_ros_home_'))
-    live = LiveNode()
-    ref = Pipeline({'publish_tf': False})
+    live = LiveNode(model)
+    ref = Pipeline({'publish_tf': False, 'model': model})
     sent = {'imu': 0, 'mag': 0}
     valid = 0
     t = time.monotonic()
@@ -198,7 +200,8 @@ def run(n: int, seed: int, progress: bool = False) -> dict:
         live.wait(lambda: live.answers >= pl.imu_out, 10)
         wall = time.monotonic() - t
         rejected = sum(pl.counts.get(k, 0) for k in IMU_REJECTS)
-        out = {'messages': n, 'imu_sent': sent['imu'], 'mag_sent': sent['mag'],
+        assert pl.model == ref.model == model, (pl.model, model)
+        out = {'model': model, 'messages': n, 'imu_sent': sent['imu'], 'mag_sent': sent['mag'],
                'valid': valid, 'imu_answered': live.answers, 'imu_rejected': rejected,
                'imu_held': len(pl.held), 'resets': pl.counts.get('resets', 0),
                'counts': dict(sorted(pl.counts.items())), 'wall_s': round(wall, 1)}
@@ -217,9 +220,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--messages', type=int, default=1_000_000)
     ap.add_argument('--seed', type=int, default=1)
+    ap.add_argument('--model', choices=MODELS, default='orientation')
     a = ap.parse_args(argv)
-    out = run(a.messages, a.seed, progress=True)
-    print(f"{out['messages']} messages ({out['imu_sent']} IMU, {out['mag_sent']} magnetometer; "
+    out = run(a.messages, a.seed, progress=True, model=a.model)
+    print(f"{out['model']}: {out['messages']} messages ({out['imu_sent']} IMU, "
+          f"{out['mag_sent']} magnetometer; "
           f"{out['valid']} valid) in {out['wall_s']} s (wall, shared machine): node alive; "
           f"IMU answered {out['imu_answered']} + rejected {out['imu_rejected']} + held "
           f"{out['imu_held']} = sent; final state bit-equal to the valid samples alone: "
