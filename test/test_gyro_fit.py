@@ -177,3 +177,11 @@ def test_a_reference_that_lags_the_imu_is_told_from_a_scale():
     want = 1.0 / (1.0 + SCALE[0])
     assert abs(f.scale - want) < max(4 * f.stderr[0], 1e-4), (f.scale, f.stderr)
     assert f.stderr[0] < 3 * g.stderr[0], (f.stderr, g.stderr)
+
+
+def test_calibrate_checks_its_output_folders_first(tmp_path, capsys):
+    # ux22 L2: a missing folder for --output gave FileNotFoundError after the fits
+    bag = write_sim_bag(tmp_path / 'b', SimConfig(duration=5.0))
+    for opt in ('--output', '--plot', '--allan'):
+        assert cal_cli.main([str(bag), opt, str(tmp_path / 'nowhere' / 'x')]) == 2
+        assert 'does not exist' in capsys.readouterr().err

@@ -298,6 +298,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     def warn(msg: str) -> None:
         print(f'calibrate: warning: {msg}', file=sys.stderr)
 
+    for out in (a.output, a.plot, a.allan):          # before any fit (ux22 L2: a traceback)
+        if out and not Path(out).resolve().parent.is_dir():
+            print(f'calibrate: the folder of {out} does not exist', file=sys.stderr)
+            return 2
     if len(a.bag) > 1:
         return pooled_gyro(a.bag, a, warn)
     bag = a.bag[0]

@@ -227,8 +227,13 @@ def _batch_main(args: argparse.Namespace, values: dict[str, Any]) -> int:
     except ValueError as exc:
         print(f'replay: {exc}', file=sys.stderr)
         return 2
-    rows = replay_many(bags, values, out_dir, args.jobs, args.ground_truth, args.align,
-                       args.mounting, log)
+    try:
+        rows = replay_many(bags, values, out_dir, args.jobs, args.ground_truth, args.align,
+                           args.mounting, log)
+    except KeyboardInterrupt:                        # ux22 L2: it was a traceback
+        print(f'\nreplay: interrupted; the output bags finished so far are in {out_dir}'
+              if out_dir is not None else '\nreplay: interrupted', file=sys.stderr)
+        return 130
     if tty:
         sys.stderr.write('\n')
     summary = Path(args.summary) if args.summary else (
