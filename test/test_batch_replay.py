@@ -131,3 +131,17 @@ def test_a_bag_without_magnetometer_fails_by_name_and_the_mean_skips_the_unscore
     assert main([str(folder / 'nomag'), '-p', 'use_mag:=false']) == 0
     capsys.readouterr()
     assert main([str(folder / 'nomag')]) == 2
+
+
+def test_a_batch_interrupted_by_ctrl_c_says_so(tmp_path, capsys, monkeypatch):
+    # ux22 L2: Ctrl-C on a batch gave a traceback and rc -2
+    from orientation_estimator.tools import replay
+
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(replay, 'replay_many', interrupted)
+    folder = tmp_path / 'fleet'
+    folder.mkdir()
+    write_sim_bag(folder / 'a', SimConfig(duration=2.0))
+    assert main([str(folder), '--output-dir', str(tmp_path / 'out'), '--no-progress']) == 130
+    assert 'replay: interrupted' in capsys.readouterr().err
