@@ -1,0 +1,51 @@
+"""Review22b: defects found in this session's late changes (these tests fail on ae01020)."""
+
+from types import SimpleNamespace
+
+from bagtools import imu_raw
+from orientation_estimator.ros.node import OrientationEstimatorNode as NodeClass
+from orientation_estimator.ros.pipeline import Pipeline
+from orientation_estimator.ros.timeline import RESTART_CONFIRM
+
+T0 = 1_700_000_000_000_000_000
+
+
+def still(n, t0=T0, rate=100.0):
+    return [imu_raw(t0 + int(k * 1e9 / rate), 'imu_link', [0.001, -0.002, 0.0005],
+                    [0.0, 0.0, 9.81]) for k in range(n)]
+
+
+class _Pub:
+    def __init__(self):
+        self.msgs = []
+
+    def publish(self, m):
+        self.msgs.append(m)
+
+    def get_subscription_count(self):
+        return 1
+
+
+def _fake_node():
+    """The node's own callbacks (_imu, _clock_jump) on a pipeline, without rclpy spinning."""
+    return SimpleNamespace(pipeline=Pipeline({'use_mag': False}), pub_imu=_Pub(),
+                           pub_odom=_Pub(), _tf=None, _latency_ns=[])
+
+
+def test_a_clock_jump_publishes_the_held_messages_it_fuses():
+    # 60b5cf2: on_time_jump fuses the held messages (imu_out, published_late counted) but the
+    # node's _clock_jump publishes nothing, and the next on_imu clears Pipeline.released: the
+    # messages are counted as published (late) and never published.
+    node = _fake_node()
+    for raw in still(300):
+        NodeClass._imu(node, raw)
+    for raw in still(RESTART_CONFIRM - 2):            # a looped bag: held (back in time)
+        NodeClass._imu(node, raw)
+    assert len(node.pipeline.held) == RESTART_CONFIRM - 2
+    jump = SimpleNamespace(delta=SimpleNamespace(nanoseconds=-3_000_000_000))
+    NodeClass._clock_jump(node, jump)
+    for raw in still(20, t0=T0 + int((RESTART_CONFIRM - 2) * 1e7)):
+        NodeClass._imu(node, raw)
+    pl = node.pipeline
+    assert len(node.pub_imu.msgs) == pl.imu_out, (len(node.pub_imu.msgs), pl.imu_out,
+                                                  pl.counts['published_late'])
