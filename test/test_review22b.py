@@ -49,3 +49,32 @@ def test_a_clock_jump_publishes_the_held_messages_it_fuses():
     pl = node.pipeline
     assert len(node.pub_imu.msgs) == pl.imu_out, (len(node.pub_imu.msgs), pl.imu_out,
                                                   pl.counts['published_late'])
+
+
+def _rcl_accepts(path):
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    try:
+        rclpy.init(args=['--ros-args', '--params-file', str(path)], context=ctx)
+    except Exception:                                 # noqa: B902 (rcl's RCLError)
+        return False
+    rclpy.shutdown(context=ctx)
+    return True
+
+
+def test_the_node_pre_check_refuses_no_file_rcl_accepts(tmp_path):
+    # 16aa44d: main() refuses a params file (exit 1) where a list holds what PyYAML's YAML 1.1
+    # types differently from rcl (a date, a null beside strings), even in another node's
+    # section; rcl reads those lists as strings and the node would have run.
+    from orientation_estimator.ros.params import ParameterError, file_entries
+    refused = []
+    for k, value in enumerate(('[2024-01-01, foo]', '[a, null]', '[a, ~]')):
+        f = tmp_path / f'p{k}.yaml'
+        f.write_text(f'other_node:\n  ros__parameters:\n    tags: {value}\n')
+        assert _rcl_accepts(f), value
+        try:
+            file_entries(f, require=False)
+        except ParameterError:
+            refused.append(value)
+    assert refused == []
