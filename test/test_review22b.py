@@ -78,3 +78,28 @@ def test_the_node_pre_check_refuses_no_file_rcl_accepts(tmp_path):
         except ParameterError:
             refused.append(value)
     assert refused == []
+
+
+def test_the_gyro_fit_survives_single_missing_reference_samples():
+    # b593b71/ba46acd: a window the lag moves off the reference (a NaN neighbour of an end)
+    # counts 0 (nan_to_num), so the fit gains by moving the lag where windows drop out. With a
+    # reference missing one sample in 13 (or one in 5, lagged ±10 ms), it returned a wrong scale
+    # with a small or zero standard error (rms_after 0: every window "perfect").
+    import numpy as np
+    from orientation_estimator.core.gyro_fit import fit_gyro_matrix
+    from orientation_estimator.eval.groundtruth import GroundTruth, slerp_onto
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    rec = simulate(SimConfig(duration=60.0, seed=3, max_rate=2.0, gyro_scale=(0.004,) * 3))
+    ns = np.round(rec.t * 1e9).astype(np.int64)
+    want = 1.0 / 1.004
+    bad = []
+    for lag_ms, every in ((0, 13), (10, 5), (-10, 5)):
+        q = (slerp_onto(GroundTruth(ns, rec.q_true), ns - lag_ms * 1_000_000) if lag_ms
+             else rec.q_true).copy()
+        q[np.arange(3, len(q), every)] = np.nan                 # one-sample dropouts
+        f = fit_gyro_matrix(rec.t, rec.gyr, q, 'scale')
+        if not (abs(f.scale - want) < max(4 * f.stderr[0], 1e-4) and f.rms_after > 0
+                and abs(f.lag - lag_ms * 1e-3) < 1e-3):
+            bad.append((lag_ms, every, f'{f.scale - want:+.5f} se {f.stderr[0]:.5f}'
+                        f' lag {f.lag * 1e3:.3f} ms rms {f.rms_after:.2g}'))
+    assert bad == [], bad
