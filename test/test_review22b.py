@@ -92,13 +92,14 @@ def test_the_gyro_fit_survives_single_missing_reference_samples():
     rec = simulate(SimConfig(duration=60.0, seed=3, max_rate=2.0, gyro_scale=(0.004,) * 3))
     ns = np.round(rec.t * 1e9).astype(np.int64)
     want = 1.0 / 1.004
+    clean = fit_gyro_matrix(rec.t, rec.gyr, rec.q_true, 'scale')
     bad = []
     for lag_ms, every in ((0, 13), (10, 5), (-10, 5)):
         q = (slerp_onto(GroundTruth(ns, rec.q_true), ns - lag_ms * 1_000_000) if lag_ms
              else rec.q_true).copy()
         q[np.arange(3, len(q), every)] = np.nan                 # one-sample dropouts
         f = fit_gyro_matrix(rec.t, rec.gyr, q, 'scale')
-        if not (abs(f.scale - want) < max(4 * f.stderr[0], 1e-4) and f.rms_after > 0
+        if not (abs(f.scale - want) < max(4 * f.stderr[0], 1e-4) and 0 < f.rms_after < 3 * clean.rms_after
                 and abs(f.lag - lag_ms * 1e-3) < 1e-3):
             bad.append((lag_ms, every, f'{f.scale - want:+.5f} se {f.stderr[0]:.5f}'
                         f' lag {f.lag * 1e3:.3f} ms rms {f.rms_after:.2g}'))
