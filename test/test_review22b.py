@@ -99,8 +99,8 @@ def test_the_gyro_fit_survives_single_missing_reference_samples():
              else rec.q_true).copy()
         q[np.arange(3, len(q), every)] = np.nan                 # one-sample dropouts
         f = fit_gyro_matrix(rec.t, rec.gyr, q, 'scale')
-        if not (abs(f.scale - want) < max(4 * f.stderr[0], 1e-4) and 0 < f.rms_after < 3 * clean.rms_after
-                and abs(f.lag - lag_ms * 1e-3) < 1e-3):
+        if not (abs(f.scale - want) < max(4 * f.stderr[0], 1e-4)
+                and 0 < f.rms_after < 3 * clean.rms_after and abs(f.lag - lag_ms * 1e-3) < 1e-3):
             bad.append((lag_ms, every, f'{f.scale - want:+.5f} se {f.stderr[0]:.5f}'
                         f' lag {f.lag * 1e3:.3f} ms rms {f.rms_after:.2g}'))
     assert bad == [], bad
