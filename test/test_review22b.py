@@ -104,3 +104,26 @@ def test_the_gyro_fit_survives_single_missing_reference_samples():
             bad.append((lag_ms, every, f'{f.scale - want:+.5f} se {f.stderr[0]:.5f}'
                         f' lag {f.lag * 1e3:.3f} ms rms {f.rms_after:.2g}'))
     assert bad == [], bad
+
+
+def test_tune_does_not_retry_a_pruned_start_on_every_run(tmp_path, monkeypatch):
+    # 752acd9: the start is enqueued again unless a start trial is COMPLETE, WAITING or
+    # RUNNING: a PRUNED one (the pruner's verdict, the same on the same data) is enqueued again
+    # on every run, so repeated `tune --trials 1` runs only ever try the start.
+    import optuna
+    import test_tune as tt
+    from orientation_estimator.tools.tune import Data
+    bags = tt._bags(tmp_path / 'bags', n=2, duration=4.0)
+    args = ('--mode', '9D', '--params', 'acc_noise_density', '--study', 's')
+    orig = Data.objective
+
+    def pruned_start(self, trial):
+        if trial.user_attrs.get('start'):
+            raise optuna.TrialPruned()
+        return orig(self, trial)
+    monkeypatch.setattr(Data, 'objective', pruned_start)
+    for _ in range(3):
+        tt._tune(bags, tmp_path, *args, trials='1')
+    trials = optuna.load_study(study_name='s', storage=f'sqlite:///{tmp_path / "t.db"}').trials
+    starts = [t for t in trials if t.user_attrs.get('start')]
+    assert len(starts) == 1, [(t.number, t.state.name, t.user_attrs) for t in trials]
