@@ -28,8 +28,11 @@ class _Pub:
 
 def _fake_node():
     """The node's own callbacks (_imu, _clock_jump) on a pipeline, without rclpy spinning."""
-    return SimpleNamespace(pipeline=Pipeline({'use_mag': False}), pub_imu=_Pub(),
+    node = SimpleNamespace(pipeline=Pipeline({'use_mag': False}), pub_imu=_Pub(),
                            pub_odom=_Pub(), _tf=None, _latency_ns=[])
+    if hasattr(NodeClass, '_publish'):               # (the fix's helper)
+        node._publish = lambda out: NodeClass._publish(node, out)
+    return node
 
 
 def test_a_clock_jump_publishes_the_held_messages_it_fuses():

@@ -229,7 +229,11 @@ class OrientationEstimatorNode(Node):
         # Odometry only while someone subscribes to it (asking costs 0.7 µs, less than encoding
         # and publishing it): the estimate and /tf are the same either way.
         pl.want_odometry = self.pub_odom.get_subscription_count() > 0
-        out = pl.on_imu(raw)
+        self._publish(pl.on_imu(raw))
+
+    def _publish(self, out: tuple[bytes, bytes | None] | None) -> None:
+        """Publish the messages released by the last pipeline call, then ``out`` and /tf."""
+        pl = self.pipeline
         for _, early, _, _ in pl.released:           # held until a new timeline was confirmed
             self.pub_imu.publish(early[0])
             if early[1] is not None:
@@ -250,8 +254,8 @@ class OrientationEstimatorNode(Node):
         self.pipeline.on_mag(raw)
 
     def _clock_jump(self, jump: TimeJump) -> None:
-        self.pipeline.on_time_jump(f'ROS clock jumped back by '
-                                   f'{-jump.delta.nanoseconds * 1e-9:.3f} s (use_sim_time)')
+        self._publish(self.pipeline.on_time_jump(
+            f'ROS clock jumped back by {-jump.delta.nanoseconds * 1e-9:.3f} s (use_sim_time)'))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

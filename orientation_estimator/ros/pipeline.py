@@ -246,12 +246,17 @@ class Pipeline:
                 self.released.append((h.stamp_ns, out, self.last_estimate, self.last_pose))
         return out
 
-    def on_time_jump(self, reason: str) -> None:
-        """Reset for a jump of the ROS clock itself (``use_sim_time``, a looped bag)."""
+    def on_time_jump(self, reason: str) -> tuple[bytes, bytes | None] | None:
+        """Reset for a jump of the ROS clock itself (``use_sim_time``, a looped bag).
+
+        Held messages are fused: the last one's output is returned, the others' go to
+        :attr:`released`, to be published as :meth:`on_imu`'s are.
+        """
+        if self.released:
+            self.released = []
         held, self.held = self.held, []
         self.reset(reason)
-        if held:
-            self._fuse_held(held)
+        return self._fuse_held(held) if held else None
 
     def _fuse(self, m: cdr.ImuIn) -> tuple[bytes, bytes | None] | None:
         """Run the filter on one IMU message whose frame, stamp and rate are checked."""
