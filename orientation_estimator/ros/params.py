@@ -219,9 +219,14 @@ RclYamlLoader.add_implicit_resolver(
     list('-+0123456789.'))
 
 
+def _rcl_kind(v: Any) -> type:
+    """Return the type rcl gives a list item: YAML 1.1's others (a date, null) are strings."""
+    return type(v) if isinstance(v, (bool, int, float, str, list, dict)) else str
+
+
 def _one_type(path: Path, name: str, value: Any) -> None:
     """Refuse a list that mixes integers and decimals, as rcl does (with a traceback)."""
-    if isinstance(value, list) and len({type(v) for v in value}) > 1:
+    if isinstance(value, list) and len({_rcl_kind(v) for v in value}) > 1:
         fixed = '[' + ', '.join(_yaml_value(float(v)) if isinstance(v, (int, float))
                                 and not isinstance(v, bool) else repr(v) for v in value) + ']'
         raise ParameterError(f'{path}: parameter {name!r}: a list mixes types ({value}); rcl '
