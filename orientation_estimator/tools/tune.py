@@ -277,8 +277,9 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
     import optuna
 
     study = load_study(storage, name, setup, sampler, seed, prune)
+    # (a pruned start is the pruner's verdict, the same on the same data: not tried again)
     live = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.WAITING,
-            optuna.trial.TrialState.RUNNING)
+            optuna.trial.TrialState.RUNNING, optuna.trial.TrialState.PRUNED)
     if not any(t.user_attrs.get('start') and t.state in live for t in study.trials):
         # The start is tried first, and again when its trial failed (Ctrl-C). A start outside
         # the search range (velocity_time_constant 0 = off) is left to the sampler: Optuna
