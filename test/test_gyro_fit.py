@@ -98,7 +98,7 @@ def test_calibrate_with_a_reference_writes_a_gyro_matrix_that_replay_uses(tmp_pa
 
 @pytest.mark.broad
 def test_the_broad_gyroscope_reads_slow_against_its_reference(broad_dir):
-    # Trial 03 (slow rotations): the fitted common scale is +0.22 % (standard error 0.009 %),
+    # Trial 03 (slow rotations): the fitted common scale is +0.21 % (standard error 0.011 %),
     # the mounting 0.23°, the latency -2.5 ms (the inertial data lag the reference, as
     # bench/gt_timing.py finds from the estimates); a sign or frame error in the fit's window
     # products gives nonsense.

@@ -27,7 +27,7 @@ class _Pub:
 
 
 def _fake_node():
-    """The node's own callbacks (_imu, _clock_jump) on a pipeline, without rclpy spinning."""
+    """Return the node's own callbacks (_imu, _clock_jump) on a pipeline, without rclpy."""
     node = SimpleNamespace(pipeline=Pipeline({'use_mag': False}), pub_imu=_Pub(),
                            pub_odom=_Pub(), _tf=None, _latency_ns=[])
     if hasattr(NodeClass, '_publish'):               # (the fix's helper)

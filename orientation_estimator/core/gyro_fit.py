@@ -21,9 +21,9 @@ reference (motion capture is often 5-30 ms behind an unsynchronised IMU) is fitt
 and made its standard error 70 times larger (review22).
 
 The standard errors are the fit's own (windows taken as independent). On the 17 BROAD trials
-(one sensor) the per-trial common scale was +0.116 % with a spread of 0.143 %, 12 times the
+(one sensor) the per-trial common scale was +0.115 % with a spread of 0.139 %, 11 times the
 median standard error; the per-axis terms spread 5-11 times theirs and disagreed in sign
-between trials (x: +0.00 % +- 0.24 %); the latency came out -1.7 to -2.6 ms on every trial.
+between trials; the latency came out -2.0 to -2.6 ms on every trial.
 A trial's reference has its own errors: a calibration to rely on is the common scale, pooled
 over several recordings (README, "Calibration").
 """
@@ -42,6 +42,9 @@ Array = NDArray[np.float64]
 
 GYRO_MODELS = ('scale', 'matrix')
 """The forms of ``G`` :func:`fit_gyro_matrix` fits."""
+
+MAX_LAG = 0.05
+"""s: the reference's latency is fitted within ±this (windows keep the reference that far)."""
 
 F_SCALE = 0.01
 """rad: the soft_l1 loss's scale (a window the reference got wrong weighs little)."""
@@ -105,36 +108,18 @@ def _matrix(model: str, s: Array) -> Array:
     return np.eye(3) + np.array([[s[0], s[3], s[4]], [s[3], s[1], s[5]], [s[4], s[5], s[2]]])
 
 
-def reference_windows(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, window: float
-                      ) -> tuple[Array, Array, Array, Array]:
-    """Return the windows' rates, intervals, reference rotations and end indices.
-
-    Shapes (W, L, 3), (W, L), (W, 4) and (W, 2) (the first and last stamps' indices).
-
-    ``q_ref`` (N, 4), w first, the reference at each IMU stamp (NaN where there is none).
-    Windows of ``window`` s follow each other; one that holds a gap (an interval over twice
-    the median) or lacks the reference at either end is left out.
-    """
-    t, gyr, q_ref = (np.asarray(x, dtype=float) for x in (t, gyr, q_ref))
-    dt = np.diff(t, prepend=t[0])
-    nominal = float(np.median(dt[1:])) if len(t) > 1 else 0.0
-    if not nominal > 0.0:
-        raise ValueError('the IMU stamps do not increase')
-    n = max(int(round(window / nominal)), 1)
-    ok = np.all(np.isfinite(q_ref), axis=1)
-    a = np.arange(0, len(t) - n, n)
-    idx = a[:, None] + np.arange(1, n + 1)[None, :]
-    keep = ok[a] & ok[a + n] & np.all((dt[idx] > 0.0) & (dt[idx] < 2.0 * nominal), axis=1)
-    a, idx = a[keep], idx[keep]
-    d_ref = quat_mul_batch(quat_conj_batch(q_ref[a]), q_ref[a + n])
-    return gyr[idx], dt[idx], d_ref, np.stack((a, a + n), axis=1)
-
-
 class _Reference:
-    """The reference between its samples (normalised linear interpolation), NaN where none."""
+    """The reference between its valid samples (normalised linear interpolation).
 
-    def __init__(self, t: Array, q: Array) -> None:
-        self.t, self.q = t, q
+    NaN outside them, and across a gap longer than ``max_step`` (a dropout of a sample or two
+    is bridged; a longer one is not).
+    """
+
+    def __init__(self, t: Array, q: Array, max_step: float) -> None:
+        ok = np.all(np.isfinite(q), axis=1)
+        self.t, self.q, self.max_step = t[ok], q[ok], max_step
+        if len(self.t) < 2:
+            raise ValueError('the reference has fewer than two samples')
 
     def at(self, when: Array) -> Array:
         """Return the reference at the times ``when`` (…, 4)."""
@@ -143,9 +128,45 @@ class _Reference:
         f = ((when - t0) / (t1 - t0))[..., None]
         q0, q1 = self.q[i], self.q[i + 1]
         q1 = q1 * np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
-        q = q0 + f * (q1 - q0)
+        q = np.where(f >= 1.0, q1, q0 + f * (q1 - q0))   # on a sample: that sample's own
         q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-        return np.where((f >= 0.0) & (f <= 1.0), q, np.nan)
+        inside = (f >= 0.0) & (f <= 1.0) & ((t1 - t0) <= self.max_step)[..., None]
+        return np.where(inside, q, np.nan)
+
+
+def reference_windows(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, window: float
+                      ) -> tuple[Array, Array, Array, Array, _Reference]:
+    """Return the windows' rates, intervals, reference rotations, end indices and reference.
+
+    Shapes (W, L, 3), (W, L), (W, 4) and (W, 2) (the first and last stamps' indices); the
+    reference on times from the first stamp.
+
+    ``q_ref`` (N, 4), w first, the reference at each IMU stamp (NaN where there is none).
+    Windows of ``window`` s follow each other; one that holds a gap (an interval over twice
+    the median), or whose ends come within ``MAX_LAG`` and a period of a stretch without the
+    reference (a dropout of more than two samples), is left out: no latency the fit may try
+    moves a window off it (a window off it counted as a perfect one: review22b).
+    """
+    t, gyr, q_ref = (np.asarray(x, dtype=float) for x in (t, gyr, q_ref))
+    dt = np.diff(t, prepend=t[0])
+    nominal = float(np.median(dt[1:])) if len(t) > 1 else 0.0
+    if not nominal > 0.0:
+        raise ValueError('the IMU stamps do not increase')
+    n = max(int(round(window / nominal)), 1)
+    # times from the first stamp: at 1.7e9 s (an epoch) a float cannot hold the lag's
+    # finite-difference step, and the fitted lag stayed at 0 with a zero standard error
+    rel = t - t[0]
+    ref = _Reference(rel, q_ref, 3.0 * nominal)
+    covered = np.all(np.isfinite(ref.at(rel)), axis=1)
+    m = int(np.ceil(MAX_LAG / nominal)) + 1
+    near_gap = np.convolve(~covered, np.ones(2 * m + 1), mode='same') > 0
+    a = np.arange(m, len(t) - n - m, n)
+    idx = a[:, None] + np.arange(1, n + 1)[None, :]
+    keep = (~near_gap[a] & ~near_gap[a + n]
+            & np.all((dt[idx] > 0.0) & (dt[idx] < 2.0 * nominal), axis=1))
+    a, idx = a[keep], idx[keep]
+    d_ref = quat_mul_batch(quat_conj_batch(ref.at(rel[a])), ref.at(rel[a + n]))
+    return gyr[idx], dt[idx], d_ref, np.stack((a, a + n), axis=1), ref
 
 
 def axis_turns(d_ref: Array) -> Array:
@@ -159,20 +180,26 @@ def _residuals(x: Array, model: str, k: int, y: Array, dt: Array, ends: Array,
                ref: _Reference) -> Array:
     """Return the windows' rotation differences (rad), flattened.
 
+    ``ends`` (W, 2): the windows' first and last stamps, s from the first IMU stamp.
+
     The reference is taken ``lag`` after each window's ends (interpolated between its samples:
     a first-order shift by the rates at the ends left a bias of the scale that grew as lag²,
-    -0.03 % at 10 ms); a window the shift moves off the reference counts 0.
+    -0.03 % at 10 ms); the lag is bounded by MAX_LAG, within which every window keeps the
+    reference.
     """
     g, b, r, lag = _matrix(model, x[:k]), x[k:k + 3], x[k + 3:k + 6], x[k + 6]
     w = (y @ g.T - b) * dt[..., None]
     q = _exp(w[:, 0])
     for j in range(1, y.shape[1]):
         q = quat_mul_batch(q, _exp(w[:, j]))
-    qa, qb = ref.at(ref.t[ends[:, 0]] + lag), ref.at(ref.t[ends[:, 1]] + lag)
+    qa, qb = ref.at(ends[:, 0] + lag), ref.at(ends[:, 1] + lag)
     d_ref = quat_mul_batch(quat_conj_batch(qa), qb)
     rq = np.broadcast_to(_exp(r), d_ref.shape)
     d_imu = quat_mul_batch(quat_mul_batch(rq, d_ref), quat_conj_batch(rq))
-    return np.nan_to_num(_log(quat_mul_batch(quat_conj_batch(d_imu), q)).ravel())
+    res = _log(quat_mul_batch(quat_conj_batch(d_imu), q)).ravel()
+    # the windows keep the reference within the lag's bounds (reference_windows)
+    assert np.isfinite(res).all(), 'a window left the reference'
+    return res
 
 
 def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str = 'scale',
@@ -185,11 +212,9 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
     """
     if model not in GYRO_MODELS:
         raise ValueError(f'model must be one of {GYRO_MODELS}, got {model!r}')
-    t = np.asarray(t, dtype=float)
-    y, dt, d_ref, ends = reference_windows(t, gyr, q_ref, window)
-    # times from the first stamp: at 1.7e9 s (an epoch) a float cannot hold the lag's
-    # finite-difference step, and the fitted lag stayed at 0 with a zero standard error
-    ref = _Reference(t - t[0], np.asarray(q_ref, dtype=float))
+    y, dt, d_ref, idx, ref = reference_windows(t, gyr, q_ref, window)
+    tt = np.asarray(t, dtype=float)
+    ends = tt[idx] - tt[0]                          # the windows' end stamps, as ref's times
     if len(y) < MIN_WINDOWS:
         raise ValueError(f'{len(y)} windows of {window:g} s with the reference at both ends '
                          f'and no gap; at least {MIN_WINDOWS} are needed')
@@ -206,9 +231,11 @@ def fit_gyro_matrix(t: ArrayLike, gyr: ArrayLike, q_ref: ArrayLike, model: str =
     x0 = np.zeros(k + 7)
     r0 = _residuals(x0, model, k, y, dt, ends, ref)
     # soft_l1 at 0.01 rad: a window the reference got wrong (a marker swap) weighs little
-    sol = least_squares(_residuals, x0, args=(model, k, y, dt, ends, ref), loss='soft_l1',
-                        f_scale=F_SCALE, x_scale=np.r_[np.full(k + 3, 1e-3), np.full(3, 1e-2),
-                                                       1e-3])
+    lo, hi = np.full(k + 7, -np.inf), np.full(k + 7, np.inf)
+    lo[-1], hi[-1] = -MAX_LAG, MAX_LAG
+    sol = least_squares(_residuals, x0, bounds=(lo, hi), args=(model, k, y, dt, ends, ref),
+                        loss='soft_l1', f_scale=F_SCALE,
+                        x_scale=np.r_[np.full(k + 3, 1e-3), np.full(3, 1e-2), 1e-3])
     # The covariance of the robust fit: sol.jac carries the loss's weights, so the residual
     # variance is taken with them too (soft_l1: ρ'(z) = 1/√(1 + z), z = (f/F_SCALE)²).
     wts = 1.0 / np.sqrt(1.0 + (sol.fun / F_SCALE) ** 2)

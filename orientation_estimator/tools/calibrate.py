@@ -152,8 +152,10 @@ def describe_gyro_fit(fg: GyroFit) -> str:
             + ("the reference's mounting is not determined (rotations about one axis)"
                if np.isnan(fg.misalignment).any() else "the reference's mounting is off the IMU "
                f'frame by {np.degrees(np.linalg.norm(fg.misalignment)):.2f}° (not applied)')
-            + f'; the reference lags the IMU by {round(1000 * fg.lag, 1) + 0.0:.1f} ms '
-            f'(standard error {1000 * fg.lag_stderr:.2f} ms)')
+            + (f'; the reference lags the IMU by {round(1000 * fg.lag, 1) + 0.0:.1f} ms'
+               if round(1000 * fg.lag, 1) >= 0.0 else
+               f'; the IMU lags the reference by {-1000 * fg.lag:.1f} ms')
+            + f' (standard error {1000 * fg.lag_stderr:.2f} ms)')
 
 
 def pooled_gyro(bags: Sequence[str], a: argparse.Namespace, warn) -> int:
