@@ -28,20 +28,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from orientation_estimator.core.gyro_fit import fit_gyro_matrix  # noqa: E402
 from orientation_estimator.eval.broad import Ours, score, trial_dirs  # noqa: E402
-from orientation_estimator.eval.groundtruth import GroundTruth, slerp_onto  # noqa: E402
 from orientation_estimator.ros.params import load_params_file, shipped_params_file  # noqa: E402
 from orientation_estimator.tools.bagio import read_recording  # noqa: E402
+from orientation_estimator.tools.calibrate import reference_fit  # noqa: E402
 
 from accuracy import heading_drift, trial_classes, vqf_rt  # noqa: E402
 
 
 def fit_trial(path: Path) -> tuple[str, dict[str, float]]:
     """Fit one trial's common gyroscope scale to its reference."""
-    rec = read_recording(path)
-    q_ref = slerp_onto(GroundTruth(rec.gt_stamps_ns, rec.q_gt), rec.stamps_ns)
-    f = fit_gyro_matrix(rec.t_imu, rec.gyr, q_ref, 'scale')
+    f = reference_fit(read_recording(path), 'scale')
     return path.name, {'scale': f.scale, 'stderr': float(f.stderr[0]),
                        'mounting_deg': float(np.degrees(np.linalg.norm(f.misalignment))),
                        'lag_ms': 1000.0 * f.lag}

@@ -36,7 +36,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from .rotation import quat_conj_batch, quat_mul_batch
+from .rotation import (quat_conj_batch, quat_from_rotvec_batch as _exp, quat_mul_batch,
+                       quat_to_rotvec_batch as _log)
 
 Array = NDArray[np.float64]
 
@@ -82,23 +83,6 @@ class GyroFit:
     def scale(self) -> float:
         """Return the mean of G's diagonal (1 + the common scale correction)."""
         return float(np.trace(self.matrix) / 3.0)
-
-
-def _exp(v: Array) -> Array:
-    """Return the unit quaternions Exp(v) of rotation vectors ``v`` (..., 3)."""
-    a = np.linalg.norm(v, axis=-1, keepdims=True)
-    small = a < 1e-12
-    s = np.where(small, 0.5, np.sin(0.5 * a) / np.where(small, 1.0, a))
-    return np.concatenate([np.cos(0.5 * a), v * s], axis=-1)
-
-
-def _log(q: Array) -> Array:
-    """Return the rotation vectors of unit quaternions ``q`` (N, 4), angle in [0, π]."""
-    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)
-    nv = np.linalg.norm(q[:, 1:], axis=1, keepdims=True)
-    small = nv < 1e-12
-    ang = 2.0 * np.arctan2(nv, q[:, :1])
-    return np.where(small, 2.0 * q[:, 1:], q[:, 1:] * ang / np.where(small, 1.0, nv))
 
 
 def _matrix(model: str, s: Array) -> Array:

@@ -322,3 +322,20 @@ def quat_mul_batch(p: Array, q: Array) -> Array:
 def quat_conj_batch(q: Array) -> Array:
     """Return the row-wise conjugates of an (N, 4) array."""
     return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_from_rotvec_batch(v: Array) -> Array:
+    """Return the unit quaternions of rotation vectors ``v`` (..., 3) (``quat_from_rotvec``)."""
+    a = np.linalg.norm(v, axis=-1, keepdims=True)
+    small = a < 1e-12
+    s = np.where(small, 0.5, np.sin(0.5 * a) / np.where(small, 1.0, a))
+    return np.concatenate([np.cos(0.5 * a), v * s], axis=-1)
+
+
+def quat_to_rotvec_batch(q: Array) -> Array:
+    """Return the rotation vectors of unit quaternions ``q`` (N, 4), angle in [0, π]."""
+    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    nv = np.linalg.norm(q[:, 1:], axis=1, keepdims=True)
+    small = nv < 1e-12
+    ang = 2.0 * np.arctan2(nv, q[:, :1])
+    return np.where(small, 2.0 * q[:, 1:], q[:, 1:] * ang / np.where(small, 1.0, nv))

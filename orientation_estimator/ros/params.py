@@ -201,6 +201,12 @@ def _pattern(key: str) -> re.Pattern[str]:
     return re.compile(key.replace('/**', '(/\\w+)*').replace('/*', '(/\\w+)') + '$')
 
 
+def _default_of(name: str) -> Any:
+    """Return a known parameter's default (None for an unknown name)."""
+    spec = BY_NAME.get(name)
+    return None if spec is None else spec.default
+
+
 class RclYamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader, with YAML 1.2's floats as rcl reads them: ``1e-3`` is a double.
 
@@ -231,12 +237,12 @@ def _one_type(path: Path, name: str, value: Any) -> None:
     node's declaration failed with rclpy's traceback, not naming the key (review ux22 L7).
     """
     if isinstance(value, list) and not value and isinstance(
-            BY_NAME.get(name, Param('', 0.0, '')).default, list):
+            _default_of(name), list):
         raise ParameterError(f'{path}: parameter {name!r}: an empty list has no type in rcl; '
                              f'write its {len(BY_NAME[name].default)} numbers (default '
-                             f'{_yaml_value(BY_NAME[name].default)})')
+                             f'{yaml_value(BY_NAME[name].default)})')
     if isinstance(value, list) and len({_rcl_kind(v) for v in value}) > 1:
-        fixed = '[' + ', '.join(_yaml_value(float(v)) if isinstance(v, (int, float))
+        fixed = '[' + ', '.join(yaml_value(float(v)) if isinstance(v, (int, float))
                                 and not isinstance(v, bool) else repr(v) for v in value) + ']'
         raise ParameterError(f'{path}: parameter {name!r}: a list mixes types ({value}); rcl '
                              f'(the node) refuses that: write {fixed}')
@@ -356,7 +362,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     name, raw = text.split(':=', 1)
     value = yaml.load(raw, Loader=RclYamlLoader) if raw.strip() else ''
     if isinstance(value, int) and not isinstance(value, bool) and isinstance(
-            BY_NAME.get(name, Param('', 0.0, '')).default, float):
+            _default_of(name), float):
         value = float(value)
     return name, check_value(name, value)
 
@@ -408,9 +414,10 @@ YAML_HEADER = """\
 """
 
 
-def _yaml_value(v: Any) -> str:
+def yaml_value(v: Any) -> str:
+    """Return ``v`` as a params file writes it (every double with a point, rcl's typing)."""
     if isinstance(v, list):
-        return '[' + ', '.join(_yaml_value(x) for x in v) + ']'
+        return '[' + ', '.join(yaml_value(x) for x in v) + ']'
     if isinstance(v, bool):
         return 'true' if v else 'false'
     if isinstance(v, str):
@@ -438,10 +445,10 @@ def render_yaml(values: Mapping[str, Any] | None = None) -> str:
                 rng += f' or exactly {p.learn:g} (learn it)'
         ro = ' [read-only]' if p.read_only else ''
         lines.append(f'    # {p.description}{ro}')
-        lines.append(f'    #   default {_yaml_value(p.default)}{rng}')
+        lines.append(f'    #   default {yaml_value(p.default)}{rng}')
         if p.name in WHY:
             lines += ['    #   ' + x for x in textwrap.wrap('why: ' + WHY[p.name], 91)]
-        lines.append(f'    {p.name}: {_yaml_value(values.get(p.name, p.default))}')
+        lines.append(f'    {p.name}: {yaml_value(values.get(p.name, p.default))}')
     return '\n'.join(lines) + '\n'
 
 

@@ -169,10 +169,8 @@ class Pipeline:
         messages follow it on the new timeline, the source restarted (a looped bag) or paused,
         and the held messages are fused (after a reset when time went back); if a message on
         the old timeline comes first, the held ones were outliers and are dropped, the state
-        untouched.
+        untouched. (:meth:`on_imu` cleared :attr:`released`.)
         """
-        if self.released:
-            self.released = []
         if not self._check_frame(m.frame_id):
             return None
         ns = m.stamp_ns

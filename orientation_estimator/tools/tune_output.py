@@ -6,7 +6,7 @@ import logging
 import sys
 from typing import TYPE_CHECKING, Any, Sequence
 
-from ..ros.params import SEARCH_SPACE, _yaml_value
+from ..ros.params import SEARCH_SPACE, yaml_value
 
 if TYPE_CHECKING:
     from .tune import Setup
@@ -36,13 +36,13 @@ def tuned_yaml(setup: Setup, tuned: dict[str, Any], lines: Sequence[str]) -> str
     for k in keys:
         if k in SEARCH_SPACE:
             r = SEARCH_SPACE[k]
-            rng = (' | '.join(map(_yaml_value, r.choices)) if r.choices is not None else
+            rng = (' | '.join(map(yaml_value, r.choices)) if r.choices is not None else
                    f'[{r.low:g}, {r.high:g}]{" log" if r.log else ""}')
-            body.append(f'    # start {_yaml_value(setup.start[k])}, searched {rng}')
+            body.append(f'    # start {yaml_value(setup.start[k])}, searched {rng}')
         else:
             body.append(f'    # tuned with --model {setup.model}; {base} give '
                         f'{setup.files_model}')
-        body.append(f'    {k}: {_yaml_value(tuned[k])}')
+        body.append(f'    {k}: {yaml_value(tuned[k])}')
     return (''.join(f'# {ln}\n' for ln in head) + '/**:\n  ros__parameters:\n'
             + ''.join(f'{ln}\n' for ln in body))
 
