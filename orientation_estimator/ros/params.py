@@ -414,6 +414,21 @@ YAML_HEADER = """\
 """
 
 
+def params_file_text(header: Sequence[str], entries: Iterable[tuple[str, Any, str | None]]
+                     ) -> str:
+    """Return a params file (``/**: ros__parameters:``) of ``header`` and ``entries``.
+
+    ``header``: comment lines on top; ``entries``: ``(key, value, comment or None)``, the
+    comment on the line above its key.
+    """
+    lines = [f'# {ln}' for ln in header] + ['/**:', '  ros__parameters:']
+    for k, v, note in entries:
+        if note is not None:
+            lines.append(f'    # {note}')
+        lines.append(f'    {k}: {yaml_value(v)}')
+    return '\n'.join(lines) + '\n'
+
+
 def yaml_value(v: Any) -> str:
     """Return ``v`` as a params file writes it (every double with a point, rcl's typing)."""
     if isinstance(v, list):

@@ -35,7 +35,7 @@ from ..core.calibration import (EllipsoidFit, allan_deviation, fit_ellipsoid, gy
                                 noise_from_allan, rest_segments, true_runs)
 from ..core.gyro_fit import GYRO_MODELS, GyroFit, fit_gyro_matrix
 from ..eval.groundtruth import GroundTruth, slerp_onto
-from ..ros.params import yaml_value
+from ..ros.params import params_file_text
 
 MIN_COVERAGE = 0.5
 """Share of direction bins below which a fit is skipped, with a warning (mag and acc)."""
@@ -215,10 +215,8 @@ def noise_identification(rec: ImuRecording) -> dict[str, Any]:
 
 def write_params(path: str | Path, params: dict[str, Any], comment: str) -> None:
     """Write a ROS params file (``/**: ros__parameters:``) with the given keys."""
-    lines = [f'# {line}' for line in comment.splitlines()] + ['/**:', '  ros__parameters:']
-    for k, v in params.items():
-        lines.append(f'    {k}: {yaml_value(v)}')
-    Path(path).write_text('\n'.join(lines) + '\n')
+    Path(path).write_text(params_file_text(comment.splitlines(),
+                                           ((k, v, None) for k, v in params.items())))
 
 
 def plot_fits(res: dict[str, Any], rec: ImuRecording, path: str | Path) -> None:

@@ -6,7 +6,7 @@ import logging
 import sys
 from typing import TYPE_CHECKING, Any, Sequence
 
-from ..ros.params import SEARCH_SPACE, yaml_value
+from ..ros.params import SEARCH_SPACE, params_file_text, yaml_value
 
 if TYPE_CHECKING:
     from .tune import Setup
@@ -32,19 +32,17 @@ def tuned_yaml(setup: Setup, tuned: dict[str, Any], lines: Sequence[str]) -> str
         'Load this file after those and after any calibration (later files win), e.g. '
         'replay --params-file', 'THOSE --params-file THIS: loaded first, they would override '
         'the tuned values.']
-    body = []
+    entries = []
     for k in keys:
         if k in SEARCH_SPACE:
             r = SEARCH_SPACE[k]
             rng = (' | '.join(map(yaml_value, r.choices)) if r.choices is not None else
                    f'[{r.low:g}, {r.high:g}]{" log" if r.log else ""}')
-            body.append(f'    # start {yaml_value(setup.start[k])}, searched {rng}')
+            note = f'start {yaml_value(setup.start[k])}, searched {rng}'
         else:
-            body.append(f'    # tuned with --model {setup.model}; {base} give '
-                        f'{setup.files_model}')
-        body.append(f'    {k}: {yaml_value(tuned[k])}')
-    return (''.join(f'# {ln}\n' for ln in head) + '/**:\n  ros__parameters:\n'
-            + ''.join(f'{ln}\n' for ln in body))
+            note = f'tuned with --model {setup.model}; {base} give {setup.files_model}'
+        entries.append((k, tuned[k], note))
+    return params_file_text(head, entries)
 
 
 def plot_study(study, prefix: str) -> list[str]:
