@@ -368,6 +368,12 @@ def main() -> int:
     if not Path(a.broad).is_dir():
         print(f'no BROAD folder at {a.broad}', file=sys.stderr)
         return 2
+    for option, given, known in (('--peers', a.peers, PEERS), ('--models', a.models, MODELS)):
+        unknown = [n for n in given.split(',') if n and n not in known]
+        if unknown:
+            print(f'{option}: unknown {", ".join(unknown)} (known: {", ".join(known)})',
+                  file=sys.stderr)
+            return 2
     values = load_params_file(a.params_file or shipped_params_file())
     if a.cv:
         return run_cv(a, values)

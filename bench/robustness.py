@@ -129,7 +129,15 @@ def main() -> int:
         print('VQF not installed (pip install -r bench/requirements.txt): ours only',
               file=sys.stderr)
         with_vqf = False
-    names = [c for c in classes(0) if not a.classes or c in a.classes.split(',')]
+    wanted = [c for c in a.classes.split(',') if c]
+    for option, given, known in (('--classes', wanted, list(classes(0))),
+                                 ('--models', models, MODELS)):
+        unknown = [n for n in given if n not in known]
+        if unknown:
+            print(f'{option}: unknown {", ".join(unknown)} (known: {", ".join(known)})',
+                  file=sys.stderr)
+            return 2
+    names = [c for c in classes(0) if not wanted or c in wanted]
     jobs = [(n, s, classes(s)[n], a.seconds, models, values, with_vqf)
             for n in names for s in range(1, a.seeds + 1)]
     with Pool(a.processes) as pool:

@@ -23,7 +23,13 @@ def in_ci() -> bool:
 
 
 def load_bench(name: str):
-    """Return the script ``bench/<name>.py`` as a module (the benches are not a package)."""
+    """Return the script ``bench/<name>.py`` as a module (the benches are not a package).
+
+    ``bench/`` goes on ``sys.path`` as it does when a bench runs as a script, since some
+    import their siblings (``accuracy`` takes ``cost.HANDHELD``).
+    """
+    if str(REPO / 'bench') not in sys.path:
+        sys.path.append(str(REPO / 'bench'))
     spec = importlib.util.spec_from_file_location(name, REPO / 'bench' / f'{name}.py')
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
