@@ -51,6 +51,49 @@ SIM_VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
+PLATFORM_KEY = '_platform'
+
+
+def platform() -> str:
+    """Return what decides the last bits of the outputs: CPU model, machine, numpy, BLAS.
+
+    OpenBLAS picks its kernels by CPU, so another CPU rounds differently (an AMD EPYC gave
+    1e-15 differences on 48 of 67 cases recorded elsewhere).
+    """
+    import platform as pf
+    cpu = ''
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        cpu = pf.processor()
+    return f'{cpu} | {pf.machine()} | numpy {np.__version__}'
+
+
+def same_within_rounding(now: Any, recorded: Any) -> bool:
+    """Return whether two entries agree but for rounding: digests aside, numbers to 1e-9.
+
+    For a platform other than the record's, where bit identity cannot hold; counters, flags
+    and strings must still be equal.
+    """
+    if isinstance(now, dict) and isinstance(recorded, dict):
+        return now.keys() == recorded.keys() and all(
+            k.endswith('sha256') or same_within_rounding(now[k], recorded[k]) for k in now)
+    if isinstance(now, list) and isinstance(recorded, list):
+        return len(now) == len(recorded) and all(
+            same_within_rounding(a, b) for a, b in zip(now, recorded))
+    if isinstance(now, float) and isinstance(recorded, float):
+        return bool(np.isclose(now, recorded, rtol=1e-9, atol=1e-12, equal_nan=True))
+    if isinstance(now, str) and isinstance(recorded, str) and now != recorded:
+        try:
+            return same_within_rounding(float(now), float(recorded))
+        except ValueError:
+            return False
+    return now == recorded
+
+
 def digest(*arrays: Any) -> str:
     """Return the sha256 of the arrays' raw bytes (dtype and shape included)."""
     h = hashlib.sha256()
@@ -190,12 +233,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = {key: compute() for key, compute in all_cases(with_broad)}
     if args.write:
+        out[PLATFORM_KEY] = platform()
         RECORD.parent.mkdir(parents=True, exist_ok=True)
         RECORD.write_text(json.dumps(out, indent=1, sort_keys=True) + '\n')
         print(f'recorded {len(out)} outputs in {RECORD}')
         return 0
     rec = json.loads(RECORD.read_text())
-    bad = [k for k in out if out[k] != rec.get(k)]
+    exact = rec.get(PLATFORM_KEY) == platform()
+    bad = [k for k in out if out[k] != rec.get(k)
+           and (exact or not same_within_rounding(out[k], rec.get(k)))]
+    if not exact:
+        print(f'recorded on {rec.get(PLATFORM_KEY)!r}, this is {platform()!r}: '
+              'compared to 1e-9, not bit for bit')
     for k in bad:
         print(f'DIFFERS {k}:\n  recorded {rec.get(k)}\n  now      {out[k]}')
     print(f'{len(out) - len(bad)} of {len(out)} outputs identical'

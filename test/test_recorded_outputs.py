@@ -27,11 +27,27 @@ def _cases():
 
 def test_every_recorded_case_is_checked():
     keys = {k for k, _ in ro.all_cases(ro.broad_available())}
-    assert keys <= set(RECORD)
+    cases = set(RECORD) - {ro.PLATFORM_KEY}
+    assert keys <= cases
     if ro.broad_available():
-        assert keys == set(RECORD)
+        assert keys == cases
 
 
 @pytest.mark.parametrize('key, compute', _cases())
 def test_output_is_bit_identical(key, compute):
-    assert compute() == RECORD[key]
+    """Bit for bit on the record's platform; elsewhere (other BLAS kernels) to 1e-9."""
+    now = compute()
+    if RECORD.get(ro.PLATFORM_KEY) == ro.platform():
+        assert now == RECORD[key]
+    else:
+        assert ro.same_within_rounding(now, RECORD[key]), (now, RECORD[key])
+
+
+def test_rounding_comparison_still_catches_a_change():
+    entry = {'sha256': 'a', 'q_last': [0.5, 0.25], 'counters': [3, 0], 'summary': {'x': '0.1'}}
+    close = {'sha256': 'b', 'q_last': [0.5 + 1e-15, 0.25], 'counters': [3, 0],
+             'summary': {'x': '0.10000000000000003'}}
+    assert ro.same_within_rounding(close, entry)
+    for key, value in (('q_last', [0.5 + 1e-6, 0.25]), ('counters', [3, 1]),
+                       ('summary', {'x': '0.2'})):
+        assert not ro.same_within_rounding({**close, key: value}, entry)
