@@ -61,6 +61,9 @@ def classes(seed: int) -> dict[str, dict]:
         'vibration': dict(vibration_amplitude=4.0, vibration_gyro_amplitude=0.3,
                           vibration_burst=5.0),
         'mag_delay': dict(mag_delay=0.02),      # a magnetometer 20 ms behind its stamps
+        # The pauses are slow turns about the vertical (1°/s: a turntable, a robot turning in
+        # place), which the stand-still detector's gyro threshold (2°/s) takes for rests.
+        'slow_turns': dict(rest_turn_rate=0.0175),
         'hand_held': dict(lever_arm=(0.15, 0.05, 0.10), max_rate=3.0),
         'hand_held_fast': dict(lever_arm=(0.10, 0.03, 0.06), max_rate=12.0),
         # Other sampling rates (the noise per sample as at 200 Hz): a 40 Hz IMU moved fast by

@@ -200,6 +200,14 @@
     # rest detection: low-pass time constant, s
     #   default 0.5, range [0.001, 10]
     rest_filter_tau: 0.5
+    # 9D: a rest also needs the magnetometer field direction still (a slow turn under rest_gyro_threshold is not read off as gyro bias; core/magrest.py)
+    #   default true
+    #   why: the stand-still detector judges gyroscope and accelerometer only, so a steady turn
+    #   about the vertical under rest_gyro_threshold (a turntable, a robot turning in place) passed
+    #   for a rest and its rate was read off as bias. bench/robustness.py slow_turns (1°/s, 3
+    #   seeds): 9D 3.14° → 0.19° (VQF 1.89°); the other classes and BROAD (1.423°) unchanged.
+    #   false: for a magnetometer disturbed at rest by the platform itself
+    rest_mag_check: true
     # gyro noise assumed when reading off the bias at rest, rad/s/√Hz
     #   default 0.004, range [1e-06, 1]
     #   why: ~40x the gyro's white noise, which is the read-off's real noise at detected rests

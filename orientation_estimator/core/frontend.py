@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 from .estimate import Reject, Status
 from .iron import apply_calibration, online_iron_tests
 from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
+from .magrest import MagRestCheck
 from .params import IDENTITY3, EkfCoefficients, EkfParams
 from .rotation import up_body
 
@@ -28,15 +29,14 @@ MAG_GATE_TAU = 0.4
 """Time constant (s) of the low-passed heading innovation that the magnetometer gate tests."""
 
 MAG_REPEAT_WINDOW = 0.1
-"""Seconds for which a magnetometer reading bit-identical to the previous one is skipped as a
-repeat (a driver holds a slower magnetometer's reading for one of its periods: 10 Hz and
-faster). A reading unchanged for longer is taken as new: a field that is constant (a
-stationary sensor with a quantised or noiseless magnetometer, a simulator) is still measured."""
+"""Seconds a reading bit-identical to the previous one is skipped as a repeat (a driver holds a
+slower magnetometer's reading for one of its periods: 10 Hz and faster); unchanged for longer,
+it is new: a constant field (a still sensor, quantised or noiseless) is still measured."""
 
 MAG_FROZEN_TURN = 0.5
-"""Radians the body may turn while the magnetometer reading stays bit-identical before the
-reading is taken for a frozen driver and no longer fused (a real field turns with the body:
-45 µT over 0.5 rad is ~20 µT, thousands of quantisation steps); reported in the diagnostics."""
+"""Radians the body may turn while the reading stays bit-identical before it is taken for a
+frozen driver, no longer fused (a real field turns with the body: 45 µT over 0.5 rad is ~20 µT,
+thousands of quantisation steps); reported in the diagnostics."""
 
 
 @dataclass
@@ -80,6 +80,7 @@ class FrontState:
     delay_off: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the iron offset of delay_lp
     # the block's r·g, g·g, time; over the blocks: Σw, Σw·d, Σw·d², count (w = g·g)
     delay_sums: list[float] = field(default_factory=lambda: [0.0] * 7)
+    mag_rest: MagRestCheck = field(default_factory=MagRestCheck)   # the field's rest check
     mag_online_changes: int = 0              # online iron corrections applied, changed, dropped
 
 
@@ -180,9 +181,8 @@ class FrontEnd:
                     ax: float, ay: float, az: float, b: list[float]) -> None:
         """Advance the stand-still detector by one sample (rad/s, m/s²; ``b`` the gyro bias).
 
-        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds. A sample without
-        its acceleration (``accept_imu`` gives it as zeros) is judged by the gyroscope alone:
-        taken as zero it reset the rest, and with 5 % such samples a rest was never found.
+        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds (9D: and the
+        field's direction still, core/magrest.py); a sample without acceleration: gyro alone.
         """
         s, p = self.state, self.params
         s.dt = dt
@@ -206,7 +206,8 @@ class FrontEnd:
             s.rest_time += dt
         else:
             s.rest_time = 0.0
-        s.at_rest = s.rest_time >= p.rest_min_duration
+        s.at_rest = s.rest_time >= p.rest_min_duration and (
+            not (p.use_mag and p.rest_mag_check) or s.mag_rest.confirms(s.t, p.max_dt))
 
     def tilt_innovation(self, dt: float, missing: bool, an2: float, ax: float, ay: float,
                         az: float, r00: float, r01: float, r02: float, r10: float, r11: float,
@@ -295,11 +296,10 @@ class FrontEnd:
             # or before the reference was learnt, learnt into it), and before the repeat test.
             s.counters[Reject.ZERO_VECTOR] += 1
             return False
-        # A value bit-identical to the previous one is no new measurement: a driver that
-        # publishes a slower magnetometer at the IMU rate repeats its last reading (BROAD: 29 %
-        # of the samples). Fused again it would count twice and, in motion, be stale by its age,
-        # which the delay estimate would then fold into the delay. A field unchanged while the
-        # sensor turned is a frozen driver, not a field.
+        # A value bit-identical to the previous one is no new measurement (a driver repeating a
+        # slower magnetometer at the IMU rate: 29 % of BROAD's samples): fused again it counts
+        # twice and, in motion, is stale by its age (folded into the delay estimate then). A
+        # field unchanged while the sensor turned is a frozen driver, not a field.
         repeat = mx == s.mag_last[0] and my == s.mag_last[1] and mz == s.mag_last[2]
         if repeat:
             w = model.state.omega
@@ -315,6 +315,8 @@ class FrontEnd:
             s.counters[Reject.MAG_REPEATED] += 1
             return False
         s.t_mag_fresh = t
+        if p.rest_mag_check and s.mag_rest.update(t, mx, my, mz, s.rest_time, p.max_dt):
+            s.rest_time, s.at_rest = 0.0, False      # a turn, not a rest (core/magrest.py)
         if self.mag_cal is not None:
             mx, my, mz = apply_calibration(self.mag_cal, mx, my, mz)
         raw = (mx, my, mz)

@@ -50,6 +50,7 @@ class EkfParams:
     rest_acc_threshold: float = 0.5            # m/s²
     rest_min_duration: float = 1.5             # s
     rest_filter_tau: float = 0.5               # s, low-pass for the rest detector
+    rest_mag_check: bool = True                # 9D: a rest leaves the field's direction still
     rest_bias_noise_density: float = 0.004     # rad/s/√Hz, gyro noise used for bias read-off
     init_tilt_std: float = 30.0 * _DEG         # rad, prior std of roll and pitch
     init_heading_std: float = 180.0 * _DEG     # rad, prior std of heading

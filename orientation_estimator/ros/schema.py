@@ -139,6 +139,9 @@ SCHEMA: tuple[Param, ...] = (
        0.0, 60.0),
     _p('rest_filter_tau', _E.rest_filter_tau, 'rest detection: low-pass time constant, s',
        1e-3, 10.0),
+    _p('rest_mag_check', _E.rest_mag_check,
+       '9D: a rest also needs the magnetometer field direction still (a slow turn under '
+       'rest_gyro_threshold is not read off as gyro bias; core/magrest.py)'),
     _p('rest_bias_noise_density', _E.rest_bias_noise_density,
        'gyro noise assumed when reading off the bias at rest, rad/s/√Hz', 1e-6, 1.0),
     _p('init_tilt_std', _E.init_tilt_std, 'prior std of roll and pitch, rad', 1e-4, math.pi),
@@ -300,10 +303,17 @@ NOT_SEARCHED: dict[str, str] = {
     'mag_soft_iron_online': 'calibration',
     'mag_delay': 'a property of the sensor, estimated online (mag_delay_online)',
     'mag_delay_online': 'a sensor property learnt from the data, not a tuning choice',
+    'rest_mag_check': 'a physical check (a rest does not turn the field), not a tuning choice',
 }
 """Tunables ``tune`` leaves alone, and why."""
 
 WHY: dict[str, str] = {
+    'rest_mag_check':
+        'the stand-still detector judges gyroscope and accelerometer only, so a steady turn '
+        'about the vertical under rest_gyro_threshold (a turntable, a robot turning in place) '
+        'passed for a rest and its rate was read off as bias. bench/robustness.py slow_turns '
+        '(1°/s, 3 seeds): 9D 3.14° → 0.19° (VQF 1.89°); the other classes and BROAD (1.423°) '
+        'unchanged. false: for a magnetometer disturbed at rest by the platform itself',
     'gyro_noise_density':
         "~35x the sensor's white noise (calibrate --allan on the 17 BROAD rests: 1.1e-4 "
         'rad/s/√Hz, median of 51 axes) on purpose: in motion it also carries what the ZOH step '

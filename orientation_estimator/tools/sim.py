@@ -80,6 +80,11 @@ class SimConfig:
     # Each magnetometer reading published for this many samples (a driver that sends a slower
     # magnetometer at the IMU rate and repeats its last reading); 1 = a fresh one every sample.
     mag_hold: int = 1
+    # rad/s: during every rest after the first the body turns about the world vertical at this
+    # constant rate instead of standing still (a turntable, a robot turning slowly in place):
+    # below the stand-still detector's gyro threshold, so only the magnetometer tells it from
+    # a gyro bias. Those periods are not rests in ``SimRecording.at_rest``.
+    rest_turn_rate: float = 0.0
 
 
 @dataclass
@@ -325,6 +330,17 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     q, w_mean = integrate(true_rate, t, dt, np.asarray(cfg.q0, dtype=float))
     w_mean[0] = true_rate(t[:1])[0]
     omega = true_rate(t)
+    turning = np.zeros(n, dtype=bool)
+    if cfg.rest_turn_rate != 0.0:
+        # A turn about the world vertical pre-multiplies q and leaves the body's vertical
+        # R_wbᵀ e_z unchanged, so the motion's body rates stay as integrated; the turn adds
+        # R_wbᵀ e_z · rate over each sample period that lies wholly in a later rest.
+        turning[1:] = rest[1:] & rest[:-1] & (t[1:] >= cfg.first_rest + dt)
+        half = 0.5 * cfg.rest_turn_rate * dt * np.cumsum(turning)
+        q = _qmul(np.stack((np.cos(half), 0 * half, 0 * half, np.sin(half)), axis=1), q)
+        up_b = _to_body(q, np.tile([0.0, 0.0, 1.0], (n, 1)))
+        w_mean = w_mean + cfg.rest_turn_rate * turning[:, None] * up_b
+        omega = omega + cfg.rest_turn_rate * turning[:, None] * up_b
     # Accelerometer: specific force of the true motion (a body-fixed vibration included).
     up = np.array([0.0, 0.0, GRAVITY_SIM])
     acc = _to_body(q, a_w + up)
@@ -387,5 +403,5 @@ def simulate(cfg: SimConfig | None = None) -> SimRecording:
     if hold > 1:
         mag = mag[(np.arange(n) // hold) * hold]
     return SimRecording(t=t, gyr=gyr, acc=acc, mag=mag, q_true=q, omega_true=omega,
-                        at_rest=rest, config=cfg, p_true=p, v_true=v, a_true=a_w,
+                        at_rest=rest & ~turning, config=cfg, p_true=p, v_true=v, a_true=a_w,
                         mag_disturbed=disturbed)
