@@ -4,6 +4,7 @@ import dataclasses
 import json
 
 import numpy as np
+import pytest
 from scipy.integrate import quad, solve_ivp
 from scipy.spatial.transform import Rotation
 
@@ -139,3 +140,20 @@ def test_simulate_takes_teslas_in_scientific_notation(tmp_path):
                           '4e-6']) == 0
     side = json.loads(out.with_suffix('.json').read_text())
     assert json.dumps(side).count('-6e-06') >= 1, side
+
+
+def test_simulate_refuses_a_magnetometer_rate_it_would_not_write(tmp_path, capsys):
+    # audit24: --mag-rate 150 at 200 Hz was written at 200 Hz (every IMU sample), 80 at 100 Hz
+    from rosbags.rosbag2 import Reader
+    from orientation_estimator.tools.simulate import main as simulate_main
+    for rate in ('150', '80'):
+        with pytest.raises(SystemExit) as exc:
+            simulate_main([str(tmp_path / f'sim{rate}'), '--duration', '1', '--mag-rate', rate])
+        assert exc.value.code == 2 and not (tmp_path / f'sim{rate}').exists()
+        assert 'whole number' in capsys.readouterr().err
+    for rate, expected in (('100', 100), ('66.667', 67), ('200', 200)):
+        out = tmp_path / f'ok{rate}'
+        assert simulate_main([str(out), '--duration', '1', '--mag-rate', rate]) == 0
+        with Reader(out) as r:
+            counts = {c.topic: c.msgcount for c in r.connections}
+        assert counts['/imu/mag'] == expected and counts['/imu/data_raw'] == 200, counts

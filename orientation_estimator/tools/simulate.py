@@ -232,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=d.duration, help='s')
     ap.add_argument('--rate', type=float, default=d.rate, help='IMU rate, Hz')
     ap.add_argument('--mag-rate', type=float, default=None,
-                    help='magnetometer rate, Hz (default: the IMU rate)')
+                    help='magnetometer rate, Hz: the IMU rate divided by a whole number '
+                    '(default: the IMU rate)')
     ap.add_argument('--rest-every', type=float, default=d.rest_every,
                     help='s between the starts of two rests (0 = no rests after the first)')
     ap.add_argument('--rest-length', type=float, default=d.rest_length, help='s')
@@ -264,6 +265,14 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f'--{name} must be > 0')
     if a.mag_rate is not None and not 0 < a.mag_rate <= a.rate:
         ap.error('--mag-rate must be in (0, --rate]')
+    if a.mag_rate is not None:
+        # the magnetometer samples with every k-th IMU sample: a rate that is not --rate / k
+        # was written as the nearest one (150 at 200 Hz: 200 Hz, as if not given)
+        k = max(1, round(a.rate / a.mag_rate))
+        if abs(a.rate / k - a.mag_rate) > 1e-3 * a.mag_rate:
+            ap.error(f'--mag-rate must be --rate divided by a whole number (the magnetometer '
+                     f'samples with every k-th IMU sample): {a.mag_rate:g} Hz is not; '
+                     f'{a.rate / k:g} Hz is the nearest')
     try:
         disturbances = disturbance_kwargs(a)
     except ValueError as exc:
