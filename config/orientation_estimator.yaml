@@ -141,7 +141,7 @@
     # skip the tilt update when ||acc| - gravity| exceeds this, m/s² (not rigid_body, which models the acceleration)
     #   default 100.0, range [0.01, 1000]
     acc_norm_tolerance: 100.0
-    # innovation gate of the accelerometer update: χ²(2) on the tilt, χ²(3) on rigid_body's specific force; 0 = off
+    # innovation gate of the accelerometer update: χ²(2) on the tilt, χ²(3) on rigid_body's specific force; 0 = off. The tilt's NIS is that of the low-passed innovation against the per-sample noise (about 1e-3), so with acc_lowpass_tau > 0 it gates nothing: it acts with acc_lowpass_tau 0 and in rigid_body
     #   default 0.0, range [0, 1e+06]
     acc_gate_chi2: 0.0
     # time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off

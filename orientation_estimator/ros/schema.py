@@ -104,7 +104,9 @@ SCHEMA: tuple[Param, ...] = (
        'skip the tilt update when ||acc| - gravity| exceeds this, m/s² (not rigid_body, '
        'which models the acceleration)', 0.01, 1000.0),
     _p('acc_gate_chi2', _E.acc_gate_chi2, 'innovation gate of the accelerometer update: χ²(2) '
-       "on the tilt, χ²(3) on rigid_body's specific force; 0 = off",
+       "on the tilt, χ²(3) on rigid_body's specific force; 0 = off. The tilt's NIS is that of "
+       'the low-passed innovation against the per-sample noise (about 1e-3), so with '
+       'acc_lowpass_tau > 0 it gates nothing: it acts with acc_lowpass_tau 0 and in rigid_body',
        0.0, 1e6),
     _p('acc_lowpass_tau', _E.acc_lowpass_tau,
        'time constant of the 2nd-order low-pass on the world-frame tilt signal, s; 0 = off',
