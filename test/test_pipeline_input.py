@@ -3,6 +3,7 @@
 import pytest
 
 from bagtools import imu_raw
+from orientation_estimator.core import Status
 from orientation_estimator.ros import cdr
 from orientation_estimator.ros.compare import bit_equal
 from orientation_estimator.ros.pipeline import Pipeline
@@ -152,3 +153,80 @@ def test_an_implausible_value_on_a_fresh_stamp_is_dropped(gyr, acc):
     p, ref = with_extra(between_299_and_300)
     assert p.counts['implausible_value'] == 1
     assert same(p, ref)
+
+
+@pytest.mark.parametrize('gyr, acc, dropped', [
+    ([69.0, 0.0, 0.0], [0.0, 0.0, 9.81], False), ([0.0, 71.0, 0.0], [0.0, 0.0, 9.81], True),
+    ([0.001, 0.0, 0.0], [0.0, 0.0, 23.0 * 9.80665], False),
+    ([0.001, 0.0, 0.0], [0.0, 25.0 * 9.80665, 0.0], True)])
+def test_the_plausibility_limits_are_70_rad_s_and_24_g(gyr, acc, dropped):
+    # audit24: the limits README states (|ω| > 70 rad/s, |a| > 24 g) were tested only far
+    # beyond them (1e6, 1e300): a limit of 700 rad/s passed every test
+    p = Pipeline({'use_mag': False})
+    for raw in still(300):
+        p.on_imu(raw)
+    out = p.on_imu(imu_raw(T0 + 2_995_000_000, 'imu_link', gyr, acc))
+    assert (out is None) == dropped and p.counts['implausible_value'] == int(dropped)
+
+
+def test_a_duplicate_stamp_and_a_missing_angular_velocity_are_dropped_by_name():
+    # audit24: a duplicate taken for a stamp off the timeline (held), or a message whose
+    # angular_velocity_covariance[0] is -1 fused, passed every pure test
+    def duplicate_then_no_rate(p):
+        assert p.on_imu(imu_raw(p.last_imu_ns, 'imu_link', [0.5, 0.0, 0.0], [0.0, 0.0, 9.81]))\
+            is None
+        assert p.on_imu(imu_raw(p.last_imu_ns + 5_000_000, 'imu_link', [0.5, 0.0, 0.0],
+                                [0.0, 0.0, 9.81], gyr_cov0=-1.0)) is None
+    p, ref = with_extra(duplicate_then_no_rate)
+    assert p.counts['duplicate_stamp'] == 1 and p.counts['no_angular_velocity'] == 1
+    assert not p.held and p.counts['time_outlier'] == 0
+    assert same(p, ref)
+
+
+def test_held_messages_dropped_as_outliers_are_each_counted():
+    # audit24: three messages on a stray timeline counted as one time_outlier passed the tests
+    def three_ahead(p):
+        for k in range(3):
+            p.on_imu(imu_raw(T0 + int(9e9) + k * 10_000_000, 'imu_link', [0.0] * 3,
+                             [0.0, 0.0, 9.81]))
+        assert len(p.held) == 3
+    p, ref = with_extra(three_ahead)
+    assert p.counts['time_outlier'] == 3 and not p.held
+    assert same(p, ref)
+
+
+def test_five_messages_confirm_a_new_timeline():
+    # README: "if 5 consecutive messages confirm the new timeline"; the looped-source tests
+    # count in RESTART_CONFIRM, so RESTART_CONFIRM = 3 passed them
+    p = Pipeline({'use_mag': False})
+    for raw in still(300):
+        p.on_imu(raw)
+    outs = [p.on_imu(raw) for raw in still(6)]
+    assert outs[:4] == [None] * 4 and outs[4] is not None and p.counts['resets'] == 1
+
+
+def test_the_orientation_is_marked_unknown_until_aligned():
+    # audit24: orientation_covariance[0] = -1 (not aligned) replaced by the variance while
+    # aligning passed every test but the node's
+    p = Pipeline({'use_mag': False})
+    flags = [cdr.decode_imu_orientation(p.on_imu(raw)[0])[2][0] == -1.0 for raw in still(300)]
+    first = flags.index(False)
+    assert 0 < first and all(flags[:first]) and not any(flags[first:])
+    assert p.ekf.estimate().status == Status.RUNNING
+
+
+def test_a_warning_of_one_kind_is_given_at_most_every_5_s(monkeypatch):
+    # README: bad input "is counted and warned about at most every 5 s" (wall clock)
+    from orientation_estimator.ros import pipeline
+    now = [100.0]
+    monkeypatch.setattr(pipeline.time, 'monotonic', lambda: now[0])
+    warned = []
+    p = Pipeline({'use_mag': False}, warn=warned.append)
+    for raw in still(300):
+        p.on_imu(raw)
+    for k, clock in enumerate((100.0, 104.9, 105.1, 109.0, 110.2)):
+        now[0] = clock
+        p.on_imu(imu_raw(T0 + 3_000_000_000 + k, 'imu_link', [float('nan')] * 3,
+                         [0.0, 0.0, 9.81]))
+    nan = [w for w in warned if 'NaN/inf angular velocity' in w]
+    assert p.counts['non_finite'] == 5 and len(nan) == 3, warned
