@@ -313,3 +313,29 @@ def test_the_reference_turning_check_keeps_to_the_references_time_span_and_stamp
         rec.t_gt, rec.q_gt = t[sel], q[sel]
         b = calibrate(rec, warn=lambda m: None)['params'].get('gyro_bias_init')
         assert b is not None and np.abs(np.array(b) - bias).max() < 0.002, b
+
+
+def test_the_bias_read_at_rest_is_written_of_the_corrected_rate(tmp_path):
+    # audit24: gyro_bias_init written as the raw rate's bias beside a gyro_matrix (the filter
+    # subtracts it from the corrected rate) passed every test: the one test of it had no rest
+    bias = np.array([0.1, -0.08, 0.05])
+    cfg = SimConfig(duration=25.0, rate=100.0, seed=2, max_rate=2.0, gyro_scale=(0.03,) * 3,
+                    gyro_bias=tuple(bias))
+    bag = write_sim_bag(tmp_path / 'b', cfg)
+    out = tmp_path / 'c.yaml'
+    assert cal_cli.main([str(bag), '--output', str(out), '--reference',
+                         '/ground_truth/orientation']) == 0
+    p = load_params_file(out)
+    g = np.reshape(p['gyro_matrix'], (3, 3))
+    assert abs(np.trace(g) / 3.0 - 1.0 / 1.03) < 2e-3, g
+    assert np.abs(np.asarray(p['gyro_bias_init']) - g @ bias).max() < 5e-4, p['gyro_bias_init']
+
+
+def test_calibrate_fits_the_accelerometer_to_the_gravity_it_is_given():
+    # audit24: calibrate --gravity could be ignored (the fit's radius held at 9.80665) unseen
+    from orientation_estimator.tools.bagio import ImuRecording
+    sim = simulate(SimConfig(duration=30.0, rate=50.0, seed=5, max_rate=2.0))
+    rec = ImuRecording(sim.t, sim.gyr, sim.acc)
+    fits = [cal_cli.calibrate(rec, gravity, warn=lambda m: None)['fits']['acc']
+            for gravity in (9.80665, 9.7)]
+    assert np.allclose(fits[1].matrix, fits[0].matrix * 9.7 / 9.80665, rtol=1e-3)
