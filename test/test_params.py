@@ -5,7 +5,7 @@ import math
 import pytest
 
 from orientation_estimator.core import EkfParams
-from orientation_estimator.ros.params import (BY_NAME, MODELS, SCHEMA, ParameterError,
+from orientation_estimator.ros.params import (BY_NAME, MODELS, SCHEMA, ParameterError, check_value,
                                               defaults, ekf_params, load_params_file,
                                               load_params_files, parse_override, render_yaml,
                                               shipped_params_file, validate)
@@ -258,3 +258,15 @@ def test_an_empty_list_is_refused_naming_the_key(tmp_path, capsys):
     from orientation_estimator.ros.node import main
     assert main(['orientation_estimator_node', '--ros-args', '--params-file', str(a)]) == 1
     assert "'mag_hard_iron': an empty list" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('name, value', [
+    ('mag_hard_iron', [2e-3, 0.0, 0.0]), ('gyro_bias_init', [0.0, -1.5, 0.0]),
+    ('acc_offset', [0.0, 0.0, 25.0])])
+def test_a_list_entry_out_of_its_range_is_refused(name, value):
+    # audit24: the per-entry range check of list parameters could be removed unseen (the
+    # joint checks catch only some: a 1.5 rad/s initial bias passed)
+    spec = BY_NAME[name]
+    with pytest.raises(ParameterError, match=f'outside \\[{spec.low}, {spec.high}\\]'):
+        check_value(name, value)
+    assert check_value(name, [0.0] * 3) == [0.0] * 3
