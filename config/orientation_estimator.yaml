@@ -23,7 +23,9 @@
 # * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
 #
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
-# at start-up; the others can be changed live with `ros2 param set` (validated together).
+# at start-up; the others can be set live with `ros2 param set` (validated together). Those
+# marked [at reset] are read only when the filter (re-)aligns: a live change waits for the next
+# reset (the node's ~/reset service) or re-alignment, and the node says so.
 # This file is generated from orientation_estimator/params.py (SCHEMA):
 #   python -m orientation_estimator.ros.params > config/orientation_estimator.yaml
 
@@ -105,7 +107,7 @@
     #   why: from the Allan bias instability (8.1e-5 rad/s, median of the BROAD rests): the walk
     #   reaches it in about 30 s (1.4e-5·√30 = 7.7e-5 rad/s)
     gyro_bias_random_walk: 1.4e-05
-    # prior std of each gyro-bias axis, rad/s
+    # prior std of each gyro-bias axis, rad/s [at reset]
     #   default 0.01, range [1e-06, 1]
     gyro_bias_init_std: 0.01
     # gyro noise proportional to the rate (scale-factor, misalignment errors), √s
@@ -185,7 +187,7 @@
     # magnetic dip (inclination), rad, positive down, in [-π/2, π/2]; exactly -100 = learn while aligning
     #   default -100.0, range [-1.5708, 1.5708] or exactly -100 (learn it)
     mag_reference_dip: -100.0
-    # time of magnetometer samples averaged to learn the reference, s
+    # time of magnetometer samples averaged to learn the reference, s [at reset]
     #   default 1.0, range [0.01, 600]
     mag_reference_time: 1.0
     # rest detection: max gyro rate, rad/s
@@ -209,10 +211,10 @@
     #   heading. 1.1e-4: 6D 2.245°; 1e-3: 2.237° (shipped 2.193°); keeping that correction out (a
     #   heading-Schmidt tilt update): 2.240°
     rest_bias_noise_density: 0.004
-    # prior std of roll and pitch, rad
+    # prior std of roll and pitch, rad [at reset]
     #   default 0.5235987755982988, range [0.0001, 3.14159]
     init_tilt_std: 0.5235987755982988
-    # prior std of heading, rad
+    # prior std of heading, rad [at reset]
     #   default 3.141592653589793, range [0.0001, 6.28319]
     init_heading_std: 3.141592653589793
     # publish once the tilt std is below, rad
@@ -245,13 +247,13 @@
     # rigid_body: accelerometer bias drift, m/s³/√Hz
     #   default 0.0001, range [1e-09, 1]
     acc_bias_random_walk: 0.0001
-    # rigid_body: prior std of each accelerometer-bias axis, m/s²
+    # rigid_body: prior std of each accelerometer-bias axis, m/s² [at reset]
     #   default 0.1, range [1e-06, 10]
     acc_bias_init_std: 0.1
     # rigid_body: std of the zero-velocity update at rest, m/s (and of zero acceleration, m/s²)
     #   default 0.01, range [1e-06, 10]
     rest_velocity_std: 0.01
-    # initial gyro bias estimate, rad/s (x, y, z)
+    # initial gyro bias estimate, rad/s (x, y, z) [at reset]
     #   default [0.0, 0.0, 0.0], range [-1, 1]
     gyro_bias_init: [0.0, 0.0, 0.0]
     # gyroscope scale/misalignment correction, 3×3 row-major (corrected = matrix @ raw; the bias is of the corrected rate)

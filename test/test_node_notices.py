@@ -354,3 +354,75 @@ def test_latency_is_measured_only_on_wall_clock_stamps(tmp_path, wall_stamps):
                 assert 0.0 <= float(v['latency_p50_ms']) <= float(v['latency_max_ms']) < 1000.0
     finally:
         h.close()
+
+
+def test_a_live_change_read_only_at_alignment_says_when_it_applies():
+    """Review ux24 M1: `ros2 param set gyro_bias_init` said "successful" and changed nothing."""
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from orientation_estimator.ros.node import OrientationEstimatorNode
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    try:
+        n = OrientationEstimatorNode(context=ctx)
+        log = _Log()
+        n.get_logger = lambda: log
+        r = n.set_parameters([Parameter('gyro_bias_init', value=[0.1, 0.0, 0.0])])[0]
+        assert r.successful
+        assert r.reason == ('gyro_bias_init applies at the next reset (a re-alignment keeps the '
+                            'bias estimate); call the reset service to apply now (ros2 service '
+                            'call /orientation_estimator/reset std_srvs/srv/Trigger)'), r.reason
+        assert ('warning', r.reason) in log.lines
+        r = n.set_parameters([Parameter('init_tilt_std', value=0.1)])[0]
+        assert 'init_tilt_std applies at the next reset or re-alignment' in r.reason
+        log.lines.clear()
+        for p in (Parameter('gyro_noise_density', value=0.01),        # applies at once
+                  Parameter('gyro_bias_init', value=[0.1, 0.0, 0.0])):  # unchanged
+            r = n.set_parameters([p])[0]
+            assert r.successful and r.reason == '', r.reason
+        assert [m for level, m in log.lines if level == 'warning'] == []
+        r = n.set_parameters([Parameter('mag_reference_norm', value=5e-5)])[0]
+        assert 'mag_reference_norm applies at the next reset' in r.reason
+        r = n.set_parameters([Parameter('mag_reference_dip', value=1.0)])[0]   # now both given
+        assert r.successful and r.reason == '', r.reason
+        n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+ALIGNMENT_CASES = [
+    ('init_tilt_std', 'orientation'), ('init_heading_std', 'orientation_rate'),
+    ('gyro_bias_init', 'orientation'), ('gyro_bias_init_std', 'rigid_body'),
+    ('acc_bias_init_std', 'rigid_body'), ('mag_reference_time', 'orientation')]
+
+
+@pytest.mark.parametrize('name,model', ALIGNMENT_CASES)
+def test_alignment_keys_change_nothing_live_and_apply_at_a_reset(name, model):
+    """The table behind the M1 note: a live change of each key has no effect until a reset."""
+    import numpy as np
+    from orientation_estimator.core import make_filter, run_batch
+    from orientation_estimator.ros.params import defaults, ekf_params, validate
+    from orientation_estimator.ros.schema import AT_ALIGNMENT
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    assert name in AT_ALIGNMENT
+    rec = simulate(SimConfig(duration=8.0, seed=2, translation=0.5))
+    assert sorted(AT_ALIGNMENT) == sorted(n for n, _ in ALIGNMENT_CASES)
+    base = validate({**defaults(), 'model': model})
+    d = base[name]
+    changed = validate({**base, name: [0.02, -0.01, 0.01] if isinstance(d, list) else 0.2 * d})
+    half = len(rec.t) // 2                          # (the magnetometer at the IMU's stamps)
+
+    def run(live, reset):
+        f = make_filter(ekf_params(base))
+        run_batch(f.params, rec.t[:half], rec.gyr[:half], rec.acc[:half], rec.t[:half],
+                  rec.mag[:half], ekf=f)
+        f.set_params(ekf_params(live))
+        if reset:
+            f.reset()
+        r = run_batch(f.params, rec.t[half:], rec.gyr[half:], rec.acc[half:], rec.t[half:],
+                      rec.mag[half:], ekf=f)
+        return np.concatenate([np.asarray(r.q).ravel(), np.asarray(r.cov).ravel(),
+                               np.asarray(r.bias).ravel()])
+    # (a change re-discretises the process noise at once: equal to rounding, not bit for bit)
+    assert np.allclose(run(changed, False), run(base, False), rtol=0.0, atol=1e-12)
+    assert not np.allclose(run(changed, True), run(base, True), rtol=0.0, atol=1e-6)

@@ -43,7 +43,7 @@ from .diagnostics import Diagnostics
 from .params import (BY_NAME, NODE_NAME, ROS_KEYS, SCHEMA, ParameterError, defaults,
                      file_entries, file_sources, resolve, ros_params_files, validate)
 from .pipeline import Pipeline
-from .schema import READ_BY
+from .schema import AT_ALIGNMENT, READ_BY, RESET_HINT, alignment_notes
 from .tf import make_broadcaster, transform
 from .timeline import BACKWARDS_RESET_NS
 from .world import frame_convention_warning
@@ -63,6 +63,8 @@ def _descriptor(p) -> ParameterDescriptor:
     d = ParameterDescriptor(description=p.description, read_only=p.read_only)
     if p.read_only:
         d.description += f' (read-only: set at start-up, -p {p.name}:=... or a params file)'
+    elif p.name in AT_ALIGNMENT:
+        d.description += f' (a live change applies at {AT_ALIGNMENT[p.name]})'
     if isinstance(p.default, list):
         d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
     elif isinstance(p.default, bool):
@@ -229,19 +231,46 @@ class OrientationEstimatorNode(Node):
             changes[p.name] = list(p.value) if isinstance(spec.default, list) else p.value
         if not changes:
             return SetParametersResult(successful=True)
+        before = self.pipeline.values
         try:
             self.pipeline.set_tunables(changes)
         except (ParameterError, ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.get_logger().info(f'parameters changed: {changes}')
+        # (ros2 param load of the file the node runs sets every key: a note for changes only)
+        changed = {k: v for k, v in changes.items() if _plain(before[k]) != _plain(v)}
         model = self.pipeline.model
-        unread = sorted(k for k in changes if model not in READ_BY.get(k, (model,)))
+        unread = sorted(k for k in changed if model not in READ_BY.get(k, (model,)))
+        notes = []
         if unread:
-            self.get_logger().warning(
-                f'the running model {model} does not read ' + ', '.join(
-                    f'{k} (read by {" and ".join(READ_BY[k])})' for k in unread)
+            notes.append(f'the running model {model} does not read ' + ', '.join(
+                f'{k} (read by {" and ".join(READ_BY[k])})' for k in unread)
                 + ': accepted, no effect')
-        return SetParametersResult(successful=True)
+        later = alignment_notes({k: v for k, v in changed.items() if k not in unread},
+                                self.pipeline.values)
+        if later:
+            notes.append('; '.join(later) + '; '
+                         + RESET_HINT.format(node=self.get_fully_qualified_name()))
+        for note in notes:
+            self.get_logger().warning(note)
+        self._set_notes = '; '.join(notes)
+        return SetParametersResult(successful=True, reason=self._set_notes)
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """Set parameters as rclpy does; a success's reason is the notes of the change.
+
+        rclpy 7.1 returns a successful on-set callback's result without its reason, and its
+        parameter services (``ros2 param set``, ``load``) call this method.
+        """
+        self._set_notes = ''
+        result = super().set_parameters_atomically(parameter_list)
+        if result.successful and self._set_notes:
+            result.reason = self._set_notes
+        return result
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        """Set each parameter on its own, as rclpy does, with :meth:`set_parameters_atomically`."""
+        return [self.set_parameters_atomically([p]) for p in parameter_list]
 
     # -- callbacks -----------------------------------------------------------------------------
 

@@ -19,8 +19,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import yaml
 
 from ..core import MODELS, EkfParams  # noqa: F401 (MODELS: re-exported beside the schema)
-from .schema import (BY_NAME, EKF_FIELDS, NOT_SEARCHED, SCHEMA, SEARCH_SPACE,  # noqa: F401
-                     WHY, Param, SearchRange)
+from .schema import (AT_ALIGNMENT, BY_NAME, EKF_FIELDS, NOT_SEARCHED, SCHEMA,  # noqa: F401
+                     SEARCH_SPACE, WHY, Param, SearchRange)
 
 NODE_NAME = 'orientation_estimator'
 
@@ -411,7 +411,9 @@ YAML_HEADER = """\
 # * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
 #
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
-# at start-up; the others can be changed live with `ros2 param set` (validated together).
+# at start-up; the others can be set live with `ros2 param set` (validated together). Those
+# marked [at reset] are read only when the filter (re-)aligns: a live change waits for the next
+# reset (the node's ~/reset service) or re-alignment, and the node says so.
 # This file is generated from orientation_estimator/params.py (SCHEMA):
 #   python -m orientation_estimator.ros.params > config/orientation_estimator.yaml
 """
@@ -461,7 +463,7 @@ def render_yaml(values: Mapping[str, Any] | None = None) -> str:
             rng = f', range [{p.low:g}, {p.high:g}]'
             if p.learn is not None:
                 rng += f' or exactly {p.learn:g} (learn it)'
-        ro = ' [read-only]' if p.read_only else ''
+        ro = ' [read-only]' if p.read_only else ' [at reset]' if p.name in AT_ALIGNMENT else ''
         lines.append(f'    # {p.description}{ro}')
         lines.append(f'    #   default {yaml_value(p.default)}{rng}')
         if p.name in WHY:

@@ -360,3 +360,36 @@ WHY: dict[str, str] = {
         'correction out (a heading-Schmidt tilt update): 2.240°',
 }
 """Why a tunable has its default (measured on BROAD; rendered into the params file)."""
+
+RESET_HINT = ('call the reset service to apply now (ros2 service call {node}/reset '
+              'std_srvs/srv/Trigger)')
+"""What the node says after a live change of a key in :data:`AT_ALIGNMENT` (``{node}``: its
+fully qualified name)."""
+
+AT_ALIGNMENT: dict[str, str] = {
+    'init_tilt_std': 'the next reset or re-alignment (a gap over max_dt)',
+    'init_heading_std': 'the next reset or re-alignment (a gap over max_dt)',
+    'gyro_bias_init': 'the next reset (a re-alignment keeps the bias estimate)',
+    'gyro_bias_init_std': 'the next reset (a re-alignment keeps the bias variance)',
+    'acc_bias_init_std': 'the next reset (a re-alignment keeps the bias variance)',
+    'mag_reference_time': 'the next learning of the magnetometer reference (a reset, or a new '
+                          'mag_hard_iron / mag_soft_iron)',
+}
+"""Tunables read only when the filter (re-)aligns: a live change is kept for then (checked by
+changing each live and after a reset: ``test_node_notices``); the node says so."""
+
+
+def alignment_notes(changed: dict[str, Any], values: dict[str, Any]) -> list[str]:
+    """Return a note for each key of ``changed`` that takes effect only at a (re-)alignment.
+
+    ``values`` are all the parameters after the change. ``mag_reference_norm`` and
+    ``mag_reference_dip`` apply at once when both are given, else at the next reset.
+    """
+    when = {k: AT_ALIGNMENT[k] for k in changed if k in AT_ALIGNMENT}
+    given = values['mag_reference_norm'] > 0 and values['mag_reference_dip'] != -100.0
+    pair = ('mag_reference_norm', 'mag_reference_dip')
+    for k, other in zip(pair, pair[::-1]):
+        if k in changed and not given:
+            when[k] = (f'the next reset (the reference is learnt then; with {other} also '
+                       'given it applies at once)')
+    return [f'{k} applies at {w}' for k, w in when.items()]
