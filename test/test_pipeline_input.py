@@ -152,3 +152,28 @@ def test_an_implausible_value_on_a_fresh_stamp_is_dropped(gyr, acc):
     p, ref = with_extra(between_299_and_300)
     assert p.counts['implausible_value'] == 1
     assert same(p, ref)
+
+
+@pytest.mark.parametrize('frame,field,fix', [
+    ('mag_link', [2e-5, 0.0, -4e-5], '-p mag_frame_id:=mag_link if its axes are the IMU'),
+    ('imu_link', [20.0, 0.0, -40.0], 'rescale the driver to tesla'),          # µT
+])
+def test_a_magnetometer_always_dropped_says_what_it_costs_and_the_fix(frame, field, fix):
+    """Review ux24 M2, M3: a foreign frame_id or µT gave no valid orientation, and one hint."""
+    from bagtools import mag_raw
+    from orientation_estimator.ros.diagnostics import Diagnostics
+    warned = []
+    p = Pipeline({}, warn=warned.append)
+    d = Diagnostics(p, 0, 0.0, 5.0, '/imu/mag')
+    for k, raw in enumerate(still(300)):
+        p.on_imu(raw)
+        if k % 10 == 5:
+            p.on_mag(mag_raw(T0 + int(k * 1e7) + 1, frame, field))
+    d.note_inputs(3_000_000_000)
+    msg = d.report(3_000_000_000).message
+    assert not p.ekf.aligned and p.mag_used == 0
+    assert len(warned) == 1, warned
+    assert 'the orientation never becomes valid' in warned[0], warned[0]
+    assert fix in warned[0] and 'or use_mag:=false for 6D output' in warned[0], warned[0]
+    assert msg.startswith('aligning (orientation not yet valid); magnetometer ') and (
+        'use_mag: false for 6D' in msg), msg

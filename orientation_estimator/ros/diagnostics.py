@@ -113,7 +113,10 @@ class Diagnostics:
         dropped = {k: n for k, n in window.items() if k not in NOT_DROPS}
         gyro_only = {k: n for k, n in window.items() if k in GYRO_ONLY}
         why = {'gap': 'a gap in the IMU data longer than max_dt: re-aligned',
-               'mag_units': 'magnetometer not in tesla'}
+               'mag_units': 'magnetometer not in tesla (rescale the driver; use_mag: false '
+                            'for 6D)',
+               'mag_unexpected_frame': "magnetometer frame_id not the IMU's (set mag_frame_id "
+                                       "if its axes are the IMU's; use_mag: false for 6D)"}
         causes = [text for k, text in why.items() if window.get(k)]
         resets = window.get('resets')
         if resets:

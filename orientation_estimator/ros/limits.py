@@ -28,3 +28,14 @@ def acc_units_message(a: float, g: float) -> str:
     """Return the warning (and diagnostics reason) of ``acc_units``."""
     return (f'accelerometer reads {a:.2f} m/s² at rest, gravity {g:.2f} m/s²: not in m/s² (g?) '
             'or `gravity` wrong')
+
+
+def mag_drop_advice(fix: str, aligned: bool) -> str:
+    """Return what dropping every magnetometer message does (9D), and ``fix`` with the 6D way.
+
+    Appended to the ``mag_units`` and ``mag_unexpected_frame`` warnings (review ux24 M2, M3).
+    """
+    if aligned:
+        return f'the heading is not corrected while they are dropped: {fix}'
+    return (f'while every one is dropped the orientation never becomes valid (use_mag: true; '
+            f'no TF): {fix}, or use_mag:=false for 6D output')

@@ -20,7 +20,8 @@ from .cdr import is_finite
 from ..core import CalibrationNotices, Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
-from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off
+from .limits import (ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off,
+                     mag_drop_advice)
 from .timeline import BACKWARDS_RESET_NS, RESTART_CONFIRM, forward_limit, learn_period
 from .summary import COUNT_PREFIX, GYRO_ONLY, summarise  # noqa: F401 (re-exported)
 from .world import rotate_cov, world_rotation
@@ -352,7 +353,9 @@ class Pipeline:
         if not (lo <= n <= hi):
             hint = ' (µT or gauss instead of tesla?)' if n > hi else ' (nT instead of tesla?)'
             self._reject('mag_units', f'magnetic field norm {n:.3g} T is implausible{hint}; '
-                         'sensor_msgs/MagneticField is in tesla; message dropped')
+                         'sensor_msgs/MagneticField is in tesla; message dropped; '
+                         + mag_drop_advice('rescale the driver to tesla (1 µT = 1e-6 T, 1 G '
+                                           '= 1e-4 T)', self.ekf.aligned))
             return False
         if self.epoch_ns is None:
             if not self.imu_unfused:
@@ -362,8 +365,11 @@ class Pipeline:
             return False
         frame = self.values['mag_frame_id'] or self.frame_id
         if m.frame_id != frame:
+            fix = (f"-p mag_frame_id:={m.frame_id} if its axes are the IMU's, else fix the "
+                   "driver's frame_id" if m.frame_id else "set the driver's frame_id")
             self._reject('mag_unexpected_frame', f'magnetometer message in frame '
-                         f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id)')
+                         f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id); '
+                         + mag_drop_advice(fix, self.ekf.aligned))
             return False
         ns = m.stamp_ns
         if ns == 0:
