@@ -177,3 +177,20 @@ def test_a_magnetometer_always_dropped_says_what_it_costs_and_the_fix(frame, fie
     assert fix in warned[0] and 'or use_mag:=false for 6D output' in warned[0], warned[0]
     assert msg.startswith('aligning (orientation not yet valid); magnetometer ') and (
         'use_mag: false for 6D' in msg), msg
+
+
+def test_a_fifo_burst_stamped_with_one_time_is_named_with_constant_dt():
+    """Review ux24 M4: 4 samples per read, one stamp: 3 of 4 dropped as a bare "duplicate"."""
+    from orientation_estimator.ros.params import resolve
+    warned = []
+    p = Pipeline({'use_mag': False}, warn=warned.append)
+    for k in range(40):
+        p.on_imu(imu_raw(T0 + (k // 4) * 40_000_000, 'imu_link', [0.001, -0.002, 0.0005],
+                         [0.0, 0.0, 9.81]))
+    assert p.counts['duplicate_stamp'] == 30 and p.imu_out == 10
+    assert len(warned) == 1 and 'FIFO burst' in warned[0], warned
+    assert 'constant_dt is not supported' in warned[0], warned
+    at_start = []
+    resolve([('constant_dt', 0.01, True)], at_start.append)
+    assert len(at_start) == 1 and 'FIFO burst' in at_start[0] and 'duplicate_stamp' in (
+        at_start[0]), at_start

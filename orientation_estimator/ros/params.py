@@ -114,7 +114,9 @@ MADGWICK: dict[str, tuple[Any, str]] = {
     'gain': (_NEUTRAL, 'the EKF weighs the accelerometer by acc_noise_density instead'),
     'zeta': (_NEUTRAL, 'the gyro bias is a state here (gyro_bias_random_walk)'),
     'stateless': (False, 'this node always filters'),
-    'constant_dt': (0.0, 'the time step always comes from header stamps'),
+    'constant_dt': (0.0, 'the time step always comes from header stamps (a driver stamping a '
+                    'FIFO burst of samples with one time loses all but one of each burst, as '
+                    'duplicate_stamp: stamp each sample at its own time)'),
     'publish_debug_topics': (False, 'the diagnostics carry the filter internals'),
     'orientation_stddev': (0.0, "the published orientation covariance is the EKF's own"),
     'remove_gravity_vector': (False, 'linear_acceleration is passed through as measured'),

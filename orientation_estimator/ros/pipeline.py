@@ -29,6 +29,10 @@ from .world import rotate_cov, world_rotation
 WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
 
+FIFO_HINT = ('; a driver stamping a FIFO burst of samples with one read time? All but one of '
+             'each burst are lost: stamp each at its own time (constant_dt is not supported)')
+"""Added to the duplicate-stamp warning (review ux24 M4)."""
+
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
 
@@ -206,7 +210,7 @@ class Pipeline:
         if last - BACKWARDS_RESET_NS <= ns <= last:
             key = 'duplicate_stamp' if ns == last else 'out_of_order'
             self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
-                         f'({(ns - last) * 1e-9:+.6f} s)')
+                         f'({(ns - last) * 1e-9:+.6f} s)' + (FIFO_HINT if ns == last else ''))
             return None
         held = self.held
         if held and not (held[-1].stamp_ns < ns <= held[-1].stamp_ns + self._max_dt_ns):
