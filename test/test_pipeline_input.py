@@ -194,3 +194,33 @@ def test_a_fifo_burst_stamped_with_one_time_is_named_with_constant_dt():
     resolve([('constant_dt', 0.01, True)], at_start.append)
     assert len(at_start) == 1 and 'FIFO burst' in at_start[0] and 'duplicate_stamp' in (
         at_start[0]), at_start
+
+
+@pytest.mark.parametrize('frame,child,key,says', [
+    ('', '', 'frame_id_empty', 'set child_frame (-p child_frame:=imu_link)'),
+    ('/imu_link', '', 'frame_id_slash', "starts with '/'"),
+    ('', 'imu', 'frame_id_empty', "/tf and odometry use child_frame 'imu'"),
+])
+def test_a_frame_id_tf2_cannot_use_is_warned_and_counted(frame, child, key, says):
+    """Review ux24 M6: an empty frame_id went out on /tf and imu/data without a word."""
+    from orientation_estimator.ros.diagnostics import Diagnostics
+    warned = []
+    p = Pipeline({'use_mag': False, 'child_frame': child}, warn=warned.append)
+    d = Diagnostics(p, 0, 0.0, 5.0, '/imu/mag')
+    for k in range(300):
+        p.on_imu(imu_raw(T0 + k * 10_000_000, frame, [0.001, -0.002, 0.0005], [0.0, 0.0, 9.81]))
+    assert p.imu_out == 300 and p.counts[key] == 300
+    assert len(warned) == 1 and says in warned[0] and 'tf2' in warned[0], warned
+    assert p.summary()[f'used_{key}'] == 300
+    d.note_inputs(3_000_000_000)
+    rep = d.report(3_000_000_000)
+    assert 'IMU frame_id' in rep.message and 'dropped' not in rep.message, rep.message
+    assert rep.values[f'window_{key}'] == 300
+
+
+def test_a_usable_frame_id_gives_no_frame_warning():
+    warned = []
+    p = Pipeline({'use_mag': False}, warn=warned.append)
+    for raw in still(50):
+        p.on_imu(raw)
+    assert warned == [] and not any(k.startswith('frame_id') for k in p.counts)

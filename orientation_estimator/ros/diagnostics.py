@@ -27,7 +27,7 @@ RATE_LOW = 0.5
 """The IMU rate over a window below this share of the expected rate is a WARN."""
 
 NOT_DROPS = ('resets', 'no_linear_acceleration', 'published_late', 'mag_before_imu',
-             'acc_units', 'gap', 'stamp_jump') + GYRO_ONLY
+             'acc_units', 'gap', 'stamp_jump', 'frame_id_empty', 'frame_id_slash') + GYRO_ONLY
 """Counts that are events or used messages, not dropped input."""
 
 
@@ -115,6 +115,10 @@ class Diagnostics:
         why = {'gap': 'a gap in the IMU data longer than max_dt: re-aligned',
                'mag_units': 'magnetometer not in tesla (rescale the driver; use_mag: false '
                             'for 6D)',
+               'frame_id_empty': 'IMU frame_id empty (tf2 rejects it: child_frame or the '
+                                 'driver)',
+               'frame_id_slash': "IMU frame_id starts with '/' (tf2 refuses it: child_frame or "
+                                 'the driver)',
                'mag_unexpected_frame': "magnetometer frame_id not the IMU's (set mag_frame_id "
                                        "if its axes are the IMU's; use_mag: false for 6D)"}
         causes = [text for k, text in why.items() if window.get(k)]

@@ -39,3 +39,25 @@ def mag_drop_advice(fix: str, aligned: bool) -> str:
         return f'the heading is not corrected while they are dropped: {fix}'
     return (f'while every one is dropped the orientation never becomes valid (use_mag: true; '
             f'no TF): {fix}, or use_mag:=false for 6D output')
+
+
+def frame_id_problem(frame: str) -> str | None:
+    """Return the count key of an IMU frame_id that tf2 cannot use, or None (review ux24 M6)."""
+    if not frame:
+        return 'frame_id_empty'
+    return 'frame_id_slash' if frame.startswith('/') else None
+
+
+def frame_id_message(key: str, frame: str, child_frame: str) -> str:
+    """Return the warning of a :func:`frame_id_problem` ``key`` of the IMU ``frame``."""
+    if key == 'frame_id_empty':
+        what = ('IMU frame_id is empty: tf2 listeners reject a transform without a child frame '
+                '(TF_NO_CHILD_FRAME_ID)')
+    else:
+        what = (f"IMU frame_id {frame!r} starts with '/': tf2 frame ids cannot (a lookup of "
+                'it fails)')
+    if child_frame:
+        return (f'{what}; /tf and odometry use child_frame {child_frame!r}, imu/data carries '
+                "the driver's frame_id: fix the driver")
+    return (f'{what}, and /tf, odometry and imu/data carry it: set child_frame (-p '
+            'child_frame:=imu_link) for /tf and odometry, or fix the driver')

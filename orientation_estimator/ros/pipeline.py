@@ -21,7 +21,7 @@ from ..core import CalibrationNotices, Estimate, Reject, Status, make_filter, ro
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
 from .limits import (ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off,
-                     mag_drop_advice)
+                     frame_id_message, frame_id_problem, mag_drop_advice)
 from .timeline import BACKWARDS_RESET_NS, RESTART_CONFIRM, forward_limit, learn_period
 from .summary import COUNT_PREFIX, GYRO_ONLY, summarise  # noqa: F401 (re-exported)
 from .world import rotate_cov, world_rotation
@@ -73,6 +73,7 @@ class Pipeline:
         self.last_imu_ns: int | None = None
         self.last_mag_ns: int | None = None
         self.frame_id: str | None = self.values['expected_frame_id'] or None
+        self._frame_key: str | None = None           # frame_id_problem of frame_id, once known
         self.mag_pending: list[tuple[int, tuple[float, float, float]]] = []
         self.last_pose: tuple[tuple[float, ...], tuple[float, ...]] = (
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
@@ -317,6 +318,11 @@ class Pipeline:
         self.last_imu_ns = ns
         if self.frame_id is None:
             self.frame_id = m.frame_id               # the frame of the first fused message
+        if self._frame_key is None:
+            self._frame_key = frame_id_problem(self.frame_id) or ''
+        if self._frame_key:                          # counted (used), warned every 5 s
+            self._reject(self._frame_key, frame_id_message(self._frame_key, self.frame_id,
+                                                           self.values['child_frame']))
         self.imu_out += 1
         self.imu_in_at_fuse = self.imu_in
         return self._encode(m)

@@ -10,7 +10,8 @@ GYRO_ONLY = ('non_finite_acc', 'zero_acc')
 """Counts of IMU messages used without their accelerometer (gyro-only), not dropped."""
 
 COUNT_PREFIX = {**dict.fromkeys(GYRO_ONLY + ('no_linear_acceleration',), 'gyro_only_'),
-                'acc_units': 'used_', 'published_late': '',
+                'acc_units': 'used_', 'frame_id_empty': 'used_', 'frame_id_slash': 'used_',
+                'published_late': '',
                 'resets': 'event_', 'gap': 'event_'}
 """The summary's name prefix of counts of used messages and of events (the others, input
 messages dropped: ``dropped_``). ``event_resets`` and ``event_gap`` were ``dropped_resets``
