@@ -409,3 +409,17 @@ def test_an_exception_in_the_batch_encoder_leaves_the_pipeline_as_it_was(tmp_pat
     assert res.imu_out == clean.imu_out, res.summary
     assert res.stamps_ns == clean.stamps_ns
     assert np.array_equal(np.array(res.q), np.array(clean.q))
+
+
+@pytest.mark.parametrize('frame', ['', '/imu_link'])
+def test_a_frame_id_tf2_cannot_use_is_counted_on_the_batch_path_too(frame):
+    """Review ux24 M6: the per-message path counts such a frame; replay's runs must as well."""
+    stream = [(k, imu_raw(m.stamp_ns, frame, m.gyr, m.acc) if k == IMU
+               else mag_raw(m.stamp_ns, frame, m.mag))
+              for k, m in ((k, cdr.decode_imu(r) if k == IMU else cdr.decode_mag(r))
+                           for k, r in sim_stream(seconds=3.0))]
+    ref, ref_out = one_at_a_time({}, stream)
+    p, out, _ = in_runs({}, stream, 500)
+    assert [tuple(o) for o in out] == [tuple(o) for o in ref_out]
+    assert_same(ref, p)
+    assert ref.counts['frame_id_empty' if not frame else 'frame_id_slash'] == ref.imu_out

@@ -29,7 +29,7 @@ import numpy as np
 from . import cdr
 from ..core import Reject, Status
 from .odometry import UNKNOWN_VARIANCE
-from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_off
+from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_off, frame_id_problem
 from .pipeline import MAX_PENDING_MAG, Pipeline
 from .timeline import BACKWARDS_RESET_NS, learn_period
 
@@ -58,8 +58,8 @@ class _Abort(Exception):
 
 def _imu_ok(pipe: Pipeline, frame: str, ns: np.ndarray, f: np.ndarray) -> bool:
     """Whether no stateless check of ``on_imu_msg`` / ``_fuse`` fires for these IMU rows."""
-    if pipe.frame_id is not None and frame != pipe.frame_id:
-        return False
+    if (pipe.frame_id is not None and frame != pipe.frame_id) or frame_id_problem(frame):
+        return False                                 # (the latter counted per message)
     gyr, acc, acc_cov0 = f[:, 13:16], f[:, 25:28], f[:, 28]
     if not (np.all(ns != 0) and np.all(f[:, 16] != -1.0) and np.all(acc_cov0 != -1.0)
             and np.isfinite(gyr).all() and np.isfinite(acc).all()):
