@@ -113,3 +113,36 @@ def test_the_node_process_keeps_blas_to_one_thread():
     if counts['numpy first'] == counts['numpy first, one thread']:
         pytest.skip(f'numpy starts no BLAS threads here ({counts}): nothing to prevent')
     assert counts['node first'] == counts['numpy first, one thread'], counts
+
+
+def test_the_params_file_names_the_module_it_is_generated_from():
+    """Review ux24 L1: it named orientation_estimator/params.py, which does not exist."""
+    import re
+    from conftest import REPO
+    from orientation_estimator.ros.params import render_yaml
+    m = re.search(r'generated from (\S+) \(SCHEMA\)', render_yaml())
+    assert m and (REPO / m.group(1)).is_file(), m
+
+
+def test_replay_warns_of_a_ned_world_under_an_enu_frame_name(tmp_path):
+    """Review ux24 L7: the node warns, replay (the same values, warnings, errors) did not."""
+    from bagtools import write_sim_bag
+    from orientation_estimator.tools.playback import replay_bag
+    from orientation_estimator.tools.sim import SimConfig
+    bag = write_sim_bag(tmp_path / 'sim', SimConfig(duration=2.0))
+    warned = []
+    replay_bag(bag, {'world_frame': 'ned'}, warn=warned.append)
+    assert any("fixed_frame 'odom' has no '_ned' suffix" in w for w in warned), warned
+    warned.clear()
+    replay_bag(bag, {}, warn=warned.append)
+    assert not any('suffix' in w for w in warned), warned
+
+
+def test_simulate_help_shows_the_defaults(capsys):
+    """Review ux24 L8: `--duration DURATION  s`, no default."""
+    import pytest
+    from orientation_estimator.tools import simulate
+    with pytest.raises(SystemExit):
+        simulate.main(['--help'])
+    out = capsys.readouterr().out
+    assert '(default: 60.0)' in out and '(default: None)' not in out, out

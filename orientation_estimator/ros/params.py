@@ -416,7 +416,7 @@ YAML_HEADER = """\
 # at start-up; the others can be set live with `ros2 param set` (validated together). Those
 # marked [at reset] are read only when the filter (re-)aligns: a live change waits for the next
 # reset (the node's ~/reset service) or re-alignment, and the node says so.
-# This file is generated from orientation_estimator/params.py (SCHEMA):
+# This file is generated from orientation_estimator/ros/schema.py (SCHEMA):
 #   python -m orientation_estimator.ros.params > config/orientation_estimator.yaml
 """
 

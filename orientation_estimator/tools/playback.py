@@ -28,6 +28,7 @@ from ..eval import groundtruth
 from ..ros.params import load_params_files, parse_override, shipped_params_file
 from ..ros.batch import IMU, MAG, run_chunk
 from ..ros.pipeline import Pipeline
+from ..ros.world import frame_convention_warning
 
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
 GT_POSITION_TOPIC = '/ground_truth/odometry'
@@ -153,6 +154,9 @@ def replay_bag(path: str | Path, values: dict[str, Any] | None = None,
     p = bag_path(path)
     pipe = Pipeline(values or {}, warn=warn)
     v = pipe.values
+    frame_note = frame_convention_warning(v)         # as the node warns at start-up
+    if frame_note and warn is not None:
+        warn(frame_note)
     reader = open_bag(p)
     res = ReplayResult()
     writer = None

@@ -152,6 +152,16 @@ def write_bag(path: str | Path, rec: SimRecording, mag_rate: float | None = None
     return path
 
 
+class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Help with each option's default, except the empty ones (None, a flag's False, [])."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        d = action.default
+        if d is None or d is False or d == []:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def add_disturbance_args(ap: argparse.ArgumentParser) -> None:
     """Add the disturbance options of :class:`~orientation_estimator.tools.sim.SimConfig`."""
     d = SimConfig()
@@ -225,7 +235,8 @@ def disturbance_kwargs(a: argparse.Namespace) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Run the ``simulate`` command line."""
     d = SimConfig()
-    ap = argparse.ArgumentParser(prog='simulate', description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog='simulate', description=__doc__.splitlines()[0],
+                                 formatter_class=_DefaultsHelp)
     # teslas come as -6e-6: argparse takes only -6 and -0.5 for negative numbers, not options
     ap._negative_number_matcher = re.compile(r'^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$')
     ap.add_argument('output', help='bag directory to write (must not exist)')
@@ -250,8 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--gyro-noise', type=float, default=d.gyro_noise, help='per sample, rad/s')
     ap.add_argument('--acc-noise', type=float, default=d.acc_noise, help='per sample, m/s²')
     ap.add_argument('--mag-noise', type=float, default=d.mag_noise, help='per sample, T')
-    ap.add_argument('--seed', type=int, default=d.seed)
-    ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    ap.add_argument('--seed', type=int, default=d.seed, help='random seed')
+    ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                    help='bag storage format')
     ap.add_argument('--ground-truth-type', choices=tuple(GROUND_TRUTH),
                     default='QuaternionStamped',
                     help='ground-truth message: QuaternionStamped on /ground_truth/orientation '
