@@ -230,3 +230,75 @@ def test_a_warning_of_one_kind_is_given_at_most_every_5_s(monkeypatch):
                          [0.0, 0.0, 9.81]))
     nan = [w for w in warned if 'NaN/inf angular velocity' in w]
     assert p.counts['non_finite'] == 5 and len(nan) == 3, warned
+
+
+@pytest.mark.parametrize('frame,field,fix', [
+    ('mag_link', [2e-5, 0.0, -4e-5], '-p mag_frame_id:=mag_link if its axes are the IMU'),
+    ('imu_link', [20.0, 0.0, -40.0], 'rescale the driver to tesla'),          # µT
+])
+def test_a_magnetometer_always_dropped_says_what_it_costs_and_the_fix(frame, field, fix):
+    """Review ux24 M2, M3: a foreign frame_id or µT gave no valid orientation, and one hint."""
+    from bagtools import mag_raw
+    from orientation_estimator.ros.diagnostics import Diagnostics
+    warned = []
+    p = Pipeline({}, warn=warned.append)
+    d = Diagnostics(p, 0, 0.0, 5.0, '/imu/mag')
+    for k, raw in enumerate(still(300)):
+        p.on_imu(raw)
+        if k % 10 == 5:
+            p.on_mag(mag_raw(T0 + int(k * 1e7) + 1, frame, field))
+    d.note_inputs(3_000_000_000)
+    msg = d.report(3_000_000_000).message
+    assert not p.ekf.aligned and p.mag_used == 0
+    assert len(warned) == 1, warned
+    assert 'the orientation never becomes valid' in warned[0], warned[0]
+    assert fix in warned[0] and 'or use_mag:=false for 6D output' in warned[0], warned[0]
+    assert msg.startswith('aligning (orientation not yet valid); magnetometer ') and (
+        'use_mag: false for 6D' in msg), msg
+
+
+def test_a_fifo_burst_stamped_with_one_time_is_named_with_constant_dt():
+    """Review ux24 M4: 4 samples per read, one stamp: 3 of 4 dropped as a bare "duplicate"."""
+    from orientation_estimator.ros.params import resolve
+    warned = []
+    p = Pipeline({'use_mag': False}, warn=warned.append)
+    for k in range(40):
+        p.on_imu(imu_raw(T0 + (k // 4) * 40_000_000, 'imu_link', [0.001, -0.002, 0.0005],
+                         [0.0, 0.0, 9.81]))
+    assert p.counts['duplicate_stamp'] == 30 and p.imu_out == 10
+    assert len(warned) == 1 and 'FIFO burst' in warned[0], warned
+    assert 'constant_dt is not supported' in warned[0], warned
+    at_start = []
+    resolve([('constant_dt', 0.01, True)], at_start.append)
+    assert len(at_start) == 1 and 'FIFO burst' in at_start[0] and 'duplicate_stamp' in (
+        at_start[0]), at_start
+
+
+@pytest.mark.parametrize('frame,child,key,says', [
+    ('', '', 'frame_id_empty', 'set child_frame (-p child_frame:=imu_link)'),
+    ('/imu_link', '', 'frame_id_slash', "starts with '/'"),
+    ('', 'imu', 'frame_id_empty', "/tf and odometry use child_frame 'imu'"),
+])
+def test_a_frame_id_tf2_cannot_use_is_warned_and_counted(frame, child, key, says):
+    """Review ux24 M6: an empty frame_id went out on /tf and imu/data without a word."""
+    from orientation_estimator.ros.diagnostics import Diagnostics
+    warned = []
+    p = Pipeline({'use_mag': False, 'child_frame': child}, warn=warned.append)
+    d = Diagnostics(p, 0, 0.0, 5.0, '/imu/mag')
+    for k in range(300):
+        p.on_imu(imu_raw(T0 + k * 10_000_000, frame, [0.001, -0.002, 0.0005], [0.0, 0.0, 9.81]))
+    assert p.imu_out == 300 and p.counts[key] == 300
+    assert len(warned) == 1 and says in warned[0] and 'tf2' in warned[0], warned
+    assert p.summary()[f'used_{key}'] == 300
+    d.note_inputs(3_000_000_000)
+    rep = d.report(3_000_000_000)
+    assert 'IMU frame_id' in rep.message and 'dropped' not in rep.message, rep.message
+    assert rep.values[f'window_{key}'] == 300
+
+
+def test_a_usable_frame_id_gives_no_frame_warning():
+    warned = []
+    p = Pipeline({'use_mag': False}, warn=warned.append)
+    for raw in still(50):
+        p.on_imu(raw)
+    assert warned == [] and not any(k.startswith('frame_id') for k in p.counts)

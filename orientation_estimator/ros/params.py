@@ -19,8 +19,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import yaml
 
 from ..core import MODELS, EkfParams  # noqa: F401 (MODELS: re-exported beside the schema)
-from .schema import (BY_NAME, EKF_FIELDS, NOT_SEARCHED, SCHEMA, SEARCH_SPACE,  # noqa: F401
-                     WHY, Param, SearchRange)
+from .schema import (AT_ALIGNMENT, BY_NAME, EKF_FIELDS, NOT_SEARCHED, SCHEMA,  # noqa: F401
+                     SEARCH_SPACE, WHY, Param, SearchRange)
 
 NODE_NAME = 'orientation_estimator'
 
@@ -114,7 +114,9 @@ MADGWICK: dict[str, tuple[Any, str]] = {
     'gain': (_NEUTRAL, 'the EKF weighs the accelerometer by acc_noise_density instead'),
     'zeta': (_NEUTRAL, 'the gyro bias is a state here (gyro_bias_random_walk)'),
     'stateless': (False, 'this node always filters'),
-    'constant_dt': (0.0, 'the time step always comes from header stamps'),
+    'constant_dt': (0.0, 'the time step always comes from header stamps (a driver stamping a '
+                    'FIFO burst of samples with one time loses all but one of each burst, as '
+                    'duplicate_stamp: stamp each sample at its own time)'),
     'publish_debug_topics': (False, 'the diagnostics carry the filter internals'),
     'orientation_stddev': (0.0, "the published orientation covariance is the EKF's own"),
     'remove_gravity_vector': (False, 'linear_acceleration is passed through as measured'),
@@ -411,8 +413,10 @@ YAML_HEADER = """\
 # * Magnetic field in tesla (sensor_msgs/MagneticField); µT input is refused with a warning.
 #
 # Every key: meaning, unit, default, range. Keys marked [read-only] are structural: set them
-# at start-up; the others can be changed live with `ros2 param set` (validated together).
-# This file is generated from orientation_estimator/params.py (SCHEMA):
+# at start-up; the others can be set live with `ros2 param set` (validated together). Those
+# marked [at reset] are read only when the filter (re-)aligns: a live change waits for the next
+# reset (the node's ~/reset service) or re-alignment, and the node says so.
+# This file is generated from orientation_estimator/ros/schema.py (SCHEMA):
 #   python -m orientation_estimator.ros.params > config/orientation_estimator.yaml
 """
 
@@ -461,7 +465,7 @@ def render_yaml(values: Mapping[str, Any] | None = None) -> str:
             rng = f', range [{p.low:g}, {p.high:g}]'
             if p.learn is not None:
                 rng += f' or exactly {p.learn:g} (learn it)'
-        ro = ' [read-only]' if p.read_only else ''
+        ro = ' [read-only]' if p.read_only else ' [at reset]' if p.name in AT_ALIGNMENT else ''
         lines.append(f'    # {p.description}{ro}')
         lines.append(f'    #   default {yaml_value(p.default)}{rng}')
         if p.name in WHY:

@@ -20,13 +20,18 @@ from .cdr import is_finite
 from ..core import CalibrationNotices, Estimate, Reject, Status, make_filter, rotation
 from .params import defaults, ekf_params, validate
 from .odometry import OdometryFields
-from .limits import ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off
+from .limits import (ACC_LIMIT, GYRO_LIMIT, MAG_NORM_RANGE, acc_units_message, acc_units_off,
+                     frame_id_message, frame_id_problem, mag_drop_advice)
 from .timeline import BACKWARDS_RESET_NS, RESTART_CONFIRM, forward_limit, learn_period
 from .summary import COUNT_PREFIX, GYRO_ONLY, summarise  # noqa: F401 (re-exported)
 from .world import rotate_cov, world_rotation
 
 WARN_PERIOD = 5.0
 """Seconds between two warnings of the same kind."""
+
+FIFO_HINT = ('; a driver stamping a FIFO burst of samples with one read time? All but one of '
+             'each burst are lost: stamp each at its own time (constant_dt is not supported)')
+"""Added to the duplicate-stamp warning (review ux24 M4)."""
 
 MAX_PENDING_MAG = 64
 """Magnetometer samples kept while waiting for the next IMU sample."""
@@ -68,6 +73,7 @@ class Pipeline:
         self.last_imu_ns: int | None = None
         self.last_mag_ns: int | None = None
         self.frame_id: str | None = self.values['expected_frame_id'] or None
+        self._frame_key: str | None = None           # frame_id_problem of frame_id, once known
         self.mag_pending: list[tuple[int, tuple[float, float, float]]] = []
         self.last_pose: tuple[tuple[float, ...], tuple[float, ...]] = (
             (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
@@ -205,7 +211,7 @@ class Pipeline:
         if last - BACKWARDS_RESET_NS <= ns <= last:
             key = 'duplicate_stamp' if ns == last else 'out_of_order'
             self._reject(key, f'IMU message dropped: {key.replace("_", " ")} '
-                         f'({(ns - last) * 1e-9:+.6f} s)')
+                         f'({(ns - last) * 1e-9:+.6f} s)' + (FIFO_HINT if ns == last else ''))
             return None
         held = self.held
         if held and not (held[-1].stamp_ns < ns <= held[-1].stamp_ns + self._max_dt_ns):
@@ -312,6 +318,11 @@ class Pipeline:
         self.last_imu_ns = ns
         if self.frame_id is None:
             self.frame_id = m.frame_id               # the frame of the first fused message
+        if self._frame_key is None:
+            self._frame_key = frame_id_problem(self.frame_id) or ''
+        if self._frame_key:                          # counted (used), warned every 5 s
+            self._reject(self._frame_key, frame_id_message(self._frame_key, self.frame_id,
+                                                           self.values['child_frame']))
         self.imu_out += 1
         self.imu_in_at_fuse = self.imu_in
         return self._encode(m)
@@ -352,7 +363,9 @@ class Pipeline:
         if not (lo <= n <= hi):
             hint = ' (µT or gauss instead of tesla?)' if n > hi else ' (nT instead of tesla?)'
             self._reject('mag_units', f'magnetic field norm {n:.3g} T is implausible{hint}; '
-                         'sensor_msgs/MagneticField is in tesla; message dropped')
+                         'sensor_msgs/MagneticField is in tesla; message dropped; '
+                         + mag_drop_advice('rescale the driver to tesla (1 µT = 1e-6 T, 1 G '
+                                           '= 1e-4 T)', self.ekf.aligned))
             return False
         if self.epoch_ns is None:
             if not self.imu_unfused:
@@ -362,8 +375,11 @@ class Pipeline:
             return False
         frame = self.values['mag_frame_id'] or self.frame_id
         if m.frame_id != frame:
+            fix = (f"-p mag_frame_id:={m.frame_id} if its axes are the IMU's, else fix the "
+                   "driver's frame_id" if m.frame_id else "set the driver's frame_id")
             self._reject('mag_unexpected_frame', f'magnetometer message in frame '
-                         f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id)')
+                         f'{m.frame_id!r} dropped; expected {frame!r} (mag_frame_id); '
+                         + mag_drop_advice(fix, self.ekf.aligned))
             return False
         ns = m.stamp_ns
         if ns == 0:
