@@ -210,6 +210,15 @@
     #   seeds): 9D 3.14° → 0.19° (VQF 1.89°); the other classes and BROAD (1.423°) unchanged.
     #   false: for a magnetometer disturbed at rest by the platform itself
     rest_mag_check: true
+    # a rest whose mean rate is this far (χ², 3 dof) from the bias estimate, its variance and the read-off noise counted, is a slow turn, not read off (the first rest after alignment always is; core/restbias.py); 0 = off
+    #   default 11.3, range [0, 1e+06]
+    #   why: in 6D nothing else tells a steady turn under rest_gyro_threshold from a bias jump.
+    #   bench/robustness.py slow_turns (1°/s, 3 seeds), 6D: orientation 5.26° → 0.19°,
+    #   orientation_rate 0.21°, rigid_body 0.34° (VQF 3.03°); at 21.1 rigid_body let a 1°/s turn
+    #   through (χ² 20.5). The largest value at a BROAD rest: 0.31; BROAD and the other simulated
+    #   classes unchanged. The read-off noise in it is rest_bias_noise_density, so the value is not
+    #   a true χ²: it ends near 0.6°/s of turn
+    rest_bias_gate: 11.3
     # gyro noise assumed when reading off the bias at rest, rad/s/√Hz
     #   default 0.004, range [1e-06, 1]
     #   why: ~40x the gyro's white noise, which is the read-off's real noise at detected rests

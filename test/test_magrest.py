@@ -56,13 +56,14 @@ def test_slow_turn_is_not_read_off_as_gyro_bias(model):
     rec = simulate(SimConfig(duration=35.0, seed=2, rest_turn_rate=TURN))
     true_bias = np.asarray(rec.config.gyro_bias)
     f, rest = _run(rec, model=model)
-    off, rest_off = _run(rec, model=model, rest_mag_check=False)
+    off, rest_off = _run(rec, model=model, rest_mag_check=False, rest_bias_gate=0.0)
     turning = _turning(rec)
     assert not rest[turning].any()
     assert rest_off[turning].mean() > 0.05         # without the check: taken for rests
     assert np.linalg.norm(f.gyro_bias() - true_bias) < math.radians(0.1)
     assert np.linalg.norm(off.gyro_bias() - true_bias) > math.radians(0.3)
-    assert f.front.state.mag_rest.ends >= 2
+    assert f.health().rest_mag_ends == f.front.state.mag_rest.ends >= 2   # the diagnostics'
+    assert off.health().rest_mag_ends == 0
 
 
 def test_still_field_leaves_every_rest():

@@ -29,7 +29,12 @@ def test_bit_equal_sees_every_field():
         a.on_imu(raw)
         b.on_imu(raw)
     assert same(a, b)
+    kept = b.ekf.front.state.rest_time
     b.ekf.front.state.rest_time += 1e-12               # not q, P nor b
+    assert not same(a, b)
+    b.ekf.front.state.rest_time = kept
+    assert same(a, b)
+    b.ekf.front.state.rest_bias.sum[0] += 1e-12        # inside a __slots__ object
     assert not same(a, b)
     assert bit_equal(float('nan'), float('nan')) and not bit_equal(0.0, -0.0)
 

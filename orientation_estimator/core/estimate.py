@@ -94,6 +94,8 @@ class Health:
     mag_delay_std: float = math.inf               # s, the online estimate's standard error
     mag_frozen_turn: float = 0.0                  # rad turned since the reading last changed
     mag_frozen: bool = False                      # so far that the reading is not fused
+    rest_mag_ends: int = 0                        # rests the turning field ended (magrest)
+    rest_bias_refusals: int = 0                   # rests too far from the bias (restbias)
     mag_online_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)   # T, BodyIronTest's
     mag_online_ellipsoid: bool = False            # BodyEllipsoidTest's correction applied
     navigating: bool | None = None                # rigid_body: the position integrates

@@ -98,6 +98,7 @@ class Filter(ABC):
                       mag_delay=s.mag_delay, mag_delay_estimate=s.delay_est,
                       mag_delay_std=s.delay_std, mag_frozen_turn=s.mag_frozen_turn,
                       mag_frozen=s.mag_frozen_turn > MAG_FROZEN_TURN,
+                      rest_mag_ends=s.mag_rest.ends, rest_bias_refusals=s.rest_bias.refusals,
                       mag_online_offset=(self.front.hard_iron.offset
                                          if self.front.hard_iron is not None else (0.0, 0.0, 0.0)),
                       mag_online_ellipsoid=self.mag_online_state()[1])

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 from numpy.typing import ArrayLike
 
@@ -19,6 +19,7 @@ from .estimate import Reject, Status
 from .iron import apply_calibration, online_iron_tests
 from .magdelay import DELAY_STD_DONE, learn_delay, rotate_on
 from .magrest import MagRestCheck
+from .restbias import RestBiasCheck
 from .params import IDENTITY3, EkfCoefficients, EkfParams
 from .rotation import up_body
 
@@ -81,6 +82,7 @@ class FrontState:
     # the block's r·g, g·g, time; over the blocks: Σw, Σw·d, Σw·d², count (w = g·g)
     delay_sums: list[float] = field(default_factory=lambda: [0.0] * 7)
     mag_rest: MagRestCheck = field(default_factory=MagRestCheck)   # the field's rest check
+    rest_bias: RestBiasCheck = field(default_factory=RestBiasCheck)   # the bias's rest check
     mag_online_changes: int = 0              # online iron corrections applied, changed, dropped
 
 
@@ -177,12 +179,13 @@ class FrontEnd:
             return True
         return dt, gx, gy, gz, ax, ay, az, an2
 
-    def detect_rest(self, dt: float, gx: float, gy: float, gz: float,
-                    ax: float, ay: float, az: float, b: list[float]) -> None:
+    def detect_rest(self, dt: float, gx: float, gy: float, gz: float, ax: float, ay: float,
+                    az: float, b: list[float], bias_var: Callable | None = None) -> None:
         """Advance the stand-still detector by one sample (rad/s, m/s²; ``b`` the gyro bias).
 
-        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds (9D: and the
-        field's direction still, core/magrest.py); a sample without acceleration: gyro alone.
+        Sets ``state.at_rest`` after ``rest_min_duration`` below the thresholds, the bias's check
+        passed (core/restbias.py; ``bias_var`` the model's bias variances) and in 9D the field's
+        direction still (core/magrest.py); a sample without acceleration: gyro alone.
         """
         s, p = self.state, self.params
         s.dt = dt
@@ -204,10 +207,13 @@ class FrontEnd:
         ng = (gl[0] - b[0]) ** 2 + (gl[1] - b[1]) ** 2 + (gl[2] - b[2]) ** 2
         if dg < thg and ng < thg and da < tha:
             s.rest_time += dt
+            s.rest_bias.add(dt, gx, gy, gz, s.rest_time)
         else:
             s.rest_time = 0.0
         s.at_rest = s.rest_time >= p.rest_min_duration and (
-            not (p.use_mag and p.rest_mag_check) or s.mag_rest.confirms(s.t, p.max_dt))
+            not (p.use_mag and p.rest_mag_check) or s.mag_rest.confirms(s.t, p.max_dt)) and (
+            s.rest_bias.allows(b, bias_var, self.coef.rest_var, p.rest_bias_gate,
+                               s.status == Status.RUNNING))
 
     def tilt_innovation(self, dt: float, missing: bool, an2: float, ax: float, ay: float,
                         az: float, r00: float, r01: float, r02: float, r10: float, r11: float,
@@ -487,14 +493,7 @@ class FrontEnd:
         acc[0] += norm
         acc[1] += dip
         acc[2] += 1.0
-        n_needed = max(1.0, p.mag_reference_time / s.dt_mag_last)
-        if p.mag_reference_norm > 0:
-            s.mag_ref_norm = p.mag_reference_norm
-        else:
-            s.mag_ref_norm = acc[0] / acc[2]
-        if math.isnan(p.mag_reference_dip):
-            s.mag_ref_dip = acc[1] / acc[2]
-        else:
-            s.mag_ref_dip = p.mag_reference_dip
-        if acc[2] >= n_needed:
+        s.mag_ref_norm = p.mag_reference_norm if p.mag_reference_norm > 0 else acc[0] / acc[2]
+        s.mag_ref_dip = acc[1] / acc[2] if math.isnan(p.mag_reference_dip) else p.mag_reference_dip
+        if acc[2] >= max(1.0, p.mag_reference_time / s.dt_mag_last):
             s.mag_ref_ok = True

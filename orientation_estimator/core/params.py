@@ -51,6 +51,7 @@ class EkfParams:
     rest_min_duration: float = 1.5             # s
     rest_filter_tau: float = 0.5               # s, low-pass for the rest detector
     rest_mag_check: bool = True                # 9D: a rest leaves the field's direction still
+    rest_bias_gate: float = 11.3               # χ² (3 dof): a rest's mean rate against the bias
     rest_bias_noise_density: float = 0.004     # rad/s/√Hz, gyro noise used for bias read-off
     init_tilt_std: float = 30.0 * _DEG         # rad, prior std of roll and pitch
     init_heading_std: float = 180.0 * _DEG     # rad, prior std of heading
@@ -128,8 +129,8 @@ class EkfParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'parameter {name!r} must be finite and > 0, got {v!r}')
-        for name in ('acc_gate_chi2', 'mag_reference_norm', 'rest_min_duration',
-                     'gyro_scale_noise', 'heading_scale_noise',
+        for name in ('acc_gate_chi2', 'rest_bias_gate', 'mag_reference_norm',
+                     'rest_min_duration', 'gyro_scale_noise', 'heading_scale_noise',
                      'acc_lowpass_tau', 'mag_heading_gate', 'mag_gate_timeout',
                      'mag_disturbance_hold', 'acc_time_constant',
                      'velocity_time_constant'):

@@ -12,8 +12,8 @@ import numpy as np
 def bit_equal(a: Any, b: Any) -> bool:
     """Return whether two states are equal to the bit, recursively (NaN equals NaN).
 
-    Dataclasses field by field, sequences, dicts and numpy arrays element by element, floats
-    by their IEEE bytes (so ``-0.0 != 0.0``).
+    Dataclasses field by field, ``__slots__`` objects slot by slot, sequences, dicts and numpy
+    arrays element by element, floats by their IEEE bytes (so ``-0.0 != 0.0``).
     """
     if type(a) is not type(b):
         return False
@@ -28,4 +28,7 @@ def bit_equal(a: Any, b: Any) -> bool:
     if dataclasses.is_dataclass(a):
         return all(bit_equal(getattr(a, f.name), getattr(b, f.name))
                    for f in dataclasses.fields(a))
+    slots = getattr(type(a), '__slots__', None)
+    if isinstance(slots, tuple):               # the front end's rest checks (core/magrest.py)
+        return all(bit_equal(getattr(a, n), getattr(b, n)) for n in slots)
     return bool(a == b)

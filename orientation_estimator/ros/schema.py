@@ -144,6 +144,10 @@ SCHEMA: tuple[Param, ...] = (
     _p('rest_mag_check', _E.rest_mag_check,
        '9D: a rest also needs the magnetometer field direction still (a slow turn under '
        'rest_gyro_threshold is not read off as gyro bias; core/magrest.py)'),
+    _p('rest_bias_gate', _E.rest_bias_gate,
+       'a rest whose mean rate is this far (χ², 3 dof) from the bias estimate, its variance '
+       'and the read-off noise counted, is a slow turn, not read off (the first rest after '
+       'alignment always is; core/restbias.py); 0 = off', 0.0, 1e6),
     _p('rest_bias_noise_density', _E.rest_bias_noise_density,
        'gyro noise assumed when reading off the bias at rest, rad/s/√Hz', 1e-6, 1.0),
     _p('init_tilt_std', _E.init_tilt_std, 'prior std of roll and pitch, rad', 1e-4, math.pi),
@@ -306,10 +310,18 @@ NOT_SEARCHED: dict[str, str] = {
     'mag_delay': 'a property of the sensor, estimated online (mag_delay_online)',
     'mag_delay_online': 'a sensor property learnt from the data, not a tuning choice',
     'rest_mag_check': 'a physical check (a rest does not turn the field), not a tuning choice',
+    'rest_bias_gate': 'a consistency gate (1e-4 false alarms), not a tuning choice',
 }
 """Tunables ``tune`` leaves alone, and why."""
 
 WHY: dict[str, str] = {
+    'rest_bias_gate':
+        'in 6D nothing else tells a steady turn under rest_gyro_threshold from a bias jump. '
+        'bench/robustness.py slow_turns (1°/s, 3 seeds), 6D: orientation 5.26° → 0.19°, '
+        'orientation_rate 0.21°, rigid_body 0.34° (VQF 3.03°); at 21.1 rigid_body let a 1°/s '
+        'turn through (χ² 20.5). The largest value at a BROAD rest: 0.31; BROAD and the other '
+        'simulated classes unchanged. The read-off noise in it is rest_bias_noise_density, so '
+        'the value is not a true χ²: it ends near 0.6°/s of turn',
     'rest_mag_check':
         'the stand-still detector judges gyroscope and accelerometer only, so a steady turn '
         'about the vertical under rest_gyro_threshold (a turntable, a robot turning in place) '

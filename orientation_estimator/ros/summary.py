@@ -43,6 +43,10 @@ def summarise(pl: Any) -> dict[str, Any]:
         'mag_delay_std': h.mag_delay_std,
         # rad the IMU turned while the magnetometer reading stayed bit-identical
         'mag_frozen_turn': h.mag_frozen_turn, 'mag_frozen': h.mag_frozen,
+        # rest candidates ended because the field turned (a slow turn, not a rest)
+        'rest_mag_ends': h.rest_mag_ends,
+        # rest candidates whose mean rate was too far from the bias estimate (a slow turn)
+        'rest_bias_refusals': h.rest_bias_refusals,
         # the online corrections: the sphere's offset (T, body), whether an ellipsoid (soft
         # iron) correction is applied, and all in use as parameters ('' without them)
         'mag_online_offset_x': h.mag_online_offset[0],

@@ -57,7 +57,7 @@ def propagate_attitude(f: Any, t: float, gyr: ArrayLike, acc: ArrayLike | None) 
     dt, gx, gy, gz, ax, ay, az, _ = r
     s = f.state
     fe.state.t = t
-    fe.detect_rest(dt, gx, gy, gz, ax, ay, az, s.b)
+    fe.detect_rest(dt, gx, gy, gz, ax, ay, az, s.b, f.bias_variances)
     if not abs(dt - f.dt_cached) < 1e-9:          # sample times jitter in ns only
         f.discretise(dt)
     w = s.omega

@@ -150,6 +150,11 @@ class OrientationEKF(Filter):
         """Return the 3×3 covariance ((rad/s)²) of the gyroscope bias."""
         return self.covariance()[GYRO_BIAS, GYRO_BIAS]
 
+    def bias_variances(self) -> tuple[float, float, float]:
+        """Return the gyro-bias variances, (rad/s)² (body x, y, z)."""
+        P = self.state.P
+        return P[15], P[18], P[20]
+
     def attitude_variances(self) -> tuple[float, float, float]:
         """Return the attitude-error variances about world x, y, z (rad²)."""
         P = self.state.P
@@ -176,7 +181,7 @@ class OrientationEKF(Filter):
         dt, gx, gy, gz, ax, ay, az, an2 = r
         s, fs, p = self.state, fe.state, self.params
         fs.t = t
-        fe.detect_rest(dt, gx, gy, gz, ax, ay, az, s.b)
+        fe.detect_rest(dt, gx, gy, gz, ax, ay, az, s.b, self.bias_variances)
         b0, b1, b2 = s.b
         wx, wy, wz = gx - b0, gy - b1, gz - b2
         s.omega = [wx, wy, wz]

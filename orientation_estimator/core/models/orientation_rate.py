@@ -159,6 +159,11 @@ class OrientationRateEKF(Filter):
         return Estimate(fs.t, fs.status, (q[0], q[1], q[2], q[3]), _pick_att(s.P),
                         (w[0], w[1], w[2]), _pick_w(s.P), (b[0], b[1], b[2]), fs.at_rest)
 
+    def bias_variances(self) -> tuple[float, float, float]:
+        """Return the gyro-bias variances, (rad/s)² (body x, y, z)."""
+        P, j = self.state.P, GYRO_BIAS.start
+        return P[_IDX[j][j]], P[_IDX[j + 1][j + 1]], P[_IDX[j + 2][j + 2]]
+
     def attitude_variances(self) -> tuple[float, float, float]:
         """Return the attitude-error variances about world x, y, z (rad²)."""
         P = self.state.P

@@ -376,6 +376,11 @@ class RigidBodyEKF(Filter):
         h.position_std = math.sqrt(max(0.0, float(s.P[9, 9] + s.P[10, 10] + s.P[11, 11])))
         return h
 
+    def bias_variances(self) -> tuple[float, float, float]:
+        """Return the gyro-bias variances, (rad/s)² (body x, y, z)."""
+        v0, v1, v2 = self.state.P.diagonal()[GYRO_BIAS].tolist()
+        return v0, v1, v2
+
     def attitude_variances(self) -> tuple[float, float, float]:
         """Return the attitude-error variances about world x, y, z (rad²)."""
         P = self.state.P
