@@ -395,7 +395,8 @@ def test_a_start_failing_with_a_caught_error_is_tried_once(tmp_path, monkeypatch
 
 
 @pytest.mark.parametrize('interrupted', [False, True])
-def test_a_start_enqueued_by_two_processes_at_once_runs_once(tmp_path, monkeypatch, interrupted):
+def test_a_start_enqueued_by_two_processes_at_once_runs_once(tmp_path, monkeypatch, capsys,
+                                                             interrupted):
     # Two processes that both find no start (a new study, or one whose start was interrupted)
     # both enqueue it, the other one here between this one's check and its enqueue (Optuna's
     # skip_if_exists has the same race): the second copy was run as another start; now it is
@@ -421,6 +422,7 @@ def test_a_start_enqueued_by_two_processes_at_once_runs_once(tmp_path, monkeypat
             raced.append(orig(self, study_id, template_trial))     # the other process's
         return orig(self, study_id, template_trial)
     monkeypatch.setattr(RDBStorage, '_create_new_trial', racing)
+    capsys.readouterr()
     assert _tune(bags, tmp_path, *args) == 0
     assert raced
     _, starts = _starts(tmp_path)
@@ -428,6 +430,11 @@ def test_a_start_enqueued_by_two_processes_at_once_runs_once(tmp_path, monkeypat
     k = len(want)
     assert [(t.number, t.state.name, t.user_attrs.get('duplicate_of')) for t in starts] == [
         *want, (k, 'COMPLETE', None), (k + 1, 'FAIL', k)]
+    # The summary counts the copy as what it is, not as a failed trial (it was '1 failed').
+    summary = next(ln for ln in capsys.readouterr().out.splitlines() if 'best #' in ln)
+    failed = ', 1 failed' if interrupted else ''
+    assert summary.startswith(f'{k + 2} trials: 1 complete, 0 pruned{failed}, 1 duplicate '
+                              'start; best #'), summary
 
 
 def test_one_waiting_trial_is_claimed_by_one_process_on_sqlite(tmp_path):
@@ -454,3 +461,60 @@ def test_one_waiting_trial_is_claimed_by_one_process_on_sqlite(tmp_path):
         for t in threads:
             t.join()
         assert sorted(claimed) == [False, True], (r, claimed)
+
+
+_KILLED_IN_THE_START = """
+import os, signal, sys
+from orientation_estimator.tools import tune
+orig = tune.Data.mean_error
+def mean_error(self, bags, values, trial=None):
+    if trial is not None and trial.user_attrs.get('start'):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return orig(self, bags, values, trial)
+tune.Data.mean_error = mean_error
+sys.exit(tune.main(sys.argv[1:]))
+"""
+
+
+def test_a_start_whose_worker_was_killed_is_queued_again_once(tmp_path, capsys):
+    # A worker killed with -9 left its trial RUNNING for good; a running start counted as
+    # tried, so the start was never run in that study (left23).
+    bags = _bags(tmp_path / 'bags', n=2, duration=4.0)
+    args = ['--mode', '9D', '--params', 'acc_noise_density', '--study', 's']
+
+    def killed():
+        p = subprocess.run([sys.executable, '-c', _KILLED_IN_THE_START, *map(str, bags),
+                            '--trials', '1', '--storage', f'sqlite:///{tmp_path / "t.db"}',
+                            '--no-progress', '--output', str(tmp_path / 'o.yaml'), *args],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        assert p.returncode == -9, p.stderr
+        return p.stderr
+    killed()
+    trials, starts = _starts(tmp_path)
+    assert [(t.number, t.state.name) for t in trials] == [(0, 'RUNNING')]
+    worker = trials[0].user_attrs['worker']
+    assert _tune(bags, tmp_path, *args) == 0
+    err = capsys.readouterr().err
+    assert (f'tune: note: trial #0 (the start) was left running by a dead worker ({worker}): '
+            'failed, and queued again as trial #1 (once)') in err, err
+    _, starts = _starts(tmp_path)
+    assert [(t.number, t.state.name, t.user_attrs.get('retry_of')) for t in starts] == [
+        (0, 'FAIL', None), (1, 'COMPLETE', 0)]
+    # Killed in its retry too: failed, not queued a third time.
+    tmp_path.joinpath('t.db').unlink()
+    killed()
+    err = killed()
+    assert 'trial #0 (the start) was left running by a dead worker' in err, err
+    _, starts = _starts(tmp_path)
+    assert [(t.number, t.state.name) for t in starts] == [(0, 'FAIL'), (1, 'RUNNING')]
+    rc = _tune(bags, tmp_path, *args)         # (2 if its sampled trial was pruned: no report)
+    out, err = capsys.readouterr()
+    assert 'trial #1 (the start), a retry of #0, was left running by a dead worker' in err, err
+    assert 'failed, not queued again' in err
+    trials, starts = _starts(tmp_path)
+    assert [(t.number, t.state.name) for t in starts] == [(0, 'FAIL'), (1, 'FAIL')]
+    assert len(trials) == 3
+    done = {0: 'COMPLETE', 2: 'PRUNED'}[rc]
+    assert trials[2].state.name == done and not trials[2].user_attrs.get('start')
+    counts = {0: '1 complete, 0 pruned', 2: '0 complete, 1 pruned'}[rc]
+    assert f'3 trials: {counts}, 2 left by a dead worker' in out + err, out + err

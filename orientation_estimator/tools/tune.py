@@ -38,8 +38,8 @@ from .playback import absolute_topic
 from .tune_checks import (check_sampler, check_stored_study, check_writable, in_search_range,
                           split_bags, unread_reason)
 from .tune_output import plot_study, quiet_optuna, tuned_yaml
-from .tune_start import (ERROR, enqueue_start, failed_start_note,
-                         immediate_transactions)
+from .tune_start import (ERROR, enqueue_start, failed_start_note, immediate_transactions,
+                         requeue_callback, trial_counts)
 from ..eval import groundtruth
 from ..eval.broad import Ours
 from ..ros.params import (MODELS, SEARCH_SPACE, ParameterError, defaults, load_params_files,
@@ -266,8 +266,9 @@ def _worker(job: tuple[str, str, Setup, str, int | None, bool, int, float | None
     quiet_optuna()
     try:
         study = load_study(storage, name, setup, sampler, seed, prune)
+        requeue = requeue_callback(open_storage(storage), name)
         study.optimize(Data(setup, prune).objective, n_trials=n_trials, timeout=timeout,
-                       catch=(BagError,))
+                       catch=(BagError,), callbacks=[requeue])
     except KeyboardInterrupt:                # Ctrl-C: the parent says so, once
         return 0
     return n_trials
@@ -286,6 +287,8 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
     import optuna
 
     study = load_study(storage, name, setup, sampler, seed, prune)
+    requeue = requeue_callback(open_storage(storage), name)    # a dead worker's trials
+    requeue(study, None)
     # The start is tried first, once (again only after a Ctrl-C; see tune_start). A start
     # outside the search range (velocity_time_constant 0 = off) is left to the sampler: Optuna
     # would warn, and a log-scaled sampler cannot take 0.
@@ -296,7 +299,7 @@ def run_study(storage: str, name: str, setup: Setup, trials: int, jobs: int = 1,
     work = [(storage, name, setup, sampler, None if seed is None else seed + k, prune, n,
              timeout) for k, n in enumerate(share)]
     if jobs == 1:
-        cb = [progress] if progress is not None else None
+        cb = [requeue] + ([progress] if progress is not None else [])
         data = Data(setup, prune)
         quiet_optuna()
         study.optimize(data.objective, n_trials=trials, timeout=timeout, callbacks=cb,
@@ -342,12 +345,10 @@ def report(study, setup: Setup, storage: str, output: Path, data: Data | None = 
     import optuna
 
     data = data or Data(setup)
-    states = [t.state for t in study.trials]
-    if optuna.trial.TrialState.COMPLETE not in states:
+    if not any(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials):
         raise ParameterError(
             f'study {study.study_name!r} in {storage} has no complete trial to report '
-            f'({len(states)} trials, {states.count(optuna.trial.TrialState.PRUNED)} pruned, '
-            f'{states.count(optuna.trial.TrialState.FAIL)} failed): run more --trials')
+            f'({trial_counts(study.trials)}): run more --trials')
     best = study.best_trial
     tuned = {**setup.start, **best.params}
     figs = {
@@ -356,14 +357,12 @@ def report(study, setup: Setup, storage: str, output: Path, data: Data | None = 
         'validation_start': data.mean_error(setup.validation, setup.start),
         'validation_tuned': data.mean_error(setup.validation, tuned),
     }
-    n_done = states.count(optuna.trial.TrialState.COMPLETE)
-    n_pruned = states.count(optuna.trial.TrialState.PRUNED)
     what = {'9D': 'total RMSE in 9D', '6D': 'total RMSE in 6D (heading offset removed)',
             'both': 'mean of the 9D and 6D total RMSE'}[setup.mode]
     lines = [f'Written by tune: study {study.study_name!r} in {storage}, model {setup.model}, '
              f'mode {setup.mode};',
-             f'{len(study.trials)} trials ({n_done} complete, {n_pruned} pruned), best #'
-             f'{best.number}. Objective: mean over bags of the {what}, deg',
+             f'{trial_counts(study.trials)}; best #{best.number}.',
+             f'Objective: mean over bags of the {what}, deg',
              f'(alignment {setup.align}, ground truth {setup.gt_topic}).',
              f'training bags ({len(setup.train)}): {_names(setup.train)}',
              f'validation bags ({len(setup.validation)}): {_names(setup.validation)}',

@@ -1,4 +1,4 @@
-"""The start trial of a ``tune`` study: tried once, across runs and the processes sharing it.
+"""The trials of a ``tune`` study: the start tried once, a dead worker's trial run again once.
 
 The start (the parameters of the params files) is enqueued as a study's first trial and is
 tried again only when its trial was interrupted (Ctrl-C). Tried means: complete, pruned (the
@@ -12,11 +12,20 @@ Optuna claims a waiting trial by reading its state and then writing RUNNING. On 
 takes no lock, so two processes reading at once both claimed it (both ran the start; the later
 one then stopped on "Trial#0 has already finished"): :func:`immediate_transactions` makes each
 transaction take SQLite's write lock first.
+
+A worker killed outright (``kill -9``, the OOM killer) leaves its trial RUNNING for good, and a
+running start counts as tried: it was never run again. :func:`requeue_dead` fails each RUNNING
+trial whose worker (``host:pid``) is this host's and no longer alive, and queues it again once
+with the same parameters (:data:`RETRY_OF`); a retry left by a dead worker is not queued again.
+A worker on another host cannot be checked: its trial stays RUNNING.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import os
+import socket
+import sys
+from typing import Any, Sequence
 
 START = 'start'
 """User attribute of a start trial."""
@@ -24,6 +33,10 @@ ERROR = 'error'
 """User attribute of a trial the objective failed with a caught error (its message)."""
 DUPLICATE = 'duplicate_of'
 """User attribute of a start trial failed as a duplicate (the number of the one kept)."""
+DEAD = 'dead_worker'
+"""User attribute of a trial failed because its worker died (that worker, ``host:pid``)."""
+RETRY_OF = 'retry_of'
+"""User attribute of a trial queued for one whose worker died (that trial's number)."""
 
 
 def immediate_transactions(engine) -> None:
@@ -48,8 +61,10 @@ def immediate_transactions(engine) -> None:
 def _tried(trial) -> bool:
     from optuna.trial import TrialState as S
 
+    # A dead worker's start is queued again once (that copy counts), its retry is not.
     return (trial.state in (S.COMPLETE, S.WAITING, S.RUNNING, S.PRUNED)
-            or (trial.state == S.FAIL and ERROR in trial.user_attrs))
+            or (trial.state == S.FAIL and (ERROR in trial.user_attrs or (
+                DEAD in trial.user_attrs and RETRY_OF in trial.user_attrs))))
 
 
 def enqueue_start(storage, name: str, params: dict[str, Any]) -> bool:
@@ -106,3 +121,95 @@ def failed_start_note(trials, name: str) -> str | None:
             return (f'the start (trial #{t.number}) failed: {t.user_attrs[ERROR]}; it is not '
                     f'tried again in study {name!r} (another --study tries it)')
     return None
+
+
+def _alive(pid: int) -> bool:
+    """Return whether process ``pid`` of this host runs (a zombie does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:                  # another user's process
+        return True
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rpartition(')')[2].split()[0] != 'Z'
+    except (OSError, IndexError):
+        return True
+
+
+def dead_worker(trial) -> str | None:
+    """Return the worker (``host:pid``) of ``trial`` if it is a process of this host now gone."""
+    worker = str(trial.user_attrs.get('worker', ''))
+    host, _, pid = worker.rpartition(':')
+    if host != socket.gethostname() or not pid.isdigit() or _alive(int(pid)):
+        return None
+    return worker
+
+
+def requeue_dead(storage, name: str) -> list[str]:
+    """Fail the RUNNING trials of dead workers of this host, each queued again once.
+
+    ``storage`` is an Optuna storage. Returns one message per trial failed. Two processes
+    doing this at once: the one whose FAIL is written queues the copy.
+    """
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState, create_trial
+
+    study_id = storage.get_study_id_from_name(name)
+    notes = []
+    for t in storage.get_all_trials(study_id, states=(TrialState.RUNNING,)):
+        worker = dead_worker(t)
+        if worker is None:
+            continue
+        try:
+            storage.set_trial_user_attr(t._trial_id, DEAD, worker)
+            if not storage.set_trial_state_values(t._trial_id, TrialState.FAIL):
+                continue
+        except UpdateFinishedTrialError:     # another process failed it first
+            continue
+        what = f'trial #{t.number}{" (the start)" if t.user_attrs.get(START) else ""}'
+        if RETRY_OF in t.user_attrs:
+            notes.append(f'{what}, a retry of #{t.user_attrs[RETRY_OF]}, was left running by a '
+                         f'dead worker ({worker}) too: failed, not queued again')
+            continue
+        attrs = {RETRY_OF: t.number, **({START: True} if t.user_attrs.get(START) else {})}
+        params = {**t.system_attrs.get('fixed_params', {}), **t.params}
+        copy = create_trial(state=TrialState.WAITING, system_attrs={'fixed_params': params},
+                            user_attrs=attrs)
+        number = storage.get_trial_number_from_id(
+            storage.create_new_trial(study_id, template_trial=copy))
+        notes.append(f'{what} was left running by a dead worker ({worker}): failed, and queued '
+                     f'again as trial #{number} (once)')
+    return notes
+
+
+def requeue_callback(storage, name: str):
+    """Return an Optuna callback that runs :func:`requeue_dead` and prints its messages."""
+    def callback(_study, _trial) -> None:
+        for note in requeue_dead(storage, name):
+            print(f'tune: note: {note}', file=sys.stderr)
+    return callback
+
+
+def trial_counts(trials: Sequence[Any]) -> str:
+    """Return how many ``trials`` there are, by outcome: a duplicate start is no failure."""
+    from optuna.trial import TrialState as S
+
+    kinds = {'complete': 0, 'pruned': 0, 'failed': 0, 'duplicate start': 0,
+             'left by a dead worker': 0, 'running or waiting': 0}
+    for t in trials:
+        if t.state == S.COMPLETE:
+            kinds['complete'] += 1
+        elif t.state == S.PRUNED:
+            kinds['pruned'] += 1
+        elif t.state != S.FAIL:
+            kinds['running or waiting'] += 1
+        elif DUPLICATE in t.user_attrs:
+            kinds['duplicate start'] += 1
+        elif DEAD in t.user_attrs:
+            kinds['left by a dead worker'] += 1
+        else:
+            kinds['failed'] += 1
+    shown = [f'{n} {k}' for k, n in kinds.items() if n or k in ('complete', 'pruned')]
+    return f'{len(trials)} trials: {", ".join(shown)}'
