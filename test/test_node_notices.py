@@ -256,34 +256,6 @@ def test_a_live_change_the_model_does_not_read_is_noted(model):
         rclpy.try_shutdown(context=ctx)
 
 
-CHANGED = {'acc_norm_tolerance': 0.05, 'rest_bias_noise_density': 0.01, 'acc_lowpass_tau': 1.3}
-"""Values that make a difference on the simulation below (the others: 1.7 times the default,
-or the other bool)."""
-
-
-def test_read_by_is_what_each_model_reads():
-    """The table behind the L7 note: a change alters a model's output iff the model reads it."""
-    import numpy as np
-    from orientation_estimator.core import MODELS, run_batch
-    from orientation_estimator.ros.params import defaults, ekf_params, validate
-    from orientation_estimator.ros.schema import READ_BY
-    from orientation_estimator.tools.sim import SimConfig, simulate
-    rec = simulate(SimConfig(duration=8.0, seed=2, translation=0.5))
-
-    def run(model, **kw):
-        r = run_batch(ekf_params(validate({**defaults(), 'model': model, **kw})),
-                      rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
-        return np.concatenate([np.asarray(r.q).ravel(), np.asarray(r.cov).ravel()])
-    assert {'jerk_noise_density', 'rest_rate_std', 'acc_lowpass_tau'} <= set(READ_BY)
-    for model in MODELS:
-        base = run(model)
-        for name, readers in READ_BY.items():
-            d = defaults()[name]
-            value = CHANGED.get(name, (not d) if isinstance(d, bool) else 1.7 * d)
-            differs = not np.array_equal(run(model, **{name: value}), base)
-            assert differs == (model in readers), (model, name, value)
-
-
 def test_a_read_only_parameter_says_how_to_set_it():
     """Review ux23 L10: `ros2 param set ... model orientation` got rclpy's reason only."""
     from rclpy.context import Context

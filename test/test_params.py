@@ -258,3 +258,82 @@ def test_an_empty_list_is_refused_naming_the_key(tmp_path, capsys):
     from orientation_estimator.ros.node import main
     assert main(['orientation_estimator_node', '--ros-args', '--params-file', str(a)]) == 1
     assert "'mag_hard_iron': an empty list" in capsys.readouterr().err
+
+
+# Changed values that act on the inputs below (the others: 1.7 times the default, or the other
+# bool); a default of 0 or a list has no 1.7 times that differs.
+READ_BY_CHANGED = {
+    'acc_norm_tolerance': 0.05, 'rest_bias_noise_density': 0.01, 'acc_lowpass_tau': 1.3,
+    'acc_gate_chi2': 1e-4, 'mag_heading_gate': 0.0, 'mag_gate_timeout': 0.5,
+    'mag_disturbance_hold': 2.0, 'mag_reference_norm': 4.0e-5, 'mag_reference_dip': -0.9,
+    'rest_acc_threshold': 0.01, 'rest_filter_tau': 2.0, 'aligned_heading_std': 0.01,
+    'max_dt': 0.01, 'mag_iron_window': 3.0, 'mag_iron_min_offset': 1.5e-5, 'mag_delay': 0.05,
+    'gyro_bias_init': [0.01, 0.0, 0.0], 'gyro_matrix': [1.01, 0, 0, 0, 1, 0, 0, 0, 1],
+    'acc_offset': [0.1, 0.0, 0.0], 'acc_matrix': [1.01, 0, 0, 0, 1, 0, 0, 0, 1],
+    'mag_hard_iron': [1e-6, 0.0, 0.0], 'mag_soft_iron': [1.05, 0, 0, 0, 1, 0, 0, 0, 1]}
+# Keys that act only under a condition, and the other values that make it hold.
+READ_BY_WHEN = {
+    'mag_gate_timeout': {'mag_heading_gate': 0.01},        # a gate that stays shut
+    'mag_heading_gate': {'mag_norm_tolerance': 1.0, 'mag_dip_tolerance': 1.0},  # spikes reach it
+    'mag_reference_dip': {'mag_reference_norm': 4.0e-5},   # a reference needs both
+    # the sphere (soft-iron) test takes the field's offset first when it runs
+    'mag_hard_iron_online': {'mag_soft_iron_online': False},
+    'mag_iron_min_offset': {'mag_soft_iron_online': False},
+    'mag_delay_online': {'mag_soft_iron_online': False},
+}
+READ_BY_INPUT = {'mag_hard_iron_online': 'hard', 'mag_iron_min_offset': 'hard',
+                 'mag_delay_online': 'hard', 'mag_soft_iron_online': 'soft'}
+"""Keys that act only after an online estimate settles: run on a longer input (the others on
+the 10 s one with magnetometer spikes)."""
+
+
+def test_read_by_is_what_each_model_reads():
+    """Every tunable changes a model's outputs exactly when READ_BY says that model reads it.
+
+    The table behind the node's "the running model does not read ..." note. The inputs hold a
+    rest, motion with translation, magnetometer spikes (or a soft iron), a hard iron and a
+    magnetometer delay, so that the rest, gate and online-calibration settings act. It was
+    checked for the restricted keys only: a key missing from READ_BY that some model ignores
+    went untested.
+    """
+    from dataclasses import fields
+
+    import numpy as np
+    from orientation_estimator.core import run_batch
+    from orientation_estimator.ros.schema import READ_BY
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    cfg = dict(rate=50.0, seed=2, translation=0.5, hard_iron=(6e-6, -4e-6, 3e-6),
+               mag_delay=0.02)
+    soft = (1.1, 0.02, 0.0, 0.02, 0.95, 0.0, 0.0, 0.0, 1.0)
+    recs = {'short': simulate(SimConfig(duration=10.0, mag_spike_rate=0.5, **cfg)),
+            'hard': simulate(SimConfig(duration=40.0, **cfg)),
+            'soft': simulate(SimConfig(duration=40.0, soft_iron=soft, **cfg))}
+    bases: dict = {}
+
+    def run(model, which, **kw):
+        rec = recs[which]
+        r = run_batch(ekf_params(validate({**defaults(), 'model': model, **kw})),
+                      rec.t, rec.gyr, rec.acc, rec.t, rec.mag)
+        return [np.asarray(getattr(r, f.name)) for f in fields(r)]
+
+    def base(model, which, when):
+        key = (model, which, tuple(sorted(when.items())))
+        if key not in bases:
+            bases[key] = run(model, which, **when)
+        return bases[key]
+    wrong = []
+    tunables = [p.name for p in SCHEMA if not p.read_only]
+    assert set(READ_BY) < set(tunables) and set(READ_BY_CHANGED) <= set(tunables)
+    for name in tunables:
+        d = defaults()[name]
+        value = (READ_BY_CHANGED[name] if name in READ_BY_CHANGED
+                 else (not d) if isinstance(d, bool) else 1.7 * d)
+        assert value != d, name
+        when, rec = READ_BY_WHEN.get(name, {}), READ_BY_INPUT.get(name, 'short')
+        for model in MODELS:
+            out = run(model, rec, **when, **{name: value})
+            differs = not all(np.array_equal(a, b, equal_nan=True)
+                              for a, b in zip(out, base(model, rec, when)))
+            if differs != (model in READ_BY.get(name, MODELS)):
+                wrong.append((name, model, 'reads it' if differs else 'does not read it'))
+    assert not wrong, wrong

@@ -284,8 +284,9 @@ SEARCH_SPACE: dict[str, SearchRange] = {
 
 READ_BY: dict[str, tuple[str, ...]] = {
     k: r.models for k, r in SEARCH_SPACE.items() if r.models != MODELS}
-"""Tunables only some models read, and which (checked by running each model with it changed:
-``test_node_notices``); the node notes a live change the running model ignores."""
+"""Tunables only some models read, and which; every other tunable is read by every model (both
+checked for every tunable by running each model with it changed: ``test_params``). The node
+notes a live change the running model ignores."""
 
 NOT_SEARCHED: dict[str, str] = {
     'mag_reference_norm': 'a property of the site, learned while aligning',
