@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from orientation_estimator.eval.broad import evaluate, mean_over_trials, ours
+from orientation_estimator.eval.broad import evaluate_many, mean_over_trials, ours
 from orientation_estimator.ros.params import load_params_file, shipped_params_file
 
 EXPECTED = yaml.safe_load((Path(__file__).parent / 'data' / 'broad_expected.yaml').read_text())
@@ -18,9 +18,29 @@ EXPECTED = yaml.safe_load((Path(__file__).parent / 'data' / 'broad_expected.yaml
 pytestmark = [pytest.mark.broad, pytest.mark.slow]
 
 
+def _values(model=None, preset=None):
+    values = load_params_file(shipped_params_file())
+    if model:
+        values['model'] = model
+    if preset:
+        values.update(load_params_file(Path(__file__).parents[1] / 'config' / f'{preset}.yaml'))
+    return values
+
+
 @pytest.fixture(scope='module')
-def results(broad_dir):
-    return evaluate(broad_dir, ours(load_params_file(shipped_params_file())))
+def runs(broad_dir):
+    """Every estimate the tests below score, each bag read once for all of them."""
+    return evaluate_many(broad_dir, {
+        'default': (ours(_values()), (True, False)),
+        'orientation_rate': (ours(_values('orientation_rate')), (True,)),
+        # rigid_body with its hand-held preset (BROAD is hand-held motion), and without
+        'rigid_body': (ours(_values('rigid_body', 'rigid_body_handheld')), (True,)),
+        'rigid_body_defaults': (ours(_values('rigid_body')), (True,))})
+
+
+@pytest.fixture(scope='module')
+def results(runs):
+    return runs['default']
 
 
 def test_every_trial_was_scored(results):
@@ -34,23 +54,17 @@ def test_mean_total_rmse(results, mode, limit):
 
 
 @pytest.mark.parametrize('model', ['orientation_rate', 'rigid_body'])
-def test_other_models_within_half_a_degree_of_the_default(broad_dir, results, model):
+def test_other_models_within_half_a_degree_of_the_default(runs, results, model):
     # The issue's target; rigid_body with its hand-held preset (BROAD is hand-held motion).
-    values = {**load_params_file(shipped_params_file()), 'model': model}
-    if model == 'rigid_body':
-        values.update(load_params_file(Path(__file__).parents[1] / 'config'
-                                       / 'rigid_body_handheld.yaml'))
-    other = evaluate(broad_dir, ours(values), modes=(True,))
-    m = mean_over_trials(other, '9D', 'total')
+    m = mean_over_trials(runs[model], '9D', 'total')
     base = mean_over_trials(results, '9D', 'total')
     assert m <= EXPECTED['mean_total_9d_max_' + model], f'{model}: {m:.3f}°'
     assert m <= base + 0.5, f'{model} {m:.3f}° vs orientation {base:.3f}°'
 
 
-def test_rigid_body_shipped_defaults_hold_up_on_hand_held_motion(broad_dir):
+def test_rigid_body_shipped_defaults_hold_up_on_hand_held_motion(runs):
     # No preset: the defaults must not lose the tilt during long motions without stand-stills.
-    values = {**load_params_file(shipped_params_file()), 'model': 'rigid_body'}
-    m = mean_over_trials(evaluate(broad_dir, ours(values), modes=(True,)), '9D', 'total')
+    m = mean_over_trials(runs['rigid_body_defaults'], '9D', 'total')
     assert m <= EXPECTED['mean_total_9d_max_rigid_body_defaults'], f'{m:.3f}°'
 
 

@@ -272,3 +272,30 @@ def test_broad_score_takes_the_coverage_against_a_shifted_truth_only():
     shifted = score(rec, late, cov, True, coverage_shift_ns=3_000_000)
     assert plain['within_2sigma'] < 0.05 and shifted['within_2sigma'] > 0.99
     assert shifted['total'] == plain['total'] > 0.1
+
+
+def test_evaluate_many_reads_each_bag_once_and_scores_as_evaluate(tmp_path, monkeypatch):
+    # The BROAD regression test scores four estimators per trial in one pass (each bag read
+    # once): each must score what evaluate() gives that estimator alone.
+    from orientation_estimator.eval import broad
+    from orientation_estimator.tools import bagio
+    from orientation_estimator.tools.sim import SimConfig, simulate
+    from orientation_estimator.tools.simulate import write_bag
+    folder = tmp_path / 'trials'
+    folder.mkdir()
+    for s in (1, 2):                          # BROAD-style: each bag with its sidecar
+        write_bag(folder / f'b{s}', simulate(SimConfig(duration=6.0, rate=100.0, seed=s)))
+    ests = {'orientation': (broad.ours({}), (True, False)),
+            'rate': (broad.ours({'model': 'orientation_rate'}), (True,))}
+    reads = []
+
+    def counted(path, *a, **kw):
+        reads.append(path)
+        return bagio.read_recording(path, *a, **kw)
+    with monkeypatch.context() as m:
+        m.setattr(broad, 'read_recording', counted)
+        many = broad.evaluate_many(folder, ests, processes=1)
+    assert sorted(p.name for p in reads) == ['b1', 'b2']
+    for name, (est, modes) in ests.items():
+        assert many[name] == broad.evaluate(folder, est, modes, processes=1), name
+    assert set(many['orientation']['b1']) == {'9D', '6D'} and set(many['rate']['b2']) == {'9D'}

@@ -74,28 +74,43 @@ def score(rec: ImuRecording, q: np.ndarray, cov: np.ndarray | None,
     return m
 
 
-def _one(args: tuple[Path, Estimator, tuple[bool, ...]]) -> tuple[str, dict[str, Any]]:
-    path, est, modes = args
-    rec = read_recording(path)
-    out = {}
-    for use_mag in modes:
-        q, cov = est(rec, use_mag)
-        out['9D' if use_mag else '6D'] = score(rec, q, cov, use_mag)
+def _many(args: tuple[Path, Mapping[str, tuple[Estimator, tuple[bool, ...]]]]
+          ) -> tuple[str, dict[str, dict[str, Any]]]:
+    path, ests = args
+    rec = read_recording(path)                  # once for every estimator
+    out: dict[str, dict[str, Any]] = {}
+    for name, (est, modes) in ests.items():
+        res = out[name] = {}
+        for use_mag in modes:
+            q, cov = est(rec, use_mag)
+            res['9D' if use_mag else '6D'] = score(rec, q, cov, use_mag)
     return path.name, out
+
+
+def evaluate_many(folder: str | Path,
+                  ests: Mapping[str, tuple[Estimator, tuple[bool, ...]]],
+                  processes: int = 2, trials: list[Path] | None = None
+                  ) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+    """Return ``{name: {trial: {'9D'|'6D': metrics}}}`` for ``ests`` ``{name: (est, modes)}``.
+
+    Each trial's bag is read once for all of them (reading costs about two thirds of one run of
+    the default model on it).
+    """
+    paths = trials if trials is not None else trial_dirs(folder)
+    jobs = [(p, dict(ests)) for p in paths]
+    if processes > 1:
+        with Pool(processes) as pool:
+            res = pool.map(_many, jobs)
+    else:
+        res = [_many(j) for j in jobs]
+    return {name: {trial: out[name] for trial, out in res} for name in ests}
 
 
 def evaluate(folder: str | Path, est: Estimator, modes: tuple[bool, ...] = (True, False),
              processes: int = 2, trials: list[Path] | None = None
              ) -> dict[str, dict[str, dict[str, float]]]:
     """Return ``{trial: {'9D'|'6D': metrics}}`` for every trial of ``folder``."""
-    paths = trials if trials is not None else trial_dirs(folder)
-    jobs = [(p, est, modes) for p in paths]
-    if processes > 1:
-        with Pool(processes) as pool:
-            res = pool.map(_one, jobs)
-    else:
-        res = [_one(j) for j in jobs]
-    return dict(res)
+    return evaluate_many(folder, {'': (est, modes)}, processes, trials)['']
 
 
 def mean_over_trials(results: Mapping[str, Mapping[str, Mapping[str, float]]], mode: str,
