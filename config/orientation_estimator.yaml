@@ -175,7 +175,7 @@
     #   10° and 20° are within 0.5° either way. The gate widens to 3σ of the heading when that is
     #   larger, and opens after mag_gate_timeout
     mag_heading_gate: 0.17453292519943295
-    # after this long without a fused heading the gate opens, s
+    # after this long without a fused heading one sample passes the gate (one sample of gain: the 3σ-of-heading bar of the gate is what lets a drifted heading back), s
     #   default 20.0, range [0, 3600]
     mag_gate_timeout: 20.0
     # time after a norm or dip rejection during which the field is not fused, s

@@ -123,7 +123,9 @@ SCHEMA: tuple[Param, ...] = (
        'largest heading innovation fused (or 3σ of the heading if larger), rad; 0 = off',
        0.0, math.pi),
     _p('mag_gate_timeout', _E.mag_gate_timeout,
-       'after this long without a fused heading the gate opens, s', 0.0, 3600.0),
+       'after this long without a fused heading one sample passes the gate (one sample of '
+       'gain: the 3σ-of-heading bar of the gate is what lets a drifted heading back), s',
+       0.0, 3600.0),
     _p('mag_disturbance_hold', _E.mag_disturbance_hold,
        'time after a norm or dip rejection during which the field is not fused, s', 0.0, 600.0),
     _p('mag_reference_norm', _E.mag_reference_norm,
