@@ -211,9 +211,10 @@ class FrontEnd:
         else:
             s.rest_time = 0.0
         s.at_rest = s.rest_time >= p.rest_min_duration and (
-            not (p.use_mag and p.rest_mag_check) or s.mag_rest.confirms(s.t, p.max_dt)) and (
-            s.rest_bias.allows(b, bias_var, self.coef.rest_var, p.rest_bias_gate,
-                               s.status == Status.RUNNING))
+            not (p.use_mag and p.rest_mag_check) or s.mag_rest.confirms(s.t, p.max_dt))
+        if s.at_rest and not s.rest_bias.allows(
+                b, bias_var, self.coef.rest_var, p, s.t, s.status == Status.RUNNING):
+            s.rest_time, s.at_rest = 0.0, False      # a turn, not a rest (core/restbias.py)
 
     def tilt_innovation(self, dt: float, missing: bool, an2: float, ax: float, ay: float,
                         az: float, r00: float, r01: float, r02: float, r10: float, r11: float,

@@ -8,11 +8,14 @@ in the body frame. The magnetometer can: a rest leaves the measured field's dire
 a turn about the vertical at ω rotates it at ω cos(dip). VQF's rest detection shares the gap
 (``bench/robustness.py``, class ``slow_turns``).
 
-While a rest candidate lasts, the low-passed field direction is compared with its value
-``SETTLE`` s into the candidate; a change beyond ``K_SIGMA`` times its own noise (from the
-readings' sample-to-sample scatter during rests, so a noisy magnetometer sets its own bar) or
-``MIN_ANGLE`` ends the candidate. Raw readings are used: a body-fixed offset rotates with the
-body and does not move their direction at rest.
+While a rest candidate lasts, the mean field direction over each ``BLOCK`` is compared with
+its mean over the candidate's first ``REF_BLOCK``; a change beyond ``K_SIGMA`` times the
+scatter that adjacent blocks show at rest (so a noisy magnetometer sets its own bar) or
+``MIN_ANGLE`` ends the candidate. What it catches follows from that bar: on the simulator's
+magnetometer (0.3 µT) a 1°/s turn, on BROAD's (a bar near 1°) only turns of about 2°/s within
+a confirmation; slower turns are read off as bias (0.5°/s gave 0.30°/s of bias error in
+review24's test), and the bias's own check (``core/restbias.py``) covers 6D. Raw readings are
+used: a body-fixed offset rotates with the body and does not move their direction at rest.
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ MIN_ANGLE = math.radians(0.1)
 """rad, the least change that ends a rest (a noiseless or quantised magnetometer)."""
 NOISE_TAU = 5.0
 """s, the time constant of the noise estimate (sample-to-sample scatter at rest)."""
+MIN_RATE = 8.0
+"""Hz: a slower magnetometer is not asked (4 readings per block at least)."""
 MIN_NOISE_BLOCKS = 3
 """Pairs of adjacent blocks at rest before a rest is ended (their scatter is the bar's)."""
 
@@ -48,7 +53,7 @@ class MagRestCheck:
     """
 
     __slots__ = ('ref', 'blk', 'prev', 't_blk', 'u', 't', 'rest_time', 'var', 'count',
-                 'var_blk', 'count_blk', 'tested', 'ends')
+                 'var_blk', 'count_blk', 'tested', 'ends', 'slow')
 
     def __init__(self) -> None:
         self.ref = [0.0, 0.0, 0.0, 0.0]   # Σu, count over the candidate's first REF_BLOCK
@@ -64,10 +69,15 @@ class MagRestCheck:
         self.count_blk = 0
         self.tested = False             # a later block matched the reference
         self.ends = 0                   # rest candidates ended by a turning field
+        self.slow = False               # the last interval was longer than 1 / MIN_RATE
 
     def confirms(self, t: float, max_dt: float) -> bool:
-        """Return whether the field allows a rest at ``t`` (always, without recent readings)."""
-        return self.tested or not t - self.t <= max_dt
+        """Return whether the field allows a rest at ``t``.
+
+        Always without recent readings, and for a magnetometer slower than ``MIN_RATE`` (its
+        blocks would hold too few readings to test: at 4 Hz rests were rarely confirmed).
+        """
+        return self.tested or not t - self.t <= max_dt or self.slow
 
     def _restart(self) -> None:
         self.ref = [0.0, 0.0, 0.0, 0.0]
@@ -85,6 +95,7 @@ class MagRestCheck:
         ux, uy, uz = mx * n, my * n, mz * n
         dt = t - self.t
         self.t = t
+        self.slow = dt * MIN_RATE > 1.0
         u, self.u = self.u, (ux, uy, uz)
         new = rest_time < self.rest_time            # the detector began another candidate
         self.rest_time = rest_time

@@ -18,50 +18,84 @@ at every rest: that is the price, counted in the diagnostics (``rest_bias_refusa
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:                                  # only for the annotations
+    from .params import EkfParams
 
 
 class RestBiasCheck:
-    """The candidate's mean rate and the decision at its confirmation."""
+    """The candidate's mean rate and the decision at its confirmation.
 
-    __slots__ = ('sum', 'known', 'decided', 'refused', 'refusals')
+    A refused candidate ends (the front end starts the next at once), so that a stop that
+    follows a turn is tested on its own samples. A refused candidate whose mean rate agrees
+    with the last refused one's, within their own scatter (the gyro samples', not the
+    read-off's shipped noise) and the bias walk between them, with motion between, is a bias
+    that really moved (or a first rest that was itself a turn): it is read off. Two turns
+    agree so only at the same rate about the same body axis (0.5° of tilt between two rests
+    is 0.009°/s at 1°/s; one rest's mean is good to about 0.005°/s on the simulator's gyro),
+    and a turn that goes on (the next candidate begins at once, no motion between) never
+    counts.
+    """
+
+    __slots__ = ('sum', 'known', 'decided', 'refusals', 'last', 'moved', 'restarted')
 
     def __init__(self) -> None:
-        self.sum = [0.0, 0.0, 0.0, 0.0]   # Σ g dt (rad), T (s) over the candidate
+        self.sum = [0.0] * 8              # Σ g dt (rad), T (s), Σ g² dt, n over the candidate
         self.known = False                # a rest was read off since alignment
         self.decided = False              # this candidate was tested
-        self.refused = False              # ... and taken for a turn
         self.refusals = 0                 # candidates taken for turns
+        self.last: tuple[float, ...] | None = None   # the last refusal: mean (3), var (3), t
+        self.moved = False                # motion since that refusal
+        self.restarted = False            # the current candidate began at a refusal
 
     def add(self, dt: float, gx: float, gy: float, gz: float, rest_time: float) -> None:
         """Sum one sample of a candidate (``rest_time`` after it: ``dt`` at its start)."""
         c = self.sum
         if rest_time <= dt:
-            c[0] = c[1] = c[2] = c[3] = 0.0
-            self.decided = self.refused = False
+            c[:] = [0.0] * 8
+            self.decided = False
+            self.moved = self.moved or not self.restarted
+            self.restarted = False
         c[0] += gx * dt
         c[1] += gy * dt
         c[2] += gz * dt
         c[3] += dt
+        c[4] += gx * gx * dt
+        c[5] += gy * gy * dt
+        c[6] += gz * gz * dt
+        c[7] += 1.0
 
     def allows(self, b: list[float], bias_var: Callable[[], tuple[float, float, float]] | None,
-               readoff_var: float, gate: float, running: bool) -> bool:
+               readoff_var: float, p: EkfParams, t: float, running: bool) -> bool:
         """Return whether the candidate, now confirmed by the detector, may be read off.
 
         ``bias_var``: the model's bias variances ((rad/s)²; None: not tested);
-        ``readoff_var``: the read-off's noise density squared ((rad/s)²/Hz).
+        ``readoff_var``: the read-off's noise density squared ((rad/s)²/Hz); ``t``: s, now.
+        False ends the candidate (the caller restarts it).
         """
         if self.decided:
-            return not self.refused
+            return True
         self.decided = True
-        T = self.sum[3]
+        c = self.sum
+        T = c[3]
+        gate, walk_var = p.rest_bias_gate, p.gyro_bias_random_walk ** 2
         if self.known and running and bias_var is not None and gate > 0.0 and T > 0.0:
             v = bias_var()
             r = readoff_var / T
-            nis = sum((self.sum[j] / T - b[j]) ** 2 / (v[j] + r) for j in range(3))
-            if nis > gate:
-                self.refused = True
-                self.refusals += 1
-                return False
+            m = (c[0] / T, c[1] / T, c[2] / T)
+            if sum((m[j] - b[j]) ** 2 / (v[j] + r) for j in range(3)) > gate:
+                # the mean's own variance: the samples' scatter over their number
+                own = tuple(max(c[4 + j] / T - m[j] ** 2, 0.0) / max(c[7], 1.0)
+                            for j in range(3))
+                last = self.last
+                if last is None or not self.moved or sum(
+                        (m[j] - last[j]) ** 2 / (own[j] + last[3 + j] + walk_var * (t - last[6])
+                                                 + 1e-30) for j in range(3)) > gate:
+                    self.refusals += 1
+                    self.last = m + own + (t,)
+                    self.moved, self.restarted = False, True
+                    return False
         self.known = True
+        self.last = None
         return True

@@ -313,7 +313,7 @@ NOT_SEARCHED: dict[str, str] = {
     'mag_delay': 'a property of the sensor, estimated online (mag_delay_online)',
     'mag_delay_online': 'a sensor property learnt from the data, not a tuning choice',
     'rest_mag_check': 'a physical check (a rest does not turn the field), not a tuning choice',
-    'rest_bias_gate': 'a consistency gate (1e-4 false alarms), not a tuning choice',
+    'rest_bias_gate': 'a consistency gate (χ² at 1 %), not a tuning choice',
 }
 """Tunables ``tune`` leaves alone, and why."""
 

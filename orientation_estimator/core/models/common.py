@@ -88,10 +88,11 @@ def rest_candidate(f: Any, gx: float, gy: float, gz: float, dt: float
     or not ``rest_updates`` is on; ``realign`` clears them (a rest does not span a gap).
     """
     c, fs = f.state.rest_cand, f.front.state
-    if fs.rest_time <= 0.0:
+    if fs.rest_time <= dt:           # none, or a new one (a check may end one at once)
         if c[3]:
             c[0] = c[1] = c[2] = c[3] = 0.0
-        return None
+        if fs.rest_time <= 0.0:
+            return None
     if not fs.at_rest:
         c[0] += gx * dt
         c[1] += gy * dt

@@ -310,6 +310,8 @@ class OrientationEKF(Filter):
             # settling plus the 1.5 s), and the 6D heading drifted from the bias that was
             # left (bench/robustness.py, 3 seeds: 6D clean 0.27 -> 0.18 deg).
             acc_r = s.rest_sum                # (realign clears it: a rest does not span a gap)
+            if fs.rest_time <= dt:            # a new candidate (a check may end one at once)
+                acc_r[0] = acc_r[1] = acc_r[2] = acc_r[3] = 0.0
             acc_r[0] += gx * dt
             acc_r[1] += gy * dt
             acc_r[2] += gz * dt
