@@ -35,6 +35,8 @@ BROAD_TRIALS = ('01_undisturbed_slow_rotation_A', '24_disturbed_tapping_A',
 BROAD_SAMPLES = 20000
 """IMU samples from the start of each BROAD trial (keeps the check to seconds)."""
 MODELS = ('orientation', 'orientation_rate', 'rigid_body')
+CHECKPOINT_EVERY = 2000
+"""Published messages between two decoded checkpoints of a pipeline entry."""
 SIM_VARIANTS: dict[str, dict[str, Any]] = {
     'default': {},
     'gated': {'acc_gate_chi2': 6.0, 'mag_disturbance_hold': 0.5, 'acc_lowpass_tau': 0.0,
@@ -176,12 +178,22 @@ def batch_cases(with_broad: bool) -> Iterator[tuple[str, Callable[[], dict[str, 
 
 def pipeline_entry(model: str, world_frame: str) -> dict[str, Any]:
     """Run the Pipeline over the sample's messages; digest every published byte."""
+    from orientation_estimator.ros.cdr import decode_imu_orientation, decode_orientation
     from orientation_estimator.ros.pipeline import Pipeline
     from orientation_estimator.tools.bagio import open_bag
     pipe = Pipeline({'model': model, 'world_frame': world_frame})
     h_imu, h_odom = hashlib.sha256(), hashlib.sha256()
     n = 0
     last: tuple[bytes, bytes] | None = None
+    # Decoded values every CHECKPOINT_EVERY messages: what a platform other than the record's,
+    # where the digests cannot match, still compares (to 1e-9; review24: the digests alone left
+    # the pipeline entries checking only counts there, and an NED output left in ENU passed).
+    checkpoints: list[list[float]] = []
+
+    def checkpoint(out: tuple[bytes, bytes]) -> None:
+        _, q, cov = decode_imu_orientation(out[0])
+        _, q_odom = decode_orientation(out[1], 'nav_msgs/msg/Odometry')
+        checkpoints.append([float(v) for v in (*q, cov[0], cov[4], cov[8], *q_odom)])
     reader = open_bag(SAMPLE)
     try:
         for conn, _, raw in reader.messages():
@@ -190,6 +202,8 @@ def pipeline_entry(model: str, world_frame: str) -> dict[str, Any]:
                 if out is not None:
                     h_imu.update(out[0])
                     h_odom.update(out[1])
+                    if n % CHECKPOINT_EVERY == 0:
+                        checkpoint(out)
                     n += 1
                     last = out
             elif conn.topic == '/imu/mag':
@@ -197,7 +211,10 @@ def pipeline_entry(model: str, world_frame: str) -> dict[str, Any]:
     finally:
         reader.close()
     summary = pipe.summary()
+    if last is not None:
+        checkpoint(last)
     return {'imu_sha256': h_imu.hexdigest(), 'odometry_sha256': h_odom.hexdigest(),
+            'checkpoints': checkpoints,
             'messages': n, 'last_imu_sha256': hashlib.sha256(last[0]).hexdigest() if last else '',
             'summary': {k: (repr(v) if isinstance(v, float) else v)
                         for k, v in sorted(summary.items())}}

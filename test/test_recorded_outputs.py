@@ -51,3 +51,12 @@ def test_rounding_comparison_still_catches_a_change():
     for key, value in (('q_last', [0.5 + 1e-6, 0.25]), ('counters', [3, 1]),
                        ('summary', {'x': '0.2'})):
         assert not ro.same_within_rounding({**close, key: value}, entry)
+
+
+def test_off_the_record_platform_the_pipeline_entries_still_check_the_published_values():
+    # review24 M3: without decoded values the comparison to 1e-9 checked only counts and the
+    # summary there; ENU and NED publish the same summary but other orientations
+    for model in ro.MODELS:
+        enu, ned = (RECORD[f'pipeline/sample/{model}/{f}'] for f in ('enu', 'ned'))
+        assert enu['summary'] == ned['summary'] and len(enu['checkpoints']) >= 8
+        assert not ro.same_within_rounding(ned, enu)
