@@ -55,7 +55,7 @@ def _run(rec, **values):
 def test_slow_turn_is_not_read_off_as_gyro_bias(model):
     rec = simulate(SimConfig(duration=35.0, seed=2, rest_turn_rate=TURN))
     true_bias = np.asarray(rec.config.gyro_bias)
-    f, rest = _run(rec, model=model)
+    f, rest = _run(rec, model=model, rest_bias_gate=0.0)     # the field check alone
     off, rest_off = _run(rec, model=model, rest_mag_check=False, rest_bias_gate=0.0)
     turning = _turning(rec)
     assert not rest[turning].any()
