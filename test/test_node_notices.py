@@ -4,6 +4,7 @@
 * the log lines and diagnostics messages a user reads (frames, sim time, resets, refusals).
 """
 
+import contextlib
 import math
 
 import pytest
@@ -31,6 +32,38 @@ def imu_stream(n, rate=100.0, t0=1_700_000_000_000_000_000, gyr=(0.001, -0.002, 
     """Return ``n`` level IMU messages as (topic, raw) pairs."""
     return [('imu', imu_raw(t0 + int(k * 1e9 / rate), 'imu_link', list(gyr), [0.0, 0.0, 9.81]))
             for k in range(n)]
+
+
+class _Log:
+    """A stand-in for the node's logger that keeps what it is given."""
+
+    def __init__(self):
+        self.lines = []
+
+    def info(self, m):
+        self.lines.append(('info', m))
+
+    def warning(self, m):
+        self.lines.append(('warning', m))
+
+
+@contextlib.contextmanager
+def _bare_node(args=(), **kwargs):
+    """Yield ``(node, log)``: a node on a private Context, its log lines kept in ``log``."""
+    from rclpy.context import Context
+    from orientation_estimator.ros.node import OrientationEstimatorNode
+    ctx = Context()
+    rclpy.init(context=ctx, args=list(args))
+    try:
+        n = OrientationEstimatorNode(context=ctx, **kwargs)
+        log = _Log()
+        n.get_logger = lambda: log
+        try:
+            yield n, log
+        finally:
+            n.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_rigid_body_position_is_unknown_until_navigation_starts(tmp_path):
@@ -72,14 +105,9 @@ def test_rigid_body_position_is_unknown_until_navigation_starts(tmp_path):
 ])
 def test_non_enu_world_under_an_enu_frame_name_is_warned(tmp_path, body, warned):
     """Review ux23 M5: world_frame ned kept fixed_frame odom and broadcast NED on it, silently."""
-    from rclpy.context import Context
-    from orientation_estimator.ros.node import OrientationEstimatorNode
     from orientation_estimator.ros.params import ros_params_files
     args = tn.params_args(tmp_path, body + '    use_mag: false\n')
-    ctx = Context()
-    rclpy.init(context=ctx, args=args)
-    try:
-        n = OrientationEstimatorNode(params_files=ros_params_files(args), context=ctx)
+    with _bare_node(args, params_files=ros_params_files(args)) as (n, _):
         w = n.frame_warning
         if warned:
             axes = n.pipeline.values['world_frame']
@@ -88,9 +116,6 @@ def test_non_enu_world_under_an_enu_frame_name_is_warned(tmp_path, body, warned)
             assert f'set fixed_frame: {frame}_{axes}' in w, w
         else:
             assert w is None, w
-        n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def capture_warnings(node):
@@ -198,47 +223,19 @@ def test_resets_are_named_in_the_diagnostics_and_counted_in_the_log(tmp_path, mo
 ])
 def test_gyro_matrix_refusal_names_the_reason(bad, reason):
     """Review ux23 L6: a NaN in gyro_matrix was refused as "outside [-10, 10]"."""
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
-    from orientation_estimator.ros.node import OrientationEstimatorNode
-    ctx = Context()
-    rclpy.init(context=ctx, args=[])
-    try:
-        n = OrientationEstimatorNode(context=ctx)
+    with _bare_node() as (n, _):
         m = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, bad]
         r = n.set_parameters([Parameter('gyro_matrix', value=m)])[0]
         assert not r.successful and reason in r.reason, r.reason
         assert list(n.get_parameter('gyro_matrix').value) == n.pipeline.values['gyro_matrix']
-        n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
-class _Log:
-    """A stand-in for the node's logger that keeps what it is given."""
-
-    def __init__(self):
-        self.lines = []
-
-    def info(self, m):
-        self.lines.append(('info', m))
-
-    def warning(self, m):
-        self.lines.append(('warning', m))
 
 
 @pytest.mark.parametrize('model', ['orientation', 'rigid_body'])
 def test_a_live_change_the_model_does_not_read_is_noted(model):
     """Review ux23 L7: jerk_noise_density under model orientation: 'parameters changed' only."""
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
-    from orientation_estimator.ros.node import OrientationEstimatorNode
-    ctx = Context()
-    rclpy.init(context=ctx, args=['--ros-args', '-p', f'model:={model}'])
-    try:
-        n = OrientationEstimatorNode(context=ctx)
-        log = _Log()
-        n.get_logger = lambda: log
+    with _bare_node(['--ros-args', '-p', f'model:={model}']) as (n, log):
         r = n.set_parameters_atomically([Parameter('jerk_noise_density', value=5.0),
                                          Parameter('acc_lowpass_tau', value=1.0),
                                          Parameter('gyro_noise_density', value=0.01)])
@@ -251,22 +248,12 @@ def test_a_live_change_the_model_does_not_read_is_noted(model):
             assert notes == ['the running model rigid_body does not read acc_lowpass_tau '
                              '(read by orientation and orientation_rate): accepted, no '
                              'effect'], log.lines
-        n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_a_read_only_parameter_says_how_to_set_it():
     """Review ux23 L10: `ros2 param set ... model orientation` got rclpy's reason only."""
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
-    from orientation_estimator.ros.node import OrientationEstimatorNode
-    ctx = Context()
-    rclpy.init(context=ctx, args=[])
-    try:
-        n = OrientationEstimatorNode(context=ctx)
-        log = _Log()
-        n.get_logger = lambda: log
+    with _bare_node() as (n, log):
         r = n.set_parameters([Parameter('model', value='rigid_body')])[0]
         assert not r.successful and 'read-only' in r.reason          # still refused (rclpy)
         assert n.pipeline.model == n.get_parameter('model').value
@@ -282,9 +269,6 @@ def test_a_read_only_parameter_says_how_to_set_it():
         n.set_parameters([Parameter('model', value=n.get_parameter('model').value),
                           Parameter('imu_topic', value=n.get_parameter('imu_topic').value)])
         assert not [m for _, m in log.lines if 'read-only' in m], log.lines
-        n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 @pytest.mark.parametrize('model,expected', [('orientation', '0'), ('orientation_rate', '0'),
@@ -330,15 +314,8 @@ def test_latency_is_measured_only_on_wall_clock_stamps(tmp_path, wall_stamps):
 
 def test_a_live_change_read_only_at_alignment_says_when_it_applies():
     """Review ux24 M1: `ros2 param set gyro_bias_init` said "successful" and changed nothing."""
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
-    from orientation_estimator.ros.node import OrientationEstimatorNode
-    ctx = Context()
-    rclpy.init(context=ctx, args=[])
-    try:
-        n = OrientationEstimatorNode(context=ctx)
-        log = _Log()
-        n.get_logger = lambda: log
+    with _bare_node() as (n, log):
         r = n.set_parameters([Parameter('gyro_bias_init', value=[0.1, 0.0, 0.0])])[0]
         assert r.successful
         assert r.reason == ('gyro_bias_init applies at the next reset (a re-alignment keeps the '
@@ -357,9 +334,6 @@ def test_a_live_change_read_only_at_alignment_says_when_it_applies():
         assert 'mag_reference_norm applies at the next reset' in r.reason
         r = n.set_parameters([Parameter('mag_reference_dip', value=1.0)])[0]   # now both given
         assert r.successful and r.reason == '', r.reason
-        n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 ALIGNMENT_CASES = [
